@@ -1,0 +1,109 @@
+"""The Reference: mean and covariance of the desired state and force over time.
+
+This is the one object that passes from ``models`` (or any other predictor) to
+``controllers``.  Shapes, with ``T`` control steps of ``dt`` seconds:
+
+=============  ===========  ==================================================
+``t``          (T,)         time since trial start, s, uniformly spaced by dt
+``dt``         float        control period, s
+``mean``       (T, 4)       predicted state mean  [x, y, vx, vy]  (m, m/s)
+``cov``        (T, 4, 4)    predicted state covariance  (m^2, m^2/s, m^2/s^2)
+``force_mean`` (T, 2)       predicted total force mean  [ux, uy]  (N)
+``force_cov``  (T, 2, 2)    predicted total force covariance, Sigma_eps (N^2)
+=============  ===========  ==================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from models.errors import InputError
+from models.fileio import atomic_savez, load_npz
+
+_KEYS = ("t", "dt", "mean", "cov", "force_mean", "force_cov")
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Predicted desired state and force distributions at every control step.
+
+    Construct it directly or with :meth:`load`; it validates itself on
+    construction, so a Reference that exists is well formed.
+    """
+
+    t: np.ndarray
+    dt: float
+    mean: np.ndarray
+    cov: np.ndarray
+    force_mean: np.ndarray
+    force_cov: np.ndarray
+    source: str = "reference"
+
+    def __post_init__(self):
+        for key in ("t", "mean", "cov", "force_mean", "force_cov"):
+            object.__setattr__(self, key, np.ascontiguousarray(getattr(self, key), dtype=float))
+        object.__setattr__(self, "dt", float(self.dt))
+        self.validate()
+
+    @property
+    def T(self) -> int:
+        """Number of control steps."""
+        return self.t.shape[0]
+
+    def validate(self, psd_tol: float = 1e-9) -> None:
+        """Check shapes, finiteness, time spacing, and symmetric PSD covariances.
+
+        Raises
+        ------
+        InputError
+            One line naming the source and the first field that is wrong.
+        """
+        src = self.source
+        T = self.t.shape[0] if self.t.ndim == 1 else -1
+        if T < 2:
+            raise InputError(f"{src}: t must be a 1-D array of at least 2 samples, got shape {self.t.shape}")
+        expected = {"mean": (T, 4), "cov": (T, 4, 4), "force_mean": (T, 2), "force_cov": (T, 2, 2)}
+        for key, shape in expected.items():
+            if getattr(self, key).shape != shape:
+                raise InputError(f"{src}: {key} has shape {getattr(self, key).shape}, expected {shape}")
+        for key in ("t", "mean", "cov", "force_mean", "force_cov"):
+            if not np.all(np.isfinite(getattr(self, key))):
+                raise InputError(f"{src}: {key} contains NaN or inf")
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise InputError(f"{src}: dt must be a positive number, got {self.dt}")
+        if not np.allclose(np.diff(self.t), self.dt, rtol=1e-6, atol=1e-12):
+            raise InputError(f"{src}: t is not uniformly spaced by dt={self.dt}")
+        for key in ("cov", "force_cov"):
+            c = getattr(self, key)
+            scale = np.maximum(np.abs(c).max(axis=(1, 2)), 1e-300)
+            asym = np.abs(c - np.swapaxes(c, 1, 2)).max(axis=(1, 2)) / scale
+            if np.any(asym > 1e-8):
+                k = int(np.argmax(asym))
+                raise InputError(f"{src}: {key}[{k}] is not symmetric")
+            lam_min = np.linalg.eigvalsh(c)[:, 0]
+            if np.any(lam_min < -psd_tol * scale):
+                k = int(np.argmin(lam_min / scale))
+                raise InputError(f"{src}: {key}[{k}] is not positive semi-definite (eigenvalue {lam_min[k]:.3g})")
+
+    def save(self, path) -> None:
+        """Write ``reference.npz`` atomically (keys as in the class docstring)."""
+        atomic_savez(path, t=self.t, dt=np.float64(self.dt), mean=self.mean, cov=self.cov,
+                     force_mean=self.force_mean, force_cov=self.force_cov)
+
+    @classmethod
+    def load(cls, path) -> "Reference":
+        """Read and validate a ``reference.npz``; bad files raise :class:`InputError`."""
+        data = load_npz(path, required=_KEYS)
+        try:
+            dt = float(np.asarray(data["dt"]).reshape(()))
+        except (TypeError, ValueError):
+            raise InputError(f"{path}: dt must be a scalar") from None
+        return cls(t=data["t"], dt=dt, mean=data["mean"], cov=data["cov"],
+                   force_mean=data["force_mean"], force_cov=data["force_cov"], source=str(Path(path)))
+
+    def at(self, k: int) -> int:
+        """Index used at control step ``k``: steps past the horizon hold the last sample."""
+        return min(k, self.T - 1)
