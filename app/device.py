@@ -1,0 +1,142 @@
+"""Haptic device: the human force in, the robot force out, and the device limits.
+
+The interface (:class:`HapticDevice`) is what a trial loop talks to, whatever
+drives it: a scripted human headless, or a person at the window through a
+mouse virtual coupling or a gamepad.  :class:`SimulatedDevice` binds it to the
+pymunk :class:`~app.world.World`, the admittance-rendered mass of eq. (1).
+
+Limits, each counted and reported, never silent:
+
+* the force sensor saturates at ``human_force_max`` (norm, N): the admittance
+  is driven by what the sensor reads, as on the real device;
+* the assistive force saturates at ``robot_force_max`` (norm, N);
+* the workspace is a box: outside it a stiff spring-damper wall pushes the
+  handle back, and that force is part of the robot force the device renders.
+
+So ``u = force_human + force_robot`` is exactly the force in eq. (3).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from app.world import WORKSPACE, World
+
+HUMAN_FORCE_MAX = 100.0   #: N, force-sensor range (norm)
+ROBOT_FORCE_MAX = 60.0    #: N, assistive-force limit (norm)
+WALL_STIFFNESS = 4000.0   #: N/m, workspace wall
+WALL_DAMPING = 200.0      #: Ns/m, workspace wall
+
+
+@dataclass
+class LimitCounts:
+    """Steps at which a device limit was active."""
+
+    human_saturated: int = 0
+    robot_saturated: int = 0
+    workspace: int = 0
+
+
+def _clip_norm(fx: float, fy: float, fmax: float) -> tuple[float, float, bool]:
+    n2 = fx * fx + fy * fy
+    if n2 <= fmax * fmax:
+        return fx, fy, False
+    s = fmax / math.sqrt(n2)
+    return fx * s, fy * s, True
+
+
+class HapticDevice:
+    """What a trial loop sees of a haptic device.
+
+    One control step is ``state()``, ``sense_human(...)``, ``command_robot(...)``,
+    then ``step()``.
+    """
+
+    limits: LimitCounts
+
+    def state(self) -> tuple[float, float, float, float]:
+        """Handle position and velocity ``(x, y, vx, vy)``, m and m/s."""
+        raise NotImplementedError
+
+    def sense_human(self, fx: float, fy: float) -> tuple[float, float]:
+        """The force the sensor reads when the person pushes with ``(fx, fy)`` N."""
+        raise NotImplementedError
+
+    def command_robot(self, fx: float, fy: float) -> tuple[float, float]:
+        """Ask for the assistive force ``(fx, fy)`` N; returns the force rendered."""
+        raise NotImplementedError
+
+    def step(self) -> None:
+        """Render one period with the last sensed and rendered forces."""
+        raise NotImplementedError
+
+
+class SimulatedDevice(HapticDevice):
+    """A haptic device simulated by the pymunk world.
+
+    Parameters
+    ----------
+    world : World
+        The rendered mass.
+    human_force_max, robot_force_max : float
+        Saturation limits (norm), N.
+    workspace : ((float, float), (float, float))
+        ``(x_min, x_max), (y_min, y_max)`` in m.
+    """
+
+    def __init__(self, world: World, human_force_max: float = HUMAN_FORCE_MAX,
+                 robot_force_max: float = ROBOT_FORCE_MAX, workspace=WORKSPACE):
+        self.world = world
+        self.human_force_max = float(human_force_max)
+        self.robot_force_max = float(robot_force_max)
+        (self.x_min, self.x_max), (self.y_min, self.y_max) = workspace
+        self.limits = LimitCounts()
+        self._state = world.state()
+        self._u = (0.0, 0.0, 0.0, 0.0)
+
+    def reset(self, pos, vel=(0.0, 0.0)) -> None:
+        self.world.reset(pos, vel)
+        self.limits = LimitCounts()
+        self._state = self.world.state()
+        self._u = (0.0, 0.0, 0.0, 0.0)
+
+    def state(self):
+        return self._state
+
+    def sense_human(self, fx, fy):
+        fx, fy, sat = _clip_norm(fx, fy, self.human_force_max)
+        if sat:
+            self.limits.human_saturated += 1
+        self._u = (fx, fy, self._u[2], self._u[3])
+        return fx, fy
+
+    def command_robot(self, fx, fy):
+        fx, fy, sat = _clip_norm(fx, fy, self.robot_force_max)
+        if sat:
+            self.limits.robot_saturated += 1
+        x, y, vx, vy = self._state
+        wall = False
+        # the wall only pushes outward penetration back; it is passive (a spring-damper)
+        if x < self.x_min:
+            fx += WALL_STIFFNESS * (self.x_min - x) - WALL_DAMPING * vx
+            wall = True
+        elif x > self.x_max:
+            fx += WALL_STIFFNESS * (self.x_max - x) - WALL_DAMPING * vx
+            wall = True
+        if y < self.y_min:
+            fy += WALL_STIFFNESS * (self.y_min - y) - WALL_DAMPING * vy
+            wall = True
+        elif y > self.y_max:
+            fy += WALL_STIFFNESS * (self.y_max - y) - WALL_DAMPING * vy
+            wall = True
+        if wall:
+            self.limits.workspace += 1
+        self._u = (self._u[0], self._u[1], fx, fy)
+        return fx, fy
+
+    def step(self):
+        hx, hy, rx, ry = self._u
+        _, _, vx, vy = self._state
+        self.world.step_from(hx + rx, hy + ry, vx, vy)
+        self._state = self.world.state()

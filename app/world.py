@@ -1,0 +1,113 @@
+"""The pymunk world: the admittance-rendered point mass and its exact discrete model.
+
+Paper eq. (1): ``u = u_h + u_r = M xdd + D xd`` with M = 40 kg, D = 90 Ns/m,
+rendered at 1 kHz.  pymunk (Chipmunk2D) integrates each ``space.step(dt)`` as
+first ``x += dt v`` (position with the old velocity), then ``v += dt f / M``;
+with the viscous force ``-D v`` applied explicitly before the step, this is
+exactly the explicit-Euler model of eq. (3):
+
+    x[k+1] = x[k] + dt v[k]
+    v[k+1] = (1 - D dt / M) v[k] + dt / M u[k]
+
+``space.damping`` is not used: it is a fraction of velocity kept per second,
+not a viscous coefficient.  The controllers plan with :func:`discrete_model`,
+the very (A, B) integrated here (``tests/test_world.py`` proves it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pymunk
+
+MASS = 40.0        #: rendered inertia M_r, kg (paper Sec. V.A)
+DAMPING = 90.0     #: rendered viscous friction D_r, Ns/m (paper Sec. V.A)
+DT = 1e-3          #: control and physics period, s (1 kHz)
+
+#: workspace of the desk device, m: (x_min, x_max), (y_min, y_max).  The 'p'
+#: track (app.track) spans x in [-0.01, 0.11], y in [-0.01, 0.21].
+WORKSPACE = ((-0.08, 0.18), (-0.06, 0.26))
+
+
+def discrete_model(mass: float = MASS, damping: float = DAMPING, dt: float = DT):
+    """Exact discrete model (A, B) of the rendered mass-damper, paper eq. (2)-(3).
+
+    Parameters
+    ----------
+    mass : float
+        Rendered inertia M, kg.
+    damping : float
+        Rendered viscous friction D, Ns/m.
+    dt : float
+        Sampling period, s.
+
+    Returns
+    -------
+    A : ndarray, shape (4, 4)
+        State matrix for ``xi = [x, y, vx, vy]``.
+    B : ndarray, shape (4, 2)
+        Input matrix for ``u = [ux, uy]`` in N.
+    """
+    I = np.eye(2)
+    A = np.block([[I, dt * I], [np.zeros((2, 2)), (1.0 - damping * dt / mass) * I]])
+    B = np.vstack([np.zeros((2, 2)), (dt / mass) * I])
+    return A, B
+
+
+class World:
+    """A pymunk space holding one point mass with explicit viscous damping.
+
+    Parameters
+    ----------
+    mass, damping, dt : float
+        M (kg), D (Ns/m) and the step (s).
+    start : (float, float)
+        Initial position, m.
+
+    Notes
+    -----
+    The body has infinite moment (a point mass does not rotate) and no shape:
+    the track is a visual corridor, not a wall, as in the paper's experiment.
+    """
+
+    def __init__(self, mass: float = MASS, damping: float = DAMPING, dt: float = DT,
+                 start=(0.0, 0.0)):
+        self.mass = float(mass)
+        self.damping = float(damping)
+        self.dt = float(dt)
+        self.space = pymunk.Space()
+        self.space.gravity = (0.0, 0.0)
+        self.body = pymunk.Body(self.mass, float("inf"))
+        self.space.add(self.body)
+        self.reset(start)
+
+    def reset(self, pos=(0.0, 0.0), vel=(0.0, 0.0)) -> None:
+        """Place the mass at ``pos`` (m) with velocity ``vel`` (m/s)."""
+        self.body.position = (float(pos[0]), float(pos[1]))
+        self.body.velocity = (float(vel[0]), float(vel[1]))
+        self.steps = 0
+
+    def step(self, ux: float, uy: float) -> None:
+        """Advance one ``dt`` under the total applied force ``u = u_h + u_r`` (N)."""
+        vx, vy = self.body.velocity
+        self.step_from(ux, uy, vx, vy)
+
+    def step_from(self, ux: float, uy: float, vx: float, vy: float) -> None:
+        """:meth:`step`, given the current velocity ``(vx, vy)`` as :meth:`state` returned it.
+
+        The 1 kHz loop already holds the velocity; reading it again from
+        pymunk would cost a third of a bare step.
+        """
+        d = self.damping
+        self.body.force = (ux - d * vx, uy - d * vy)
+        self.space.step(self.dt)
+        self.steps += 1
+
+    def state(self) -> tuple[float, float, float, float]:
+        """``(x, y, vx, vy)`` in m and m/s."""
+        x, y = self.body.position
+        vx, vy = self.body.velocity
+        return x, y, vx, vy
+
+    def model(self):
+        """``(A, B)`` of :func:`discrete_model` for this world's parameters."""
+        return discrete_model(self.mass, self.damping, self.dt)

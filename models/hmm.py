@@ -1,0 +1,160 @@
+"""A left-to-right Gaussian HMM fitted with hmmlearn, initialised on equal time bins.
+
+Sec. IV of the paper encodes the observations with a left-to-right HMM.  hmmlearn's
+EM does the fitting; this module only sets it up so that
+
+* the topology is left-to-right and stays so: ``startprob_ = [1, 0, ..., 0]`` and a
+  banded ``transmat_`` (stay, or move one state on) are set by us, and EM keeps
+  the zeros (hmmlearn re-estimates only the non-zero entries);
+* the initial means and covariances come from splitting every demonstration into
+  ``n_states`` equal time bins (state k starts as the k-th bin of all of them), not
+  from k-means, which ignores the order in time;
+* covariances are regularised: ``min_covar`` is added to the diagonal after every
+  M-step, like scikit-learn's ``reg_covar``.  (hmmlearn's own ``min_covar`` only
+  guards the initial covariance, and its ``covars_prior`` adds a constant to every
+  entry divided by the state's occupancy; we switch that prior off.)
+
+Several demonstrations are fitted jointly through hmmlearn's ``lengths``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from hmmlearn.hmm import GaussianHMM
+
+from models.errors import InputError
+
+
+class _RegularisedGaussianHMM(GaussianHMM):
+    """hmmlearn's GaussianHMM with ``min_covar`` added to every covariance's diagonal."""
+
+    def _do_mstep(self, stats):
+        super()._do_mstep(stats)
+        if "c" in self.params:
+            self._covars_ = self._covars_ + self.min_covar * np.eye(self.n_features)
+
+
+class LeftRightHMM:
+    """Left-to-right, full-covariance Gaussian HMM.
+
+    Parameters
+    ----------
+    n_states : int
+        Number of hidden states K (the paper uses 40).
+    min_covar : float
+        Added to the diagonal of every state covariance after each M-step, in the
+        units of the features (the task model feeds standardised features).
+    n_iter : int
+        Maximum number of EM iterations.
+    tol : float
+        EM stops when the log-likelihood gains less than this.
+    seed : int
+        Passed to hmmlearn as ``random_state``.  With our initialisation EM itself is
+        deterministic; the seed is kept so that every random choice has one.
+
+    Attributes
+    ----------
+    means_ : ndarray (K, D)
+    covars_ : ndarray (K, D, D)
+        Symmetric positive definite.
+    transmat_ : ndarray (K, K)
+        Upper bi-diagonal: ``transmat_[k, k] + transmat_[k, k + 1] = 1``.
+    startprob_ : ndarray (K,)
+        ``[1, 0, ..., 0]``.
+    priors_ : ndarray (K,)
+        Fraction of the frames each state explains (mean posterior), the mixture
+        weights for Gaussian mixture regression.
+    log_likelihood_ : float
+        Log-likelihood of the data at the last EM iteration (hmmlearn's monitor).
+    n_iter_ : int
+        EM iterations done.
+    converged_ : bool
+        Whether the last EM iteration gained less than ``tol``.
+    history_ : list of float
+        Log-likelihood of the last EM iterations (hmmlearn keeps the last two).
+    """
+
+    def __init__(self, n_states: int = 40, *, min_covar: float = 1e-4, n_iter: int = 100,
+                 tol: float = 1e-2, seed: int = 0):
+        self.n_states = n_states
+        self.min_covar = min_covar
+        self.n_iter = n_iter
+        self.tol = tol
+        self.seed = seed
+
+    def _initial_parameters(self, sequences):
+        """Means, covariances and transitions from equal time bins of every sequence."""
+        K = self.n_states
+        D = sequences[0].shape[1]
+        bins = [[] for _ in range(K)]
+        for X in sequences:
+            for k, chunk in enumerate(np.array_split(X, K)):
+                bins[k].append(chunk)
+        means = np.empty((K, D))
+        covars = np.empty((K, D, D))
+        for k in range(K):
+            frames = np.concatenate(bins[k])
+            means[k] = frames.mean(axis=0)
+            covars[k] = np.cov(frames.T, bias=True).reshape(D, D) + self.min_covar * np.eye(D)
+        # expected stay of n frames in a state <=> self-transition 1 - 1/n
+        frames_per_state = np.mean([len(X) for X in sequences]) / K
+        stay = 1.0 - 1.0 / max(frames_per_state, 1.0 + 1e-9)
+        transmat = np.diag(np.full(K, stay)) + np.diag(np.full(K - 1, 1.0 - stay), k=1)
+        transmat[-1, -1] = 1.0
+        startprob = np.zeros(K)
+        startprob[0] = 1.0
+        return means, covars, transmat, startprob
+
+    def fit(self, sequences) -> "LeftRightHMM":
+        """Fit to several sequences (demonstrations) of feature rows.
+
+        Parameters
+        ----------
+        sequences : list of ndarray (N_i, D)
+            One array per demonstration, rows in time order.  Each needs at least
+            ``n_states`` rows.
+
+        Raises
+        ------
+        InputError
+            A sequence is shorter than ``n_states``, or EM left a state without data
+            (too many states for the data).
+        """
+        K = self.n_states
+        if not isinstance(K, (int, np.integer)) or K < 1:
+            raise InputError(f"states must be a positive integer, got {K!r}")
+        sequences = [np.asarray(X, dtype=float) for X in sequences]
+        for i, X in enumerate(sequences):
+            if X.ndim != 2 or X.shape[0] < K:
+                raise InputError(f"demonstration {i} has {X.shape[0]} samples after resampling, "
+                                 f"fewer than the {K} states")
+        means, covars, transmat, startprob = self._initial_parameters(sequences)
+        hmm = _RegularisedGaussianHMM(
+            n_components=K, covariance_type="full", min_covar=self.min_covar,
+            covars_prior=0.0, covars_weight=0.0, n_iter=self.n_iter, tol=self.tol,
+            random_state=self.seed, init_params="", params="tmc", implementation="log")
+        hmm.startprob_, hmm.transmat_, hmm.means_, hmm.covars_ = startprob, transmat, means, covars
+        X = np.concatenate(sequences)
+        lengths = [len(s) for s in sequences]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            try:
+                hmm.fit(X, lengths)
+            except (ValueError, np.linalg.LinAlgError) as exc:
+                raise InputError(f"HMM fit failed with {K} states ({exc}); try fewer states") from None
+        if not (np.all(np.isfinite(hmm.means_)) and np.all(np.isfinite(hmm.covars_))):
+            empty = np.flatnonzero(~np.all(np.isfinite(hmm.means_), axis=1))
+            raise InputError(f"HMM state(s) {empty.tolist()} explain no data with {K} states; try fewer states")
+        posteriors = hmm.predict_proba(X, lengths)
+        self.means_ = hmm.means_.copy()
+        self.covars_ = 0.5 * (hmm.covars_ + np.swapaxes(hmm.covars_, 1, 2))
+        self.transmat_ = hmm.transmat_.copy()
+        self.startprob_ = hmm.startprob_.copy()
+        self.priors_ = posteriors.mean(axis=0)
+        self.log_likelihood_ = float(hmm.monitor_.history[-1])
+        self.n_iter_ = int(hmm.monitor_.iter)
+        # hmmlearn's monitor_.converged is also True when n_iter ran out: use the tolerance
+        history = hmm.monitor_.history
+        self.converged_ = bool(len(history) >= 2 and history[-1] - history[-2] < self.tol)
+        self.history_ = [float(v) for v in hmm.monitor_.history]
+        self.lengths_ = np.asarray(lengths)
+        return self

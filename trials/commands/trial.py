@@ -1,0 +1,66 @@
+"""``assistlab trial``: one headless trial with a scripted human."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+from models.errors import InputError
+from models.reference import Reference
+import controllers
+from trials.humans import PROFILES, profile_params
+from trials.loop import run_trial
+from trials.table import metrics_table
+
+HELP = "run one headless trial with a scripted human and write trial.npz, metrics.json (and trial.rrd)"
+
+
+def seed_type(text: str) -> int:
+    """argparse type: a non-negative integer seed."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seed must be a non-negative integer, got '{text}'") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"seed must be a non-negative integer, got '{text}'")
+    return value
+
+
+def writable_dir(path: Path) -> Path:
+    """Create ``path`` if needed and check that we may write in it."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot create output folder ({exc.strerror})") from None
+    if not os.access(path, os.W_OK):
+        raise InputError(f"{path}: output folder is not writable")
+    return path
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--controller", default="none",
+                   help="none, lqr|a, risk-neutral|b, risk-averse|c, risk-seeking|d, or a plugin (default: none)")
+    p.add_argument("--human", default="leader", help=f"scripted profile: {', '.join(PROFILES)} (default: leader)")
+    p.add_argument("--reference", type=Path, help="reference.npz the controller tracks (needed by a-d)")
+    p.add_argument("--theta", type=float, help="risk-sensitivity theta of eq. (10)-(13); negative is risk-averse")
+    p.add_argument("--seed", type=seed_type, default=0, help="seed of the human's noise (default: 0)")
+    p.add_argument("--time-limit", type=float, help="s (default: the human's duration + 15 s)")
+    p.add_argument("--out", type=Path, default=Path("trial-out"), help="output folder (default: trial-out)")
+    p.add_argument("--no-record", action="store_true", help="do not write the Rerun recording trial.rrd")
+
+
+def run(args) -> int:
+    # validate every name before anything is created on disk
+    controllers.canonical(args.controller)
+    profile_params(args.human)
+    reference = Reference.load(args.reference) if args.reference else None
+    out = writable_dir(args.out)
+    params = {} if args.theta is None else {"theta": args.theta}
+    result = run_trial(args.controller, human=args.human, reference=reference, seed=args.seed,
+                       controller_params=params, time_limit=args.time_limit)
+    result.save(out)
+    print(metrics_table(result.metrics, title=f"trial: controller={result.info['controller']} "
+                        f"human={args.human} seed={args.seed}"))
+    print(f"wrote {out / 'trial.npz'}, {out / 'metrics.json'}")
+    return 0

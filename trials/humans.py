@@ -1,0 +1,227 @@
+"""Scripted humans: small, parametrised models of a person pushing the heavy object.
+
+Each profile intends a trajectory ``p_d(t)`` along (or, in disagreement, off)
+the track and acts on the handle as an impedance to it, with a partial
+feed-forward from its own estimate of the dynamics and signal-dependent noise:
+
+    u_h[k] = phi (M^ a_d[k] + D^ v_d[k])                         feed-forward
+           + K_h (p_d[k-d] - x[k-d]) + B_h (v_d[k-d] - v[k-d])    delayed impedance
+           + n[k] (sigma_0 + c |u_det[k]|)                        motor noise (per axis)
+
+``d`` is the feedback delay in steps, ``n`` unit-variance low-pass noise
+(time constant ``noise_tau``), ``u_det`` the first two lines.  Everything
+random is drawn at construction from the seed, so a trial is repeatable.
+
+Profiles: ``leader`` (intends the track with the nominal minimum-jerk timing),
+``disagreeing`` (like leader, but in scripted segments widens the bowl and
+pauses: what the paper's participant did in the second run to create
+disagreement), ``delayed`` (acts through a ~150 ms feedback delay).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+
+import numpy as np
+from scipy.signal import lfilter
+
+from app.track import Track
+from app.world import DAMPING, DT, MASS
+from models.errors import InputError
+
+
+@dataclass(frozen=True)
+class HumanParams:
+    """Parameters of a scripted human (SI units).
+
+    Attributes
+    ----------
+    stiffness : float
+        Impedance stiffness ``K_h`` to the intended position, N/m.
+    damping : float
+        Impedance damping ``B_h`` to the intended velocity, Ns/m.
+    feedforward : float
+        Share ``phi`` in [0, 1] of its own inverse-dynamics estimate.
+    mass_estimate, damping_estimate : float
+        The human's estimate ``M^`` (kg) and ``D^`` (Ns/m) of the object.
+    noise_floor : float
+        Constant motor-noise standard deviation ``sigma_0``, N.
+    noise_gain : float
+        Signal-dependent noise ``c``: std grows by ``c`` N per N of force.
+    noise_tau : float
+        Time constant of the noise's low-pass, s.
+    delay : float
+        Feedback delay, s.
+    duration : float
+        Intended end-to-end time, s.
+    segments : tuple of dict
+        Disagreement segments (see :func:`intended_trajectory`).
+    """
+
+    stiffness: float = 800.0
+    damping: float = 150.0
+    feedforward: float = 0.8
+    mass_estimate: float = MASS
+    damping_estimate: float = DAMPING
+    noise_floor: float = 0.3
+    noise_gain: float = 0.05
+    noise_tau: float = 0.05
+    delay: float = 0.0
+    duration: float = 12.0
+    segments: tuple = field(default_factory=tuple)
+
+
+#: the disagreement of the paper's second execution: widen the bowl by 1.5 cm
+#: (outside the corridor) and hesitate on the stem for 0.8 s
+DISAGREEMENT = (
+    {"kind": "offset", "s0": 0.17, "s1": 0.36, "offset": 0.015},
+    {"kind": "pause", "t": 2.5, "duration": 0.8},
+)
+
+PROFILES: dict[str, HumanParams] = {
+    "leader": HumanParams(),
+    "disagreeing": HumanParams(segments=DISAGREEMENT),
+    "delayed": HumanParams(delay=0.15, stiffness=500.0, damping=200.0),
+}
+
+
+def profile_params(name: str, **overrides) -> HumanParams:
+    """Parameters of profile ``name`` with ``overrides`` (a study file's keys) applied."""
+    if name not in PROFILES:
+        close = difflib.get_close_matches(name, list(PROFILES), n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        raise InputError(f"unknown human profile '{name}'{hint}; choose from {', '.join(PROFILES)}")
+    known = {f.name for f in fields(HumanParams)}
+    bad = sorted(set(overrides) - known)
+    if bad:
+        raise InputError(f"human '{name}': unknown parameter(s) {', '.join(bad)}; "
+                         f"known: {', '.join(sorted(known))}")
+    if "segments" in overrides:
+        overrides["segments"] = tuple(dict(s) for s in overrides["segments"])
+    params = replace(PROFILES[name], **overrides)
+    _check(name, params)
+    return params
+
+
+def _check(name: str, p: HumanParams) -> None:
+    for key, value in asdict(p).items():
+        if key == "segments":
+            continue
+        if not (isinstance(value, (int, float)) and math.isfinite(value)):
+            raise InputError(f"human '{name}': {key} must be a finite number, got {value!r}")
+        if value < 0:
+            raise InputError(f"human '{name}': {key} must be >= 0, got {value}")
+    if p.feedforward > 1:
+        raise InputError(f"human '{name}': feedforward must be in [0, 1], got {p.feedforward}")
+    if p.duration <= 0 or p.noise_tau <= 0:
+        raise InputError(f"human '{name}': duration and noise_tau must be > 0")
+    for i, seg in enumerate(p.segments):
+        kind = seg.get("kind")
+        need = {"offset": ("s0", "s1", "offset"), "pause": ("t", "duration")}.get(kind)
+        if need is None:
+            raise InputError(f"human '{name}': segments[{i}].kind must be 'offset' or 'pause', got {kind!r}")
+        for key in need:
+            if not isinstance(seg.get(key), (int, float)) or not math.isfinite(seg[key]):
+                raise InputError(f"human '{name}': segments[{i}].{key} must be a finite number")
+        if kind == "offset" and not seg["s1"] > seg["s0"]:
+            raise InputError(f"human '{name}': segments[{i}]: s1 must be greater than s0")
+
+
+def _raised_cosine(u: np.ndarray) -> np.ndarray:
+    """A smooth bump on u in [0, 1]: 0 at both ends, 1 in the middle, 0 outside."""
+    inside = (u > 0) & (u < 1)
+    return np.where(inside, 0.5 * (1.0 - np.cos(2.0 * math.pi * np.clip(u, 0, 1))), 0.0)
+
+
+def intended_trajectory(track: Track, params: HumanParams, n_steps: int, dt: float = DT):
+    """The trajectory the human intends, sampled at ``n_steps`` steps of ``dt``.
+
+    Segments change it smoothly (C-infinity bumps):
+
+    * ``{"kind": "pause", "t": t0, "duration": P}`` slows the intended progress
+      to a momentary stop centred at ``t0 + P``, losing ``P`` s in all;
+    * ``{"kind": "offset", "s0": a, "s1": b, "offset": d}`` moves the intended
+      path by up to ``d`` m along the left normal between arc lengths a and b
+      (positive d widens the clockwise bowl).
+
+    Returns
+    -------
+    pos, vel, acc : ndarray, each (n_steps, 2)
+        Intended position (m), velocity (m/s), acceleration (m/s^2).
+    """
+    t = np.arange(n_steps) * dt
+    rate = np.ones(n_steps)
+    for seg in params.segments:
+        if seg["kind"] == "pause":
+            width = 2.0 * seg["duration"]
+            rate -= _raised_cosine((t - seg["t"]) / width)
+    # intended (warped) time: the integral of the rate, trapezoidal
+    tw = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * dt)])
+    base = replace(track, duration=params.duration)
+    s, sd, sdd = base.nominal_progress(tw)
+    sd, sdd = sd * rate, sdd * rate**2 + sd * np.gradient(rate, dt)
+    pos, vel, acc = base.trajectory(s, sd, sdd)
+    offsets = [seg for seg in params.segments if seg["kind"] == "offset"]
+    if offsets:
+        d = np.zeros(n_steps)
+        for seg in offsets:
+            d += seg["offset"] * _raised_cosine((s - seg["s0"]) / (seg["s1"] - seg["s0"]))
+        pos = pos + d[:, None] * base.normal(s)
+        vel = np.gradient(pos, dt, axis=0)
+        acc = np.gradient(vel, dt, axis=0)
+    return pos, vel, acc
+
+
+class ScriptedHuman:
+    """A scripted human driving the handle for ``n_steps`` control steps.
+
+    Parameters
+    ----------
+    params : HumanParams
+    track : Track
+    n_steps : int
+        Steps to prepare tables for (the trial's time limit / dt).
+    seed : int or numpy.random.SeedSequence
+        Seeds the motor noise.
+    dt : float
+        Control period, s.
+    """
+
+    def __init__(self, params: HumanParams, track: Track, n_steps: int, seed, dt: float = DT):
+        self.params = params
+        self.dt = dt
+        self.delay_steps = int(round(params.delay / dt))
+        pos, vel, acc = intended_trajectory(track, params, n_steps, dt)
+        ff = params.feedforward * (params.mass_estimate * acc + params.damping_estimate * vel)
+        rng = np.random.default_rng(seed)
+        a = math.exp(-dt / params.noise_tau)
+        y_before = rng.standard_normal((1, 2))     # a stationary draw of y[-1]
+        white = rng.standard_normal((n_steps, 2))
+        # unit-variance AR(1): y[k] = a y[k-1] + sqrt(1 - a^2) w[k]
+        noise = lfilter([math.sqrt(1.0 - a * a)], [1.0, -a], white, axis=0, zi=a * y_before)[0]
+        self.intended_pos = pos
+        self.intended_vel = vel
+        # flat Python lists: the 1 kHz loop indexes them once per step
+        self._table = np.hstack([pos, vel, ff, noise]).tolist()
+        self._err = [(0.0, 0.0, 0.0, 0.0)] * (n_steps + 1)
+
+    def force(self, k: int, x: float, y: float, vx: float, vy: float) -> tuple[float, float]:
+        """Force on the handle at step ``k`` given the handle state, N."""
+        p = self.params
+        row = self._table[k] if k < len(self._table) else self._table[-1]
+        err = (row[0] - x, row[1] - y, row[2] - vx, row[3] - vy)
+        kd = k - self.delay_steps
+        if self.delay_steps:
+            self._err[k] = err
+            err = self._err[kd] if kd >= 0 else (0.0, 0.0, 0.0, 0.0)
+        ux = row[4] + p.stiffness * err[0] + p.damping * err[2]
+        uy = row[5] + p.stiffness * err[1] + p.damping * err[3]
+        return (ux + row[6] * (p.noise_floor + p.noise_gain * abs(ux)),
+                uy + row[7] * (p.noise_floor + p.noise_gain * abs(uy)))
+
+
+def make_human(profile: str, track: Track, n_steps: int, seed, dt: float = DT, **overrides) -> ScriptedHuman:
+    """A :class:`ScriptedHuman` of ``profile`` with parameter ``overrides``."""
+    return ScriptedHuman(profile_params(profile, **overrides), track, n_steps, seed, dt)

@@ -1,0 +1,214 @@
+"""The trial loop: one trial at 1 kHz, logged into preallocated arrays.
+
+Each control step k, in this order (DESIGN.md sec. 3):
+
+1. read the handle state ``xi[k]`` from the device;
+2. the human pushes: ``u_h[k]`` (sensor-saturated);
+3. the controller answers: ``u_r[k] = -K[k] (xi[k] - mean[k])`` (eq. 7), saturated,
+   plus the workspace wall;
+4. log row k: the state at k and the forces applied from k to k+1;
+5. stop at the goal (within ``GOAL_RADIUS`` and below ``GOAL_SPEED``) or at the time limit;
+6. the device renders ``u = u_h + u_r`` for one step (eq. 3).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+import controllers
+from app.device import SimulatedDevice
+from app.track import Track
+from app.world import DT, World
+from models.errors import InputError
+from models.fileio import atomic_savez, atomic_write_text
+from models.reference import Reference
+from trials.humans import ScriptedHuman, make_human, profile_params
+from trials.metrics import trial_metrics
+
+GOAL_RADIUS = 0.005   #: m, a quarter of the corridor width
+GOAL_SPEED = 0.01     #: m/s
+EXTRA_TIME = 15.0     #: s allowed past the human's intended duration
+
+#: columns of the log buffer; one row per step
+_COLUMNS = ("t", "x", "y", "vx", "vy", "hx", "hy", "rx", "ry")
+
+
+class Recorder(Protocol):
+    """What ``run_trial(record=...)`` drives (trials.recording implements it)."""
+
+    chunk_steps: int
+
+    def begin(self, info: dict, track: Track, reference: Reference | None, controller) -> None: ...
+    def chunk(self, log: dict, k0: int, k1: int) -> None: ...
+    def end(self, log: dict, metrics: dict | None, complete: bool) -> None: ...
+
+
+@dataclass
+class TrialResult:
+    """One finished trial.
+
+    Attributes
+    ----------
+    log : dict of str to ndarray
+        The trial-file arrays (DESIGN.md sec. 3): ``t (N,)``, ``pos (N,2)``,
+        ``vel (N,2)``, ``force_human (N,2)``, ``force_robot (N,2)``,
+        ``track (K,2)``; assisted trials add ``ref_mean (N,4)`` and ``gains (N,2,4)``.
+    metrics : dict of str to float
+    info : dict
+        Controller, theta, human profile and parameters, seed, dt.
+    """
+
+    log: dict
+    metrics: dict
+    info: dict = field(default_factory=dict)
+
+    def save(self, out_dir) -> Path:
+        """Write ``trial.npz`` and ``metrics.json`` into ``out_dir`` (atomically)."""
+        out = Path(out_dir)
+        atomic_savez(out / "trial.npz", **self.log, info=np.array(json.dumps(self.info)))
+        atomic_write_text(out / "metrics.json", json.dumps(self.metrics, indent=2) + "\n")
+        return out
+
+
+def _check_seed(seed) -> int:
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError(f"seed must be a non-negative integer, got {seed!r}")
+    return int(seed)
+
+
+def run_trial(controller="none", *, human="leader", reference: Reference | None = None, seed: int = 0,
+              record: Recorder | None = None, controller_params: dict | None = None,
+              human_params: dict | None = None, time_limit: float | None = None,
+              track: Track | None = None, info: dict | None = None) -> TrialResult:
+    """Run one headless trial at 1 kHz.
+
+    Parameters
+    ----------
+    controller : str or controllers.Controller
+        A registry name or alias (``none``, ``lqr``/``a`` ... ``risk-seeking``/``d``),
+        or a configured controller instance (planned here).
+    human : str or ScriptedHuman
+        A profile name (``leader``, ``disagreeing``, ``delayed``) or a prepared human.
+    reference : Reference, optional
+        The task model's prediction; required by every controller but ``none``.
+    seed : int
+        Seeds the human's noise; the same seed gives the same trial, bit for bit.
+    record : Recorder, optional
+        Receives the log in chunks while the trial runs (a Rerun recording).
+    controller_params, human_params : dict, optional
+        Keyword parameters of the plugin and of the human profile.
+    time_limit : float, optional
+        s; default: the human's intended duration plus ``EXTRA_TIME``.
+    track : Track, optional
+    info : dict, optional
+        Extra trial properties (participant, condition, ...) stored with the log.
+
+    Returns
+    -------
+    TrialResult
+    """
+    seed = _check_seed(seed)
+    track = track or Track()
+    dt = DT
+    world = World(dt=dt, start=track.start)
+    device = SimulatedDevice(world)
+    A, B = world.model()
+
+    ctrl = controllers.get(controller, **(controller_params or {})) if isinstance(controller, str) else controller
+    if ctrl.needs_reference and reference is None:
+        raise InputError(f"controller '{ctrl.name}' needs a reference (--reference REF.npz)")
+    if reference is not None and abs(reference.dt - dt) > 1e-12:
+        raise InputError(f"{reference.source}: dt={reference.dt} s, but the trial runs at dt={dt} s")
+    ctrl.plan(A, B, dt, reference)
+
+    if isinstance(human, ScriptedHuman):
+        person, profile = human, "custom"
+        duration = person.params.duration
+    else:
+        profile = human
+        hp = profile_params(human, **(human_params or {}))
+        pauses = sum(s["duration"] for s in hp.segments if s["kind"] == "pause")
+        duration = hp.duration + pauses
+    limit = float(time_limit) if time_limit is not None else duration + EXTRA_TIME
+    if not (math.isfinite(limit) and limit > 0):
+        raise InputError(f"time limit must be a positive number of seconds, got {time_limit!r}")
+    n_max = int(round(limit / dt)) + 1
+    if not isinstance(human, ScriptedHuman):
+        person = make_human(human, track, n_max, np.random.SeedSequence(seed), dt, **(human_params or {}))
+
+    info = dict(info or {}, controller=ctrl.name, theta=getattr(ctrl, "theta_", 0.0), human=profile,
+                human_params=_jsonable(person.params), seed=seed, dt=dt)
+    buf = np.empty((n_max, len(_COLUMNS)))
+    log_view = _LogView(buf)
+    if record is not None:
+        record.begin(info, track, reference, ctrl)
+    try:
+        n = _simulate(buf, device, person.force, ctrl.force, track.goal, dt, record, log_view)
+    except BaseException:  # Ctrl-C included: the recording keeps what was logged
+        if record is not None:
+            record.end(log_view.arrays(log_view.rows), None, complete=False)
+        raise
+    reached = _at_goal(buf[n - 1], track.goal)
+    log = log_view.arrays(n)
+    log["track"] = track.polyline()
+    if ctrl.K_.shape[0]:
+        log["ref_mean"] = ctrl.mean_[np.minimum(np.arange(n), ctrl.mean_.shape[0] - 1)]
+        log["gains"] = ctrl.K_[np.minimum(np.arange(n), ctrl.K_.shape[0] - 1)]
+    metrics = trial_metrics(log, track, dt, reached, device.limits)
+    if record is not None:
+        record.end(log, metrics, complete=True)
+    return TrialResult(log=log, metrics=metrics, info=info)
+
+
+def _at_goal(row, goal) -> bool:
+    return bool(math.hypot(row[1] - goal[0], row[2] - goal[1]) < GOAL_RADIUS
+                and math.hypot(row[3], row[4]) < GOAL_SPEED)
+
+
+def _simulate(buf, device, human_force, robot_force, goal, dt, record, log_view) -> int:
+    """The hot loop; returns the number of rows logged."""
+    gx, gy = float(goal[0]), float(goal[1])
+    r2, v2 = GOAL_RADIUS**2, GOAL_SPEED**2
+    state, sense, command, step = device.state, device.sense_human, device.command_robot, device.step
+    chunk = record.chunk_steps if record is not None else 0
+    flushed = 0
+    n_max = buf.shape[0]
+    for k in range(n_max):
+        x, y, vx, vy = state()
+        hx, hy = sense(*human_force(k, x, y, vx, vy))
+        rx, ry = command(*robot_force(k, x, y, vx, vy))
+        buf[k] = (k * dt, x, y, vx, vy, hx, hy, rx, ry)
+        log_view.rows = k + 1
+        if chunk and k + 1 - flushed >= chunk:
+            record.chunk(log_view.arrays(k + 1), flushed, k + 1)
+            flushed = k + 1
+        if (x - gx) ** 2 + (y - gy) ** 2 < r2 and vx * vx + vy * vy < v2:
+            break
+        step()
+    n = log_view.rows
+    if chunk and n > flushed:
+        record.chunk(log_view.arrays(n), flushed, n)
+    return n
+
+
+class _LogView:
+    """The trial-file arrays as views of the first ``rows`` rows of the buffer."""
+
+    def __init__(self, buf):
+        self.buf = buf
+        self.rows = 0
+
+    def arrays(self, n: int) -> dict:
+        b = self.buf[:n]
+        return {"t": b[:, 0].copy(), "pos": b[:, 1:3].copy(), "vel": b[:, 3:5].copy(),
+                "force_human": b[:, 5:7].copy(), "force_robot": b[:, 7:9].copy()}
+
+
+def _jsonable(params) -> dict:
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(params).items()}
