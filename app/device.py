@@ -25,8 +25,8 @@ from app.world import WORKSPACE, World
 
 HUMAN_FORCE_MAX = 100.0   #: N, force-sensor range (norm)
 ROBOT_FORCE_MAX = 60.0    #: N, assistive-force limit (norm)
-WALL_STIFFNESS = 4000.0   #: N/m, workspace wall
-WALL_DAMPING = 200.0      #: Ns/m, workspace wall
+WALL_STIFFNESS = 20000.0  #: N/m, workspace wall (8 mm deep under the largest forces)
+WALL_DAMPING = 400.0     #: Ns/m, workspace wall
 
 
 @dataclass

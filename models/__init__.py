@@ -2,9 +2,29 @@
 
 Nothing here imports pymunk, pygame or rerun.  The :class:`Reference` is the one
 object that passes from here to ``controllers``.
+
+``fit_task_model``, ``TaskModel``, ``load_task_model``, ``Demonstration`` and
+``load_demonstrations`` are imported on first use, so that ``controllers`` (which
+only needs the Reference) does not pay for importing hmmlearn.
 """
 
 from models.errors import InputError
 from models.reference import Reference
 
-__all__ = ["InputError", "Reference"]
+_LAZY = {
+    "Demonstration": "models.demonstrations",
+    "load_demonstrations": "models.demonstrations",
+    "TaskModel": "models.task_model",
+    "fit_task_model": "models.task_model",
+    "load_task_model": "models.task_model",
+}
+
+__all__ = ["InputError", "Reference", *_LAZY]
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'models' has no attribute {name!r}")

@@ -75,8 +75,9 @@ class LeftRightHMM:
     """
 
     def __init__(self, n_states: int = 40, *, min_covar: float = 1e-4, n_iter: int = 100,
-                 tol: float = 1e-2, seed: int = 0):
+                 tol: float = 1e-2, seed: int = 0, implementation: str = "scaling"):
         self.n_states = n_states
+        self.implementation = implementation
         self.min_covar = min_covar
         self.n_iter = n_iter
         self.tol = tol
@@ -132,7 +133,7 @@ class LeftRightHMM:
         hmm = _RegularisedGaussianHMM(
             n_components=K, covariance_type="full", min_covar=self.min_covar,
             covars_prior=0.0, covars_weight=0.0, n_iter=self.n_iter, tol=self.tol,
-            random_state=self.seed, init_params="", params="tmc", implementation="log")
+            random_state=self.seed, init_params="", params="tmc", implementation=self.implementation)
         hmm.startprob_, hmm.transmat_, hmm.means_, hmm.covars_ = startprob, transmat, means, covars
         X = np.concatenate(sequences)
         lengths = [len(s) for s in sequences]

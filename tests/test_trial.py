@@ -1,0 +1,146 @@
+"""The headless trial loop, its files and the `assistlab trial` command."""
+
+import json
+
+import numpy as np
+import pytest
+
+from app.device import LimitCounts
+from app.track import Track
+from app.world import DAMPING, DT, MASS
+from trials.cli import main
+from trials.humans import make_human
+from trials.loop import run_trial
+from trials.metrics import trial_metrics
+
+
+def eq3_residual(log):
+    """max |xi[k+1] - A xi[k] - B u[k]| over the log, eq. (3) written per axis."""
+    pos, vel = log["pos"], log["vel"]
+    u = log["force_human"] + log["force_robot"]
+    pos_next = pos[:-1] + DT * vel[:-1]
+    vel_next = (1 - DAMPING * DT / MASS) * vel[:-1] + DT / MASS * u[:-1]
+    return max(np.abs(pos[1:] - pos_next).max(), np.abs(vel[1:] - vel_next).max())
+
+
+@pytest.fixture(scope="module")
+def leader_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("leader")
+    assert main(["trial", "--controller", "none", "--human", "leader", "--seed", "1",
+                 "--out", str(out), "--no-record"]) == 0
+    return out
+
+
+def test_leader_trial_reaches_goal_inside_corridor(leader_dir):
+    metrics = json.loads((leader_dir / "metrics.json").read_text())
+    assert metrics["reached_goal"] == 1.0
+    assert metrics["rms_lateral_error"] < Track().width / 4
+    assert 8.0 < metrics["completion_time"] < 20.0
+
+
+def test_eq3_holds_on_written_trial(leader_dir):
+    with np.load(leader_dir / "trial.npz") as f:
+        log = {k: f[k] for k in f.files}
+    assert eq3_residual(log) < 1e-12
+    n = len(log["t"])
+    assert log["pos"].shape == (n, 2) and log["force_robot"].shape == (n, 2)
+    np.testing.assert_allclose(np.diff(log["t"]), DT)
+    # the last position is at the goal
+    assert np.linalg.norm(log["pos"][-1] - Track().goal) < 0.005
+
+
+def test_same_seed_same_file(tmp_path, leader_dir):
+    assert main(["trial", "--seed", "1", "--out", str(tmp_path), "--no-record"]) == 0
+    with np.load(leader_dir / "trial.npz") as a, np.load(tmp_path / "trial.npz") as b:
+        assert a.files == b.files
+        for key in a.files:
+            np.testing.assert_array_equal(a[key], b[key])
+
+
+def test_other_seed_other_noise():
+    a, b = run_trial(seed=1), run_trial(seed=2)
+    n = min(len(a.log["t"]), len(b.log["t"]))
+    assert not np.array_equal(a.log["force_human"][:n], b.log["force_human"][:n])
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["--controller", "risk-avers"], "unknown controller 'risk-avers'"),
+    (["--human", "leadr"], "unknown human profile 'leadr'"),
+    (["--seed", "x"], "seed must be a non-negative integer"),
+    (["--seed", "-3"], "seed must be a non-negative integer"),
+])
+def test_bad_input_exits_2_with_one_line(tmp_path, capsys, argv, fragment):
+    out = tmp_path / "never"
+    assert main(["trial", *argv, "--out", str(out), "--no-record"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and fragment in err[0]
+    assert not out.exists()
+
+
+def test_unwritable_out_exits_2(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    assert main(["trial", "--out", str(blocker / "sub"), "--no-record"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot create output folder" in err[0]
+
+
+def test_disagreeing_leaves_the_corridor_where_scripted():
+    r = run_trial(human="disagreeing", seed=1)
+    assert r.metrics["reached_goal"] == 1.0
+    assert r.metrics["time_outside_corridor"] > 0.5
+    assert r.metrics["max_lateral_error"] > 0.012
+    # it also pauses: it takes longer than the leader
+    assert r.metrics["completion_time"] > run_trial(seed=1).metrics["completion_time"] + 0.4
+
+
+def test_delayed_human_responds_150_ms_late():
+    track = Track()
+    quiet = dict(noise_floor=0.0, noise_gain=0.0)
+    human = make_human("delayed", track, 2000, seed=0, **quiet)
+    base = [human.force(k, *human.intended_pos[k], *human.intended_vel[k]) for k in range(1000)]
+    human2 = make_human("delayed", track, 2000, seed=0, **quiet)
+    forces = []
+    for k in range(1000):
+        x, y = human2.intended_pos[k]
+        vx, vy = human2.intended_vel[k]
+        if k == 300:
+            x += 0.001          # a 1 mm jolt at one step
+        forces.append(human2.force(k, x, y, vx, vy))
+    diff = np.abs(np.array(forces) - np.array(base))[:, 0]
+    assert np.flatnonzero(diff > 1e-9).tolist() == [450]
+    assert diff[450] == pytest.approx(500.0 * 0.001)   # stiffness of the delayed profile x 1 mm
+
+
+def test_saturation_and_workspace_are_counted_and_eq3_still_holds():
+    # a human who believes the object weighs 100 t pushes far past the sensor's range
+    r = run_trial(human_params=dict(mass_estimate=1e5), seed=0, time_limit=3.0)
+    assert r.metrics["human_saturation_steps"] > 0
+    assert np.linalg.norm(r.log["force_human"], axis=1).max() <= 100.0 + 1e-9
+    assert eq3_residual(r.log) < 1e-12
+    # a human that pushes left towards the wall for 3 s
+    far = run_trial(human_params=dict(segments=[{"kind": "offset", "s0": 0.0, "s1": 0.1, "offset": 0.5}]),
+                    seed=0, time_limit=3.0)
+    assert far.metrics["workspace_limit_steps"] > 0
+    assert far.log["pos"][:, 0].min() > -0.08 - 0.01   # 100 N into a 20 kN/m wall: 5 mm
+    assert eq3_residual(far.log) < 1e-12
+
+
+def test_metrics_on_a_hand_made_log():
+    n = 1001
+    t = np.arange(n) * DT
+    pos = np.column_stack([np.full(n, 0.003), np.linspace(0.0, 0.1, n)])   # 3 mm right of the stem
+    fh = np.tile([0.0, -2.0], (n, 1))      # pulls back ...
+    fr = np.tile([0.0, 4.0], (n, 1))       # ... against the robot
+    fh[:500] = [0.0, 3.0]                  # first half agrees
+    log = {"t": t, "pos": pos, "force_human": fh, "force_robot": fr}
+    m = trial_metrics(log, Track(), DT, reached_goal=True, limits=LimitCounts(1, 2, 3))
+    assert m["rms_lateral_error"] == pytest.approx(0.003)
+    assert m["time_outside_corridor"] == 0.0
+    assert m["human_effort_mean"] == pytest.approx((500 * 3 + 500 * 2) / 1000)
+    assert m["human_effort_integral"] == pytest.approx((500 * 9 + 500 * 4) * DT)
+    assert m["robot_effort_integral"] == pytest.approx(1000 * 16 * DT)
+    assert m["disagreement_share"] == pytest.approx(0.5)
+    assert m["disagreement_force"] == pytest.approx(2.0)
+    assert (m["human_saturation_steps"], m["robot_saturation_steps"], m["workspace_limit_steps"]) == (1, 2, 3)
+    assert m["completion_time"] == pytest.approx(1.0)
