@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 import pymunk
+from pymunk._chipmunk import lib as _cp
 
 MASS = 40.0        #: rendered inertia M_r, kg (paper Sec. V.A)
 DAMPING = 90.0     #: rendered viscous friction D_r, Ns/m (paper Sec. V.A)
@@ -78,6 +79,9 @@ class World:
         self.space.gravity = (0.0, 0.0)
         self.body = pymunk.Body(self.mass, float("inf"))
         self.space.add(self.body)
+        self.space.step(0.0)  # lets pymunk run its checks of the new body once
+        self._cp_body = self.body._body
+        self._cp_space = self.space._space
         self.reset(start)
 
     def reset(self, pos=(0.0, 0.0), vel=(0.0, 0.0)) -> None:
@@ -98,15 +102,18 @@ class World:
         pymunk would cost a third of a bare step.
         """
         d = self.damping
-        self.body.force = (ux - d * vx, uy - d * vy)
-        self.space.step(self.dt)
+        # Chipmunk's own calls: Space.step's Python wrapper spends twice the
+        # step itself on add/remove/post-step bookkeeping that a one-body space
+        # never needs.  tests/test_world.py checks this path against the public API.
+        _cp.cpBodySetForce(self._cp_body, (ux - d * vx, uy - d * vy))
+        _cp.cpSpaceStep(self._cp_space, self.dt)
         self.steps += 1
 
     def state(self) -> tuple[float, float, float, float]:
         """``(x, y, vx, vy)`` in m and m/s."""
-        x, y = self.body.position
-        vx, vy = self.body.velocity
-        return x, y, vx, vy
+        p = _cp.cpBodyGetPosition(self._cp_body)
+        v = _cp.cpBodyGetVelocity(self._cp_body)
+        return p.x, p.y, v.x, v.y
 
     def model(self):
         """``(A, B)`` of :func:`discrete_model` for this world's parameters."""

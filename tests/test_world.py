@@ -53,6 +53,22 @@ def test_constant_force_reaches_terminal_velocity():
     assert vy == pytest.approx(-0.05, rel=1e-9)
 
 
+def test_fast_path_equals_public_pymunk_api():
+    """World steps through Chipmunk's C calls; the public pymunk API gives the same bits."""
+    import pymunk
+    world = World()
+    space = pymunk.Space()
+    body = pymunk.Body(MASS, float("inf"))
+    space.add(body)
+    rng = np.random.default_rng(5)
+    for u in rng.normal(0, 10, size=(500, 2)):
+        world.step(*u)
+        vx, vy = body.velocity
+        body.force = (u[0] - DAMPING * vx, u[1] - DAMPING * vy)
+        space.step(DT)
+        assert world.state() == (*body.position, *body.velocity)
+
+
 def test_step_from_equals_step():
     a, b = World(), World()
     rng = np.random.default_rng(3)
