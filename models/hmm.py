@@ -47,10 +47,16 @@ class LeftRightHMM:
     n_iter : int
         Maximum number of EM iterations.
     tol : float
-        EM stops when the log-likelihood gains less than this.
+        EM stops when the log-likelihood gains less than ``tol`` per frame in an
+        iteration (hmmlearn's absolute ``tol`` is this times the number of frames,
+        so that the criterion does not depend on how much data or which rate).
     seed : int
         Passed to hmmlearn as ``random_state``.  With our initialisation EM itself is
         deterministic; the seed is kept so that every random choice has one.
+    implementation : {"scaling", "log"}
+        hmmlearn's forward-backward: "scaling" is about 4x faster than "log" here and
+        agrees with it to rounding (the left-to-right chain never underflows a
+        scaled frame).
 
     Attributes
     ----------
@@ -74,8 +80,8 @@ class LeftRightHMM:
         Log-likelihood of the last EM iterations (hmmlearn keeps the last two).
     """
 
-    def __init__(self, n_states: int = 40, *, min_covar: float = 1e-4, n_iter: int = 100,
-                 tol: float = 1e-2, seed: int = 0, implementation: str = "scaling"):
+    def __init__(self, n_states: int = 40, *, min_covar: float = 1e-4, n_iter: int = 200,
+                 tol: float = 1e-4, seed: int = 0, implementation: str = "scaling"):
         self.n_states = n_states
         self.implementation = implementation
         self.min_covar = min_covar
@@ -130,13 +136,14 @@ class LeftRightHMM:
                 raise InputError(f"demonstration {i} has {X.shape[0]} samples after resampling, "
                                  f"fewer than the {K} states")
         means, covars, transmat, startprob = self._initial_parameters(sequences)
-        hmm = _RegularisedGaussianHMM(
-            n_components=K, covariance_type="full", min_covar=self.min_covar,
-            covars_prior=0.0, covars_weight=0.0, n_iter=self.n_iter, tol=self.tol,
-            random_state=self.seed, init_params="", params="tmc", implementation=self.implementation)
-        hmm.startprob_, hmm.transmat_, hmm.means_, hmm.covars_ = startprob, transmat, means, covars
         X = np.concatenate(sequences)
         lengths = [len(s) for s in sequences]
+        tol = self.tol * len(X)
+        hmm = _RegularisedGaussianHMM(
+            n_components=K, covariance_type="full", min_covar=self.min_covar,
+            covars_prior=0.0, covars_weight=0.0, n_iter=self.n_iter, tol=tol,
+            random_state=self.seed, init_params="", params="tmc", implementation=self.implementation)
+        hmm.startprob_, hmm.transmat_, hmm.means_, hmm.covars_ = startprob, transmat, means, covars
         with np.errstate(divide="ignore", invalid="ignore"):
             try:
                 hmm.fit(X, lengths)
@@ -155,7 +162,7 @@ class LeftRightHMM:
         self.n_iter_ = int(hmm.monitor_.iter)
         # hmmlearn's monitor_.converged is also True when n_iter ran out: use the tolerance
         history = hmm.monitor_.history
-        self.converged_ = bool(len(history) >= 2 and history[-1] - history[-2] < self.tol)
+        self.converged_ = bool(len(history) >= 2 and history[-1] - history[-2] < tol)
         self.history_ = [float(v) for v in hmm.monitor_.history]
         self.lengths_ = np.asarray(lengths)
         return self

@@ -97,7 +97,8 @@ class TaskModel:
         Diagonal regularisation of the state covariances, in standardised units
         (a variance floor of ``min_covar * std**2`` per feature).
     n_iter, tol : int, float
-        EM limits (see :class:`models.hmm.LeftRightHMM`).
+        EM limits: at most ``n_iter`` iterations, stop when the log-likelihood
+        gains less than ``tol`` per frame (see :class:`models.hmm.LeftRightHMM`).
     seed : int
         Random seed for the HMM.
 
@@ -124,7 +125,7 @@ class TaskModel:
     """
 
     def __init__(self, states: int = 40, *, fit_rate: float | None = 100.0, min_covar: float = 1e-4,
-                 n_iter: int = 100, tol: float = 1e-2, seed: int = 0):
+                 n_iter: int = 200, tol: float = 1e-4, seed: int = 0):
         self.states = states
         self.fit_rate = fit_rate
         self.min_covar = min_covar
