@@ -149,6 +149,8 @@ class TaskModel:
             raise InputError("no demonstrations to fit")
         if not isinstance(self.states, (int, np.integer)) or self.states < 2:
             raise InputError(f"states must be an integer of at least 2, got {self.states!r}")
+        if not isinstance(self.seed, (int, np.integer)) or not 0 <= self.seed < 2**32:
+            raise InputError(f"seed must be an integer in [0, 2**32), got {self.seed!r}")
         if self.fit_rate is not None and not (np.isfinite(self.fit_rate) and self.fit_rate > 0):
             raise InputError(f"fit rate must be a positive number of Hz, got {self.fit_rate}")
         for demo in demos:

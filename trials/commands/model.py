@@ -1,0 +1,89 @@
+"""``assistlab model fit``: demonstrations -> task model (HMM + GMR) -> reference."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from models.errors import InputError
+
+HELP = "fit the task model (left-to-right HMM + GMR) to demonstrations and derive the reference"
+
+
+def _duration(text: str):
+    if text == "native":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number of seconds or 'native': {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be positive, got {text}")
+    return value
+
+
+def add_arguments(p):
+    sub = p.add_subparsers(dest="model_verb", metavar="SUBVERB", required=True)
+    fit = sub.add_parser("fit", help="fit a model to demonstration files", description=(
+        "Fit a left-to-right HMM on [t, x, y, vx, vy, u_x, u_y] to the demonstrations and, with "
+        "Gaussian mixture regression on time, derive the reference (mean and covariance of the "
+        "state and the force at every control step). DEMO files: trial .npz, .csv (header "
+        "t,x,y,vx,vy,fx,fy), pbdlib 2Dletters .mat. Nothing is written when an input is bad."))
+    fit.add_argument("demos", nargs="+", metavar="DEMO", type=Path, help="demonstration file(s)")
+    fit.add_argument("--states", type=int, default=40, help="HMM states (default 40, as in the paper)")
+    fit.add_argument("--out", type=Path, required=True, metavar="MODEL.npz", help="model file to write")
+    fit.add_argument("--reference", type=Path, metavar="REF.npz", help="also write the reference")
+    fit.add_argument("--plot", type=Path, metavar="FIG.png", help="also write a figure of the fit")
+    fit.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    fit.add_argument("--fit-rate", type=float, default=100.0, metavar="HZ",
+                     help="resample demonstrations to this rate for fitting (default 100; 0 = every sample)")
+    fit.add_argument("--dt", type=float, default=1e-3, help="control period of the reference, s (default 0.001)")
+    fit.add_argument("--steps", type=int, metavar="T",
+                     help="reference length in control steps (default: mean demonstration duration)")
+    fit.add_argument("--mat-height", type=float, default=0.2, metavar="M",
+                     help=".mat letters: height after scaling, m (default 0.2)")
+    fit.add_argument("--mat-duration", type=_duration, default=10.0, metavar="S",
+                     help=".mat letters: mean duration after time stretching, s, or 'native' (default 10)")
+    fit.set_defaults(_model_run=_run_fit)
+
+
+def _run_fit(args) -> int:
+    from models.demonstrations import MatImport, load_all
+    from models.task_model import TaskModel
+
+    if args.seed < 0:
+        raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
+    if not (args.dt > 0):
+        raise InputError(f"--dt must be a positive number of seconds, got {args.dt}")
+    if not (args.mat_height > 0):
+        raise InputError(f"--mat-height must be positive, got {args.mat_height}")
+    outputs = [p for p in (args.out, args.reference, args.plot) if p is not None]
+    for p in outputs:
+        if any(p.resolve() == d.resolve() for d in args.demos):
+            raise InputError(f"{p}: output would overwrite an input demonstration")
+    if len({p.resolve() for p in outputs}) != len(outputs):
+        raise InputError("--out, --reference and --plot must be different files")
+
+    demos = load_all(args.demos, MatImport(height=args.mat_height, duration=args.mat_duration, dt=args.dt))
+    model = TaskModel(args.states, fit_rate=None if args.fit_rate == 0 else args.fit_rate,
+                      seed=args.seed).fit(demos)
+    reference = model.reference(args.steps, dt=args.dt) if (args.reference or args.plot) else None
+
+    for line in model.summary().lines():
+        print(line)
+    model.save(args.out)
+    print(f"wrote model       {args.out}")
+    if args.reference:
+        reference.save(args.reference)
+        print(f"wrote reference   {args.reference} ({reference.T} steps of {reference.dt:g} s)")
+    if args.plot:
+        from trials.figures import model_fit
+
+        model_fit.save(demos, reference, args.plot,
+                       title=f"task model: {len(demos)} demonstrations, {args.states} states")
+        print(f"wrote figure      {args.plot}")
+    return 0
+
+
+def run(args) -> int:
+    return args._model_run(args)
