@@ -1,0 +1,332 @@
+"""The four assistive controllers of paper Sec. V.A, (a)-(d).
+
+==============  =====  ===========  ============================  ===========
+name            alias  distance     Q (per axis: pos, vel)        theta
+==============  =====  ===========  ============================  ===========
+lqr             a      Euclidean    diag(1e5, 1e4), eq. (5)       0
+risk-neutral    b      Mahalanobis  diag(1e-2, 1e-3), eq. (6)     0
+risk-averse     c      Mahalanobis  diag(1e-2, 1e-3)              -beta
+risk-seeking    d      Mahalanobis  diag(1e-2, 1e-3)              +beta
+==============  =====  ===========  ============================  ===========
+
+All use ``R = I`` and plan with the recursion of :mod:`controllers.riccati`.
+
+Choice of beta
+--------------
+In SI units the risk term enters through ``W = B (R^-1 + theta Sigma_eps) B'``
+(with ``Sigma_u = B Sigma_eps B'``): what matters is the dimensionless
+``theta * Sigma_eps * R`` (R in N^-2).  It acts like an effective input weight
+``R_eff = (R^-1 + theta Sigma_eps)^-1``, so near steady state the gains scale
+roughly by ``(1 + theta sigma_F^2 R)^-1/2``.  The paper's ``beta = 2e-7`` in SI
+units would give ``theta sigma_F^2 R = 2e-5`` at a 10 N force spread: a
+0.001 % change, invisible; it must be in the paper's own (unstated) scaling.
+
+We use ``beta = 1e-3`` N^-2 (:data:`DEFAULT_BETA`): an absolute number, so that,
+as in the paper, a reference with little force variance gives nearly equal
+(b), (c), (d), and the spread grows with the expected disagreement.  At a force
+std of 5 / 10 / 20 N, ``theta sigma_F^2 = 0.025 / 0.1 / 0.4`` and the
+position gains of (c) and (d) differ from (b) by about +-1 % / +-5 % / +30 %
+and -15 %.  No horizon breaks down while every force std stays below
+``1 / sqrt(beta R) = 31.6`` N (then ``R^-1 + theta Sigma_eps > 0``); above it a
+long enough segment does, and :meth:`RiccatiController.plan` names the step and
+the admissible bound.  ``beta="auto"`` instead takes
+:data:`AUTO_FRACTION` of that closed-form bound for the given reference.
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+
+from controllers import riccati, weights
+from controllers.base import Controller
+from controllers.registry import register
+from models.errors import InputError
+from models.reference import Reference
+
+#: default |theta| of (c) and (d), N^-2 (R in N^-2): see the module docstring
+DEFAULT_BETA = 1e-3
+#: with ``beta="auto"``: beta = AUTO_FRACTION / max_k lambda_max(R Sigma_eps[k])
+AUTO_FRACTION = 0.5
+
+_SOLVERS = ("auto", "axes", "direct")
+
+
+def _positive(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (float(value) > 0 and np.isfinite(value)):
+        raise InputError(f"{name} must be a positive number, got {value!r}")
+    return float(value)
+
+
+def _weight_matrix(R) -> np.ndarray:
+    R = np.asarray(R, dtype=float)
+    if R.ndim == 0:
+        R = float(_positive("R", float(R))) * np.eye(2)
+    if R.shape != (2, 2) or not np.all(np.isfinite(R)):
+        raise InputError(f"R must be a positive number or a 2x2 matrix, got shape {R.shape}")
+    if not np.allclose(R, R.T, rtol=1e-12, atol=0) or np.linalg.eigvalsh(R)[0] <= 0:
+        raise InputError("R must be symmetric positive definite")
+    return 0.5 * (R + R.T)
+
+
+class RiccatiController(Controller):
+    """A finite-horizon (risk-sensitive) LQ tracking controller, eq. (7)-(13).
+
+    Parameters
+    ----------
+    wp, wv : float
+        Position and velocity weights of Q (per axis).
+    R : float or ndarray (2, 2)
+        Input weight, N^-2; a number means ``R * I``.
+    theta : float, optional
+        Risk sensitivity of eq. (10)-(13), N^-2 (negative: risk-averse).  The
+        plugin's default when omitted: 0, -beta or +beta.
+    beta : float or "auto"
+        |theta| default for (c), (d); see the module docstring.
+    full_covariance : bool
+        Use the full 4x4 state covariance (symmetric inverse square root) and
+        the full force covariance instead of their diagonals (Mahalanobis only).
+    feedforward : bool
+        Beyond the paper: also plan the affine term of the time-varying
+        reference (linear-quadratic tracking of the error dynamics
+        ``z[k+1] = A z + B u + (A mean[k] - mean[k+1])``), returned as a
+        feed-forward force.  Off by default (the paper's eq. (7)).
+    solver : {"auto", "axes", "direct"}
+        "axes" decouples x and y (needs block-diagonal A, B, R and diagonal
+        covariances), "direct" is the 4x4 NumPy recursion; "auto" picks "axes"
+        when it applies.
+
+    Attributes (after :meth:`plan`)
+    -------------------------------
+    K_, mean_, theta_, ff_ : see :class:`controllers.base.Controller`
+    Pi_ : ndarray, shape (T, 4, 4)
+        Cost-to-go matrices.
+    weights_ : ndarray, shape (T, 4) or (T, 4, 4)
+        The state weights Q[k] (diagonal, or full with ``full_covariance``).
+    sigma_eps_ : ndarray, shape (T, 2, 2)
+        The force covariance used, N^2.
+    solver_ : str
+        "axes" or "direct".
+    """
+
+    name = "riccati"
+    #: "euclidean" (eq. 5) or "mahalanobis" (eq. 6)
+    distance = "mahalanobis"
+    #: sign of the default theta: -1 risk-averse, +1 risk-seeking, 0 neutral
+    risk = 0
+    default_wp = 1e-2
+    default_wv = 1e-3
+
+    def __init__(self, wp: float | None = None, wv: float | None = None, R=1.0, theta: float | None = None,
+                 beta=DEFAULT_BETA, full_covariance: bool = False, feedforward: bool = False,
+                 solver: str = "auto"):
+        self.wp = self.default_wp if wp is None else _positive("wp", wp)
+        self.wv = self.default_wv if wv is None else _positive("wv", wv)
+        self.R = _weight_matrix(R)
+        if beta != "auto":
+            beta = _positive("beta", beta)
+        self.beta = beta
+        if theta is not None:
+            if isinstance(theta, bool) or not isinstance(theta, numbers.Real) or not np.isfinite(theta):
+                raise InputError(f"theta must be a finite number, got {theta!r}")
+            theta = float(theta)
+            if self.risk == 0 and theta != 0.0:
+                raise InputError(f"{self.name} has theta = 0 (got {theta:g}); use risk-averse (theta < 0) "
+                                 "or risk-seeking (theta > 0)")
+            if self.risk < 0 and not theta < 0:
+                raise InputError(f"risk-averse needs theta < 0, got {theta:g}")
+            if self.risk > 0 and not theta > 0:
+                raise InputError(f"risk-seeking needs theta > 0, got {theta:g}")
+        self.theta = theta
+        if full_covariance and self.distance == "euclidean":
+            raise InputError(f"{self.name} uses the Euclidean distance; full_covariance applies to the "
+                             "Mahalanobis controllers (b)-(d)")
+        self.full_covariance = bool(full_covariance)
+        self.feedforward = bool(feedforward)
+        if solver not in _SOLVERS:
+            raise InputError(f"solver must be one of {', '.join(_SOLVERS)}, got {solver!r}")
+        self.solver = solver
+
+    # -- problem set-up -------------------------------------------------------
+    def state_weights(self, reference: Reference) -> np.ndarray:
+        """Q[k]: shape (T, 4) when diagonal, (T, 4, 4) with ``full_covariance``."""
+        if self.distance == "euclidean":
+            return weights.euclidean(reference.T, self.wp, self.wv)
+        if self.full_covariance:
+            return weights.mahalanobis_full(reference, self.wp, self.wv)
+        return weights.mahalanobis_diag(reference, self.wp, self.wv)
+
+    def resolve_theta(self, reference: Reference) -> float:
+        """The theta used for ``reference``: the explicit one, or the plugin default."""
+        if self.theta is not None:
+            return self.theta
+        if self.risk == 0:
+            return 0.0
+        beta = self.beta
+        if beta == "auto":
+            bound = riccati.guaranteed_theta(self.R, weights.force_covariance(reference, self.full_covariance))
+            beta = AUTO_FRACTION * abs(bound) if np.isfinite(bound) else DEFAULT_BETA
+        return self.risk * beta
+
+    @staticmethod
+    def _check_plant(A, B, dt, reference):
+        if reference is None:
+            raise InputError("this controller needs a reference to plan")
+        if not isinstance(reference, Reference):
+            raise TypeError(f"reference must be a Reference, got {type(reference).__name__}")
+        A = np.asarray(A, dtype=float)
+        B = np.asarray(B, dtype=float)
+        if A.shape != (4, 4) or B.shape != (4, 2) or not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
+            raise ValueError(f"plant must be finite A (4, 4), B (4, 2); got {A.shape}, {B.shape}")
+        if not np.isclose(float(dt), reference.dt, rtol=1e-9, atol=0.0):
+            raise InputError(f"{reference.source}: dt={reference.dt:g} s does not match the plant's dt={float(dt):g} s")
+        return A, B
+
+    def _problem(self, A, B, reference):
+        Q = self.state_weights(reference)
+        sigma_eps = weights.force_covariance(reference, self.full_covariance)
+        c = None
+        if self.feedforward:
+            mu = reference.mean
+            c = mu[:-1] @ A.T - mu[1:]
+        blocks = riccati.axis_blocks(A, B, self.R) if Q.ndim == 2 else None
+        if self.solver == "axes" and blocks is None:
+            raise InputError(f"{self.name}: solver 'axes' needs a plant, R and covariances that decouple x and y")
+        use_axes = blocks is not None and self.solver != "direct"
+        return Q, sigma_eps, c, blocks, use_axes
+
+    def _solve(self, A, B, Q, sigma_eps, c, blocks, use_axes, theta) -> riccati.RiccatiSolution:
+        if use_axes:
+            A2, b2, r = blocks
+            s = np.diagonal(sigma_eps, axis1=1, axis2=2)
+            return riccati.riccati_axes(A2, b2, r, Q, s, theta, c)
+        Qm = Q if Q.ndim == 3 else np.einsum("ti,ij->tij", Q, np.eye(4))
+        sigma_u = weights.noise_covariance(B, sigma_eps) if theta != 0.0 else None
+        return riccati.riccati_direct(A, B, Qm, self.R, sigma_u, theta, c)
+
+    # -- the plugin interface -------------------------------------------------
+    def plan(self, A, B, dt, reference) -> "RiccatiController":
+        """Plan the gain schedule over the reference's horizon (T steps).
+
+        Raises
+        ------
+        RiccatiBreakdown
+            theta < 0 past breakdown; the message names the step and the
+            admissible bound.
+        InputError
+            dt mismatch, or a covariance that the Mahalanobis distance cannot use.
+        """
+        A, B = self._check_plant(A, B, dt, reference)
+        problem = self._problem(A, B, reference)
+        theta = self.resolve_theta(reference)
+        try:
+            sol = self._solve(A, B, *problem, theta)
+        except riccati.RiccatiBreakdown as exc:
+            raise exc.with_bound(self._bound(A, B, problem)) from None
+        Q, sigma_eps, _, _, use_axes = problem
+        self._solution = sol
+        self.weights_ = Q
+        self.sigma_eps_ = sigma_eps
+        self.solver_ = "axes" if use_axes else "direct"
+        self._set_schedule(sol.K, reference.mean, theta, sol.f if self.feedforward else None)
+        return self
+
+    @property
+    def Pi_(self) -> np.ndarray:
+        """Cost-to-go matrices, shape (T, 4, 4) (assembled on first access)."""
+        try:
+            return self._solution.Pi
+        except AttributeError:
+            raise AttributeError("Pi_ is set by plan()") from None
+
+    def _bound(self, A, B, problem) -> float:
+        Q, sigma_eps = problem[0], problem[1]
+
+        def breaks(theta):
+            try:
+                self._solve(A, B, *problem, theta)
+            except riccati.RiccatiBreakdown:
+                return True
+            return False
+
+        start = riccati.guaranteed_theta(self.R, sigma_eps)
+        if not np.isfinite(start):
+            return -np.inf
+        # the closed-form bound itself may sit exactly on W's null space: step inside
+        return riccati.bisect_bound(breaks, start * (1.0 - 1e-9))
+
+    def admissible_theta(self, A, B, dt, reference: Reference, horizon: int | None = None) -> float:
+        """The most risk-averse theta that plans without breakdown (relative accuracy 1e-6).
+
+        Parameters
+        ----------
+        A, B, dt : the plant
+        reference : Reference
+        horizon : int, optional
+            Plan over the first ``horizon`` steps only (default: all T).
+
+        Returns
+        -------
+        float
+            ``theta*`` <= 0: every theta above it plans; ``-inf`` when the
+            force variance is zero everywhere.
+        """
+        if horizon is not None:
+            horizon = int(horizon)
+            if not 2 <= horizon <= reference.T:
+                raise InputError(f"horizon must be between 2 and {reference.T} steps, got {horizon}")
+            reference = _truncate(reference, horizon)
+        A, B = self._check_plant(A, B, dt, reference)
+        return self._bound(A, B, self._problem(A, B, reference))
+
+
+def _truncate(reference: Reference, T: int) -> Reference:
+    return Reference(t=reference.t[:T], dt=reference.dt, mean=reference.mean[:T], cov=reference.cov[:T],
+                     force_mean=reference.force_mean[:T], force_cov=reference.force_cov[:T],
+                     source=reference.source)
+
+
+class LQR(RiccatiController):
+    """(a) LQR with the Euclidean distance, eq. (5): ``Q = diag(1e5, 1e4)`` per axis, theta = 0."""
+
+    name = "lqr"
+    distance = "euclidean"
+    risk = 0
+    default_wp = 1e5
+    default_wv = 1e4
+
+
+class RiskNeutral(RiccatiController):
+    """(b) Risk-neutral with the Mahalanobis distance, eq. (6): theta = 0."""
+
+    name = "risk-neutral"
+    risk = 0
+
+
+class RiskAverse(RiccatiController):
+    """(c) Risk-averse with the Mahalanobis distance: theta = -beta (stiffer where disagreement is expected)."""
+
+    name = "risk-averse"
+    risk = -1
+
+
+class RiskSeeking(RiccatiController):
+    """(d) Risk-seeking with the Mahalanobis distance: theta = +beta (softer where disagreement is expected)."""
+
+    name = "risk-seeking"
+    risk = +1
+
+
+register(LQR, "a")
+register(RiskNeutral, "b")
+register(RiskAverse, "c")
+register(RiskSeeking, "d")
+
+
+def admissible_theta(A, B, dt, reference: Reference, horizon: int | None = None, **params) -> float:
+    """The admissible theta bound of the risk-averse controller (c) for ``reference``.
+
+    ``params`` configure the controller (wp, wv, R, full_covariance, ...).
+    """
+    return RiskAverse(**params).admissible_theta(A, B, dt, reference, horizon)
