@@ -1,0 +1,337 @@
+"""The trial manager: runs a study's acquisition and evaluation, resumably, in parallel.
+
+Per participant (paper Sec. IV and V.A):
+
+1. acquisition run 1, unassisted, with the participant's profile -> model_1;
+2. acquisition run 2, risk-neutral tracking model_1, while the human provokes
+   disagreements (the profile with disagreement segments);
+3. the final task model from both runs, saved with its reference;
+
+then practice (optional) and evaluation trials, conditions x repetitions in the
+study's order.  Every trial's folder holds ``trial.npz``, ``metrics.json`` and
+``trial.rrd``; ``trials.csv`` gets one row per finished trial, appended and
+fsynced.  Re-running the same command resumes: finished trials (those with a
+row) are skipped, the rest rerun with the same seeds, so results equal an
+uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import shutil
+import signal
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import asdict
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+
+from models.demonstrations import Demonstration
+from models.errors import InputError
+from models.fileio import atomic_write_text, load_npz
+from models.reference import Reference
+from models.task_model import TaskModel, fit_task_model
+from trials.humans import DISAGREEMENT
+from trials.loop import run_trial
+from trials.progress import Progress
+from trials.results_csv import ResultsFile
+from trials.schedule import TrialSpec, condition_order, trial_seed
+from trials.study_spec import Study
+
+MANIFEST = "manifest.json"
+RESULTS = "trials.csv"
+_PACKAGES = ("assistlab", "numpy", "scipy", "pymunk", "hmmlearn", "control", "rerun-sdk", "pygame-ce",
+             "matplotlib")
+
+
+def participant_dir(out: Path, pid: str) -> Path:
+    return out / "participants" / pid
+
+
+def plan_acquisition(study: Study, index: int) -> list[TrialSpec]:
+    """The two acquisition trials of participant ``index``."""
+    p = study.participants[index]
+    specs = []
+    for run, (ctrl, human) in enumerate([("none", p.human), ("risk-neutral", p.human)]):
+        specs.append(TrialSpec(
+            phase="acquisition", participant=p.id, participant_index=index, human=human,
+            condition=f"run{run + 1}", controller=ctrl, theta=0.0 if run else None, repetition=0,
+            order=run, seed=trial_seed(study.seed, index, "acquisition", run),
+            path=f"participants/{p.id}/acquisition/run{run + 1}"))
+    return specs
+
+
+def plan_evaluation(study: Study, index: int) -> list[TrialSpec]:
+    """Practice and evaluation trials of participant ``index``, in the order they run."""
+    p = study.participants[index]
+    seq = condition_order(len(study.conditions), study.repetitions, study.order, study.seed, index)
+    specs = []
+    for j in range(study.practice):
+        c = study.conditions[seq[j % len(seq)][0]]
+        specs.append(TrialSpec("practice", p.id, index, p.human, c.name, c.controller, c.theta, 0, j,
+                               trial_seed(study.seed, index, "practice", j),
+                               f"participants/{p.id}/practice/{j:03d}-{c.name}"))
+    for j, (ci, rep) in enumerate(seq):
+        c = study.conditions[ci]
+        specs.append(TrialSpec("evaluation", p.id, index, p.human, c.name, c.controller, c.theta, rep, j,
+                               trial_seed(study.seed, index, "evaluation", j),
+                               f"participants/{p.id}/evaluation/{j:03d}-{c.name}-r{rep}"))
+    return specs
+
+
+def _human_params(study: Study, spec: TrialSpec) -> dict:
+    p = study.participants[spec.participant_index]
+    params = dict(p.params)
+    if spec.phase == "acquisition" and spec.order == 1:
+        params["segments"] = [dict(s) for s in (p.disagreement if p.disagreement is not None else DISAGREEMENT)]
+    return params
+
+
+def _controller_params(study: Study, spec: TrialSpec) -> dict:
+    for c in study.conditions:
+        if c.name == spec.condition and spec.phase != "acquisition":
+            return c.controller_params()
+    return {}
+
+
+def execute_trial(study: Study, spec: TrialSpec, out: str, reference_path: str | None, record: bool) -> dict:
+    """Run one scripted trial and write its folder; returns its ``trials.csv`` row.
+
+    A top-level function of plain arguments, so that worker processes and Dask
+    workers can run it; the folder is written before the row is returned.
+    """
+    folder = Path(out) / spec.path
+    if folder.exists():
+        shutil.rmtree(folder)      # an unfinished earlier attempt: start it afresh
+    folder.mkdir(parents=True)
+    reference = Reference.load(reference_path) if reference_path else None
+    info = {"study": study.name, "participant": spec.participant, "condition": spec.condition,
+            "phase": spec.phase, "repetition": spec.repetition, "trial_index": spec.order}
+    recorder = None
+    if record:
+        from trials.recording import Recorder, app_id_for
+        recorder = Recorder(folder / "trial.rrd", app_id=app_id_for(study.name),
+                            recording_id=f"{study.name}/{spec.path}", properties=info)
+    result = run_trial(spec.controller, human=spec.human, reference=reference, seed=spec.seed,
+                       record=recorder, controller_params=_controller_params(study, spec),
+                       human_params=_human_params(study, spec), time_limit=study.time_limit, info=info)
+    result.save(folder)
+    row = {k: v for k, v in asdict(spec).items() if k != "participant_index"}
+    row["theta"] = result.info["theta"]
+    row.update(result.metrics)
+    return row
+
+
+def _fit(study: Study, trial_dirs: list[Path], seed: int) -> TaskModel:
+    demos = [Demonstration.from_trial_log(load_npz(d / "trial.npz"), source=str(d / "trial.npz"))
+             for d in trial_dirs]
+    return fit_task_model(demos, states=study.states, seed=seed)
+
+
+def acquire(study: Study, index: int, out: str, finished: set[str], record: bool, on_row=None) -> list[dict]:
+    """Acquisition of participant ``index``: two runs and the final model (paper Sec. IV).
+
+    Trials already in ``finished`` are not rerun; their files are read back.
+    Returns the rows of the trials it ran (``on_row`` gets each one at once).
+    """
+    out_p = Path(out)
+    pdir = participant_dir(out_p, study.participants[index].id)
+    run1, run2 = plan_acquisition(study, index)
+    rows = []
+
+    def run(spec, ref_path):
+        if spec.path in finished:
+            return
+        row = execute_trial(study, spec, out, ref_path, record)
+        rows.append(row)
+        if on_row:
+            on_row(row)
+
+    run(run1, None)
+    model1_ref = pdir / "model_1" / "reference.npz"
+    if run2.path not in finished:
+        model1 = _fit(study, [out_p / run1.path], seed=run1.seed % 2**32)
+        model1.save(pdir / "model_1" / "model.npz")
+        model1.reference().save(model1_ref)
+    run(run2, str(model1_ref))
+    final_ref = pdir / "reference.npz"
+    if not (final_ref.exists() and (pdir / "model.npz").exists() and not rows):
+        model = _fit(study, [out_p / run1.path, out_p / run2.path], seed=run2.seed % 2**32)
+        model.save(pdir / "model.npz")
+        model.reference().save(final_ref)
+    return rows
+
+
+def _versions() -> dict:
+    out = {"python": platform.python_version()}
+    for name in _PACKAGES:
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def prepare_output(study: Study, out: Path, restart: bool) -> None:
+    """Create ``out`` and its manifest; refuse a folder made from another study file."""
+    manifest = out / MANIFEST
+    if manifest.exists():
+        try:
+            old = json.loads(manifest.read_text())
+        except (OSError, ValueError):
+            raise InputError(f"{manifest}: unreadable manifest; use --restart to start over") from None
+        if old.get("study_sha256") != study.sha256 and not restart:
+            raise InputError(f"{out}: made from a different study file (sha256 {old.get('study_sha256', '?')[:12]} "
+                             f"!= {study.sha256[:12]}); use --restart to start over")
+        if restart:
+            for name in (RESULTS, MANIFEST):
+                (out / name).unlink(missing_ok=True)
+            shutil.rmtree(out / "participants", ignore_errors=True)
+    elif out.exists() and (out / RESULTS).exists():
+        raise InputError(f"{out}: holds a trials.csv but no manifest; use another --out")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{out}: cannot create output folder ({exc.strerror})") from None
+    if not os.access(out, os.W_OK):
+        raise InputError(f"{out}: output folder is not writable")
+    if not manifest.exists():
+        atomic_write_text(manifest, json.dumps({
+            "study": study.name, "study_file": study.source, "study_sha256": study.sha256,
+            "seed": study.seed, "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "command": sys.argv, "versions": _versions(),
+            "participants": [{"id": p.id, "human": p.human, "index": i,
+                              "acquisition_seeds": [s.seed for s in plan_acquisition(study, i)]}
+                             for i, p in enumerate(study.participants)],
+        }, indent=2) + "\n")
+
+
+def _ignore_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class _Pool:
+    """Local processes or a Dask cluster behind one submit/wait interface."""
+
+    def __init__(self, workers: int, scheduler: str | None):
+        self.client = None
+        self.executor = None
+        if scheduler:
+            try:
+                from distributed import Client
+            except ImportError:
+                raise InputError("--scheduler needs dask.distributed: pip install 'assistlab[dask]'") from None
+            try:
+                self.client = Client(scheduler, timeout="10s")
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+        elif workers > 1:
+            self.executor = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
+
+    @property
+    def parallel(self) -> bool:
+        return self.client is not None or self.executor is not None
+
+    def submit(self, fn, *args, **kwargs):
+        if self.client is not None:
+            return self.client.submit(fn, *args, pure=False, **kwargs)
+        return self.executor.submit(fn, *args, **kwargs)
+
+    def as_completed(self, futures):
+        """Yield futures as they finish."""
+        if self.client is not None:
+            from distributed import as_completed
+            yield from as_completed(futures)
+            return
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            yield from done
+
+    def close(self, cancel: bool = False):
+        if self.executor is not None:
+            self.executor.shutdown(wait=True, cancel_futures=cancel)
+        if self.client is not None:
+            self.client.close()
+
+
+def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = None, restart: bool = False,
+              record: bool = True, progress: bool = True) -> dict:
+    """Run (or resume) ``study`` into the folder ``out``.
+
+    Returns
+    -------
+    dict
+        ``ran`` (trials run now), ``skipped`` (already finished), ``total``.
+    """
+    out = Path(out)
+    if any(not p.scripted for p in study.participants):
+        raise InputError("operator participants need the window: run this study with `assistlab study` "
+                         "on a machine with a display (scripted participants only here)")
+    prepare_output(study, out, restart)
+    results = ResultsFile(out / RESULTS)
+    finished = results.finished_paths()
+    indices = range(len(study.participants))
+    acq = [s for i in indices for s in plan_acquisition(study, i)]
+    ev = [s for i in indices for s in plan_evaluation(study, i)]
+    total = len(acq) + len(ev)
+    skipped = sum(s.path in finished for s in acq + ev)
+    bar = Progress(total, label=f"study {study.name}", enabled=progress)
+    bar.update(skipped)
+    ran = 0
+
+    def take(row):
+        nonlocal ran
+        results.append(row)
+        ran += 1
+        bar.update(skipped + ran)
+
+    pool = _Pool(workers, scheduler)
+    interrupted = False
+    try:
+        todo = [i for i in indices if not _acquired(out, study, i, finished)]
+        if pool.parallel:
+            futures = [pool.submit(acquire, study, i, str(out), finished, record) for i in todo]
+            for fut in pool.as_completed(futures):
+                for row in fut.result():
+                    take(row)
+        else:
+            for i in todo:
+                acquire(study, i, str(out), finished, record, on_row=take)
+        refs = {i: str(participant_dir(out, study.participants[i].id) / "reference.npz") for i in indices}
+        pending = [s for s in ev if s.path not in finished]
+        if pool.parallel:
+            futures = [pool.submit(execute_trial, study, s, str(out), refs[s.participant_index], record)
+                       for s in pending]
+            taken = set()
+            try:
+                for fut in pool.as_completed(futures):
+                    take(fut.result())
+                    taken.add(fut)
+            except KeyboardInterrupt:
+                interrupted = True
+                for fut in futures:
+                    fut.cancel()
+                for fut in futures:       # finished or in flight: wait for them and keep their rows
+                    if fut not in taken and not fut.cancelled():
+                        take(fut.result())
+                raise
+        else:
+            for s in pending:
+                take(execute_trial(study, s, str(out), refs[s.participant_index], record))
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: {skipped + ran} of {total} trials finished and kept; "
+              "run the same command again to resume", file=sys.stderr)
+        raise
+    finally:
+        pool.close(cancel=interrupted)
+    return {"ran": ran, "skipped": skipped, "total": total}
+
+
+def _acquired(out: Path, study: Study, index: int, finished: set[str]) -> bool:
+    pdir = participant_dir(out, study.participants[index].id)
+    return (all(s.path in finished for s in plan_acquisition(study, index))
+            and (pdir / "model.npz").exists() and (pdir / "reference.npz").exists())
