@@ -12,8 +12,9 @@ import numpy as np
 
 from app.track import Track
 
-#: below this robot-force magnitude (N) the robot is not pushing, so nothing opposes it
-DISAGREEMENT_MIN_ROBOT_FORCE = 1e-6
+#: below this robot-force magnitude (N) the robot is not pushing: a human force "opposing"
+#: a few tenths of a newton of noise correction is not disagreement
+DISAGREEMENT_MIN_ROBOT_FORCE = 0.25
 
 
 def trial_metrics(log: dict, track: Track, dt: float, reached_goal: bool, limits) -> dict[str, float]:

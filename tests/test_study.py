@@ -1,0 +1,202 @@
+"""Studies: validation, acquisition, resume, parallel runs, report."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from trials.cli import main
+from trials.results_csv import COLUMNS
+from trials.study import run_study
+from trials.study_spec import load_study
+
+STUDY = """
+[study]
+name = "t"
+seed = 3
+
+[[participants]]
+id = "S01"
+human = "leader"
+
+[[participants]]
+id = "S02"
+human = "delayed"
+params = { stiffness = 450.0 }
+
+[acquisition]
+states = 8
+
+[[conditions]]
+name = "b"
+controller = "risk-neutral"
+
+[[conditions]]
+name = "c"
+controller = "c"
+theta = -0.001
+
+[evaluation]
+repetitions = 2
+order = "latin-square"
+practice = 1
+"""
+
+
+def write(tmp_path, text, name="study.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def rows(out):
+    with open(out / "trials.csv", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    """One uninterrupted run of STUDY, the ground truth for resume and workers."""
+    tmp = tmp_path_factory.mktemp("study")
+    out = tmp / "out"
+    assert main(["study", str(write(tmp, STUDY)), "--out", str(out), "--no-record"]) == 0
+    return out
+
+
+@pytest.mark.parametrize("edit, message", [
+    (('controller = "c"', 'controller = "risk-avers"'),
+     "study.toml: conditions[1].controller: unknown controller 'risk-avers' (did you mean 'risk-averse'?)"),
+    (('order = "latin-square"', 'order = "latin"'), "study.toml: evaluation.order: must be one of"),
+    (('repetitions = 2', 'repetitions = 0'), "study.toml: evaluation.repetitions: must be an integer >= 1"),
+    (('human = "delayed"', 'human = "delay"'), "study.toml: participants[1].human: unknown profile 'delay'"),
+    (('seed = 3', 'seed = "x"'), "study.toml: study.seed: must be an integer >= 0"),
+    (('states = 8', 'stats = 8'), "study.toml: acquisition.stats: unknown key (did you mean 'states'?)"),
+    (('stiffness = 450.0', 'stifness = 450.0'), "study.toml: participants[1]: human 'delayed': unknown parameter"),
+    (('[evaluation]', '[evaluation'), "study.toml: not valid TOML"),
+])
+def test_bad_study_file_exits_2_before_anything_runs(tmp_path, capsys, edit, message):
+    path = write(tmp_path, STUDY.replace(*edit))
+    out = tmp_path / "out"
+    assert main(["study", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+    assert not out.exists()
+
+
+def test_missing_study_file(tmp_path, capsys):
+    assert main(["study", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "o")]) == 2
+    assert "no such file" in capsys.readouterr().err
+
+
+def test_output_layout_and_rows(finished):
+    r = rows(finished)
+    assert list(r[0].keys()) == list(COLUMNS)
+    phases = [x["phase"] for x in r]
+    assert phases.count("acquisition") == 4 and phases.count("practice") == 2 and phases.count("evaluation") == 8
+    manifest = json.loads((finished / "manifest.json").read_text())
+    assert manifest["seed"] == 3 and len(manifest["study_sha256"]) == 64 and manifest["versions"]["numpy"]
+    for x in r:
+        folder = finished / x["path"]
+        assert (folder / "trial.npz").is_file() and (folder / "metrics.json").is_file()
+    for pid in ("S01", "S02"):
+        assert (finished / "participants" / pid / "model.npz").is_file()
+        assert (finished / "participants" / pid / "reference.npz").is_file()
+    # run 2 is assisted by the risk-neutral controller on model_1, with disagreement
+    run2 = [x for x in r if x["condition"] == "run2"]
+    assert {x["controller"] for x in run2} == {"risk-neutral"}
+    with np.load(finished / run2[0]["path"] / "trial.npz") as f:
+        assert "gains" in f.files
+        info = json.loads(str(f["info"]))
+    assert info["human_params"]["segments"], "run 2 must carry disagreement segments"
+    # conditions are counterbalanced: the two participants start with different conditions
+    firsts = [next(x["condition"] for x in r if x["participant"] == p and x["phase"] == "evaluation")
+              for p in ("S01", "S02")]
+    assert firsts[0] != firsts[1]
+
+
+def test_rerun_skips_everything(finished, capsys):
+    before = (finished / "trials.csv").read_bytes()
+    study = load_study(Path(finished).parent / "study.toml")
+    summary = run_study(study, finished, record=False, progress=False)
+    assert summary["ran"] == 0 and summary["skipped"] == summary["total"] == 14
+    assert (finished / "trials.csv").read_bytes() == before
+
+
+def test_changed_study_is_refused_without_restart(finished, tmp_path, capsys):
+    changed = write(tmp_path, STUDY.replace("repetitions = 2", "repetitions = 3"))
+    assert main(["study", str(changed), "--out", str(finished), "--no-record"]) == 2
+    assert "different study file" in capsys.readouterr().err
+
+
+def _same_results(a, b):
+    ra = sorted(rows(a), key=lambda x: x["path"])
+    rb = sorted(rows(b), key=lambda x: x["path"])
+    assert ra == rb
+    for x in ra:
+        with np.load(a / x["path"] / "trial.npz") as fa, np.load(b / x["path"] / "trial.npz") as fb:
+            for key in fa.files:
+                np.testing.assert_array_equal(fa[key], fb[key])
+
+
+def test_resume_after_a_crash_equals_uninterrupted(finished, tmp_path):
+    """Kill a study with SIGINT part-way, then resume it: the results equal an uninterrupted run."""
+    study = Path(finished).parent / "study.toml"
+    out = tmp_path / "out"
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen([sys.executable, "-m", "trials.cli", "study", str(study), "--out", str(out),
+                             "--no-record"], env=env, stderr=subprocess.PIPE, stdout=subprocess.PIPE)
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        if (out / "trials.csv").exists() and len(rows(out)) >= 6:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    done = len(rows(out))
+    assert proc.returncode == 130 and "interrupted" in err.decode(), err.decode()
+    assert 6 <= done < 14
+    assert main(["study", str(study), "--out", str(out), "--no-record"]) == 0
+    _same_results(finished, out)
+
+
+def test_workers_give_identical_results(finished, tmp_path):
+    study = Path(finished).parent / "study.toml"
+    out = tmp_path / "out"
+    assert main(["study", str(study), "--out", str(out), "--no-record", "--workers", "2"]) == 0
+    _same_results(finished, out)
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_gives_identical_results(finished, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    study = load_study(Path(finished).parent / "study.toml")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        run_study(study, tmp_path / "out", scheduler=cluster.scheduler_address, record=False, progress=False)
+    _same_results(finished, tmp_path / "out")
+
+
+def test_report_tables_and_figures(finished, capsys):
+    assert main(["report", str(finished)]) == 0
+    text = capsys.readouterr().out
+    assert "risk-neutral" in text and "risk-averse" in text
+    md = (finished / "report.md").read_text()
+    assert md.startswith("| controller | human |")
+    with open(finished / "report.csv", newline="") as fh:
+        table = list(csv.DictReader(fh))
+    # independent recomputation of one cell: mean human effort of risk-neutral for the leader
+    r = [float(x["human_effort_mean"]) for x in rows(finished)
+         if x["phase"] == "evaluation" and x["controller"] == "risk-neutral" and x["human"] == "leader"]
+    cell = next(t for t in table if t["controller"] == "risk-neutral" and t["human"] == "leader")
+    assert float(cell["human_effort_mean"]) == pytest.approx(np.mean(r))
+    from scipy import stats
+    half = stats.t.ppf(0.975, len(r) - 1) * np.std(r, ddof=1) / np.sqrt(len(r))
+    assert float(cell["human_effort_mean_ci95"]) == pytest.approx(half)
+    assert (finished / "boxplots.png").stat().st_size > 10_000

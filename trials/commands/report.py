@@ -1,0 +1,20 @@
+"""``assistlab report``: tables (printed, CSV, Markdown) and figures of a study."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from trials.report import report
+
+HELP = "summarise a study folder: controller x profile table with 95% CIs, box plots, Fig. 7 per participant"
+
+
+def add_arguments(p):
+    p.add_argument("dir", type=Path, help="a study output folder (holds trials.csv)")
+    p.add_argument("--no-figures", action="store_true", help="tables only")
+
+
+def run(args) -> int:
+    result = report(args.dir, figures=not args.no_figures)
+    print("wrote " + ", ".join(str(p) for p in result["written"]))
+    return 0

@@ -1,0 +1,48 @@
+"""The paper end to end: one scripted participant, acquisition, then (a)-(d)."""
+
+from __future__ import annotations
+
+import shutil
+import time
+from pathlib import Path
+
+from trials.report import report
+from trials.study import run_study
+from trials.study_spec import parse_study
+
+#: the demo's study, as a study file would say it
+DEMO_STUDY = {
+    "study": {"name": "demo", "seed": 1, "description": "assistlab demo: the paper end to end"},
+    "participants": [{"id": "P1", "human": "leader"}],
+    "acquisition": {"states": 40},
+    "conditions": [
+        {"name": "a", "controller": "lqr"},
+        {"name": "b", "controller": "risk-neutral"},
+        {"name": "c", "controller": "risk-averse"},
+        {"name": "d", "controller": "risk-seeking"},
+    ],
+    "evaluation": {"repetitions": 1, "order": "sequential"},
+}
+
+
+def demo_study(seed: int = 1):
+    """The demo's :class:`~trials.study_spec.Study` for ``seed``."""
+    doc = {k: (dict(v) if isinstance(v, dict) else v) for k, v in DEMO_STUDY.items()}
+    doc["study"]["seed"] = seed
+    return parse_study(doc, "demo", sha256=f"demo-seed-{seed}")
+
+
+def run_demo(out, seed: int = 1, *, record: bool = True, echo=print) -> dict:
+    """Run the demo study into ``out`` (resumable), report it, and copy Fig. 7 to ``out/fig7.png``."""
+    out = Path(out)
+    start = time.perf_counter()
+    study = demo_study(seed)
+    summary = run_study(study, out, record=record)
+    result = report(out, echo=echo)
+    pid = study.participants[0].id
+    fig = out / f"fig7-{pid}.png"
+    if fig.exists():
+        shutil.copyfile(fig, out / "fig7.png")
+    summary["seconds"] = time.perf_counter() - start
+    summary["report"] = result
+    return summary
