@@ -1,0 +1,87 @@
+"""Cost of the Rerun recording, as a ratio of the trial's own run time, in one process.
+
+The same trial (same controller, reference and seed) runs with and without a
+:class:`trials.recording.Recorder`, alternately; the best of each is kept, so a
+loaded machine slows both alike.  The overhead includes opening and closing
+the file (the footer) and waiting for the background writer at the end.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from app.track import Track
+from app.world import DAMPING, DT, MASS
+from models.reference import Reference
+from trials.benchmarks import Row
+from trials.loop import run_trial
+from trials.recording import Recorder
+
+TITLE = "Rerun recording (overhead on the trial)"
+TARGET = 0.25   #: recording costs at most this fraction of the trial's own run time
+
+
+def track_reference(track: Track | None = None, duration: float = 16.0, dt: float = DT) -> Reference:
+    """A Reference along the track's minimum-jerk timing, with smooth variance bumps.
+
+    Not a learned model: enough for an assisted trial with every signal present.
+    """
+    track = track or Track()
+    t = np.arange(int(round(duration / dt))) * dt
+    pos, vel, acc = track.nominal_trajectory(t)
+    bump = 1.0 + 3.0 * np.exp(-0.5 * ((t - 6.0) / 1.0) ** 2)
+    cov = np.zeros((t.size, 4, 4))
+    for i, var in enumerate((1e-5, 1e-5, 1e-4, 1e-4)):
+        cov[:, i, i] = var * bump
+    force_cov = np.zeros((t.size, 2, 2))
+    force_cov[:, 0, 0] = force_cov[:, 1, 1] = 4.0 * bump
+    return Reference(t=t, dt=dt, mean=np.column_stack([pos, vel]), cov=cov,
+                     force_mean=MASS * acc + DAMPING * vel, force_cov=force_cov, source="track reference")
+
+
+def _timed(controller, reference, record) -> tuple[float, float, int]:
+    w0, c0 = time.perf_counter(), time.process_time()
+    result = run_trial(controller, human="leader", reference=reference, seed=1, record=record)
+    return time.perf_counter() - w0, time.process_time() - c0, len(result.log["t"])
+
+
+def overhead(controller: str, reference, repeats: int, folder: Path) -> dict:
+    """Best wall and CPU times of the trial with and without recording."""
+    best = {"plain": [np.inf, np.inf], "recorded": [np.inf, np.inf]}
+    steps = size = 0
+    _timed(controller, reference, None)  # warm up (imports, first file)
+    _timed(controller, reference, Recorder(folder / "warm.rrd"))
+    for i in range(repeats):
+        for kind in ("plain", "recorded"):
+            record = Recorder(folder / f"{controller}-{i}.rrd") if kind == "recorded" else None
+            wall, cpu, steps = _timed(controller, reference, record)
+            best[kind] = [min(best[kind][0], wall), min(best[kind][1], cpu)]
+            if record is not None:
+                size = record.path.stat().st_size
+    (pw, pc), (rw, rc) = best["plain"], best["recorded"]
+    return {"steps": steps, "plain": pw, "recorded": rw, "wall_ratio": (rw - pw) / pw,
+            "cpu_ratio": (rc - pc) / pc, "bytes": size}
+
+
+def run(quick: bool = False) -> list[Row]:
+    repeats = 1 if quick else 7
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="assistlab-bench-rrd-") as tmp:
+        cases = (("none", None, "unassisted, no reference"),
+                 ("risk-averse", track_reference(), "risk-averse with reference (every signal)"))
+        for controller, reference, label in cases:
+            m = overhead(controller, reference, repeats, Path(tmp))
+            ok = m["wall_ratio"] <= TARGET
+            rows += [
+                Row(f"{label}: trial without recording ({m['steps']} steps)", m["plain"] * 1e3, "ms"),
+                Row(f"{label}: trial with recording", m["recorded"] * 1e3, "ms"),
+                Row(f"{label}: recording overhead (wall)", m["wall_ratio"] * 100, "%",
+                    f"<= {TARGET * 100:g}", ok),
+                Row(f"{label}: recording overhead (CPU, all threads)", m["cpu_ratio"] * 100, "%"),
+                Row(f"{label}: file size", m["bytes"] / 1e6, "MB"),
+            ]
+    return rows

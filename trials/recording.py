@@ -1,0 +1,419 @@
+"""Rerun recording of one trial: the :class:`Recorder` that ``run_trial(record=...)`` drives.
+
+Layout of a recording (DESIGN.md sec. 3, extended; timelines ``sim_time`` in
+integer nanoseconds and ``tick``, the control step k):
+
+====================================  =========  =====================================================
+entity                                rate       content
+====================================  =========  =====================================================
+``/world``                            static     Transform3D mirroring y, so the 2D view (y down) shows y up
+``/world/track``                      static     centre line (LineStrips2D)
+``/world/corridor``                   static     left and right corridor edges
+``/world/reference/mean``             static     reference mean position (when a reference is given)
+``/world/reference/tube``             static     mean +- 2 sigma across the track (when a reference is given)
+``/world/mass``                       ~60 Hz     the object (Points2D)
+``/world/force/human``, ``/robot``    ~60 Hz     force arrows from the object, ``ARROW_SCALE`` m per N
+``/signals/pos``, ``/signals/vel``    1 kHz      [x, y] m, [vx, vy] m/s
+``/signals/force/human``, ``/robot``  1 kHz      [x, y] N, row k = force applied from k to k+1
+``/signals/error``                    1 kHz      signed lateral error to the centre line, m
+``/signals/ref/pos``, ``ref/vel``     1 kHz      the tracked reference mean (assisted trials)
+``/signals/gain/pos``, ``gain/vel``   1 kHz      K[k] entries [x, y, xy, yx] (assisted trials), N/m, Ns/m
+``/signals/var/pos``, ``var/vel``     1 kHz      diagonal of the predicted state covariance (with a reference)
+``/signals/var/force``                1 kHz      diagonal of the predicted force covariance Sigma_eps, N^2
+====================================  =========  =====================================================
+
+``gain/pos`` holds ``[K[0,0], K[1,1], K[0,1], K[1,0]]`` and ``gain/vel``
+``[K[0,2], K[1,3], K[0,3], K[1,2]]``: the x and y gains of the paper's Fig. 7
+first, then the cross terms, so that the full ``gains (N,2,4)`` can be read back.
+
+Recording properties (``/__properties/...``): ``trial`` (participant, condition,
+controller, theta, seed, trial_index, human, dt, status, rows, info_json),
+``track`` (the Track's parameters, so the centre line is rebuilt exactly) and,
+at the end, ``metrics``.  ``status`` is ``"running"`` from :meth:`Recorder.begin`,
+``"complete"`` after a finished trial and ``"interrupted"`` after an exception or
+Ctrl-C; a killed process leaves ``"running"`` and a file without footer.
+
+Cost: the 1 kHz signals go out with ``send_columns`` every ``chunk_steps`` rows
+(per-row ``rr.log`` would cost more than the trial itself); each chunk is
+flushed to the file, so a killed process loses at most the rows since the last
+chunk.  ``trials.benchmarks.recording`` measures the overhead.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import uuid
+from pathlib import Path
+
+import numpy as np
+
+from models.errors import InputError
+
+#: rows per ``send_columns`` chunk (1 s at 1 kHz): the most a killed process can lose
+CHUNK_STEPS = 1000
+#: display rate of the world entities, Hz
+DISPLAY_RATE = 60.0
+#: length of a force arrow per newton, m/N (100 N, the sensor limit, is 5 cm)
+ARROW_SCALE = 5e-4
+#: radius of the drawn object, m
+MASS_RADIUS = 0.004
+#: application id of recordings outside a study
+APP_ID = "assistlab"
+
+#: entity -> (series names, unit) of every 1 kHz signal
+SIGNALS = {
+    "/signals/pos": (("x", "y"), "m"),
+    "/signals/vel": (("x", "y"), "m/s"),
+    "/signals/force/human": (("x", "y"), "N"),
+    "/signals/force/robot": (("x", "y"), "N"),
+    "/signals/error": (("lateral",), "m"),
+    "/signals/ref/pos": (("x", "y"), "m"),
+    "/signals/ref/vel": (("x", "y"), "m/s"),
+    "/signals/gain/pos": (("x", "y", "xy", "yx"), "N/m"),
+    "/signals/gain/vel": (("x", "y", "xy", "yx"), "Ns/m"),
+    "/signals/var/pos": (("x", "y"), "m^2"),
+    "/signals/var/vel": (("x", "y"), "m^2/s^2"),
+    "/signals/var/force": (("x", "y"), "N^2"),
+}
+
+#: columns of K (2, 4) logged in gain/pos and gain/vel, as (row, col) index lists
+_GAIN_POS = ([0, 1, 0, 1], [0, 1, 1, 0])
+_GAIN_VEL = ([0, 1, 0, 1], [2, 3, 3, 2])
+
+_COLORS = {"x": (31, 119, 180), "y": (214, 39, 40), "xy": (150, 150, 150), "yx": (90, 90, 90),
+           "lateral": (44, 160, 44)}
+_HUMAN = (255, 140, 0)
+_ROBOT = (30, 144, 255)
+
+#: trial properties taken from run_trial's info (``trial`` is an alias of ``trial_index``)
+PROPERTY_KEYS = ("participant", "condition", "controller", "theta", "seed", "trial_index", "human",
+                 "study", "repetition", "dt")
+
+
+def app_id_for(study: str | None) -> str:
+    """Application id of the recordings of one study (all trials of a study share it)."""
+    return APP_ID if not study else f"{APP_ID}/{study}"
+
+
+def display_available() -> bool:
+    """Whether a viewer window can open here (an X11 or Wayland display on Linux)."""
+    if sys.platform.startswith("linux"):
+        return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    return True
+
+
+def default_blueprint():
+    """The world view beside Fig. 7-style time series (gains, variances, forces, error)."""
+    import rerun.blueprint as rrb
+
+    def series(origin, name):
+        return rrb.TimeSeriesView(origin=origin, name=name)
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial2DView(origin="/", contents="/world/**", name="world",
+                              visual_bounds=rrb.VisualBounds2D(x_range=[-0.06, 0.16], y_range=[-0.23, 0.03])),
+            rrb.Vertical(
+                series("/signals/gain/pos", "position gain"),
+                series("/signals/var/pos", "position variance"),
+                series("/signals/gain/vel", "velocity gain"),
+                series("/signals/var/vel", "velocity variance"),
+                series("/signals/var/force", "force variance"),
+                rrb.Tabs(series("/signals/force", "forces"), series("/signals/pos", "position"),
+                         series("/signals/vel", "velocity")),
+                series("/signals/error", "lateral error"),
+            ),
+            column_shares=[2, 3],
+        ),
+        collapse_panels=False,
+    )
+
+
+class Recorder:
+    """Write one trial into a Rerun ``.rrd`` while it runs (the ``trials.loop.Recorder`` protocol).
+
+    Parameters
+    ----------
+    path : path-like
+        The ``.rrd`` file to write (overwritten).
+    app_id : str
+        Rerun application id; all trials of a study share one (:func:`app_id_for`).
+    recording_id : str, optional
+        Unique per trial; default a random UUID.
+    live : bool
+        Also stream to a Rerun viewer (spawned if none listens on the default port).
+        Needs a display; never in CI.
+    chunk_steps : int
+        Rows per chunk of 1 kHz signals.
+    properties : dict, optional
+        Extra trial properties (participant, condition, trial_index, ...); they
+        override the keys of the same name in run_trial's ``info``.
+
+    Attributes
+    ----------
+    path : Path
+    rows_sent : int
+        Rows of the trial log written so far.
+    status : str
+        ``"new"``, ``"running"``, ``"complete"`` or ``"interrupted"``.
+    """
+
+    def __init__(self, path, *, app_id: str = APP_ID, recording_id: str | None = None, live: bool = False,
+                 chunk_steps: int = CHUNK_STEPS, properties: dict | None = None):
+        self.path = Path(path)
+        if self.path.suffix != ".rrd":
+            raise InputError(f"{self.path}: a recording file must end in .rrd")
+        if self.path.is_dir():
+            raise InputError(f"{self.path}: is a folder, expected a .rrd file")
+        folder = self.path.parent if str(self.path.parent) else Path(".")
+        if not folder.is_dir() or not os.access(folder, os.W_OK):
+            raise InputError(f"{self.path}: folder {folder} does not exist or is not writable")
+        if isinstance(chunk_steps, bool) or not isinstance(chunk_steps, int) or chunk_steps < 1:
+            raise InputError(f"chunk_steps must be a positive integer, got {chunk_steps!r}")
+        if live and not display_available():
+            raise InputError("--live needs a display for the viewer (DISPLAY and WAYLAND_DISPLAY are unset)")
+        self.app_id = app_id
+        self.recording_id = recording_id or uuid.uuid4().hex
+        self.live = bool(live)
+        self.chunk_steps = chunk_steps
+        self.properties = dict(properties or {})
+        self.rows_sent = 0
+        self.status = "new"
+        self._rec = None
+
+    # -- protocol ---------------------------------------------------------------
+    def begin(self, info: dict, track, reference, controller) -> None:
+        """Open the file and write the static scene, the properties and the series styles."""
+        import rerun as rr
+
+        self._rr = rr
+        self.info = dict(info)
+        self.info.update(self.properties)
+        self.track = track
+        self.dt = float(self.info.get("dt", 1e-3))
+        self._dt_ns = int(round(self.dt * 1e9))
+        self._stride = max(1, int(round(1.0 / (DISPLAY_RATE * self.dt))))
+        rec = rr.RecordingStream(self.app_id, recording_id=self.recording_id)
+        sinks = [rr.FileSink(self.path)]
+        if self.live:
+            rr.spawn(connect=False, recording=rec)
+            sinks.append(rr.GrpcSink())
+        rec.set_sinks(*sinks, default_blueprint=default_blueprint())
+        self._rec = rec
+        self.status = "running"
+        self._scalars = rr.Scalars.descriptor_scalars()
+        self._offsets = {}
+
+        self._plan_arrays(reference, controller)
+        self._send_properties()
+        self._send_static(track, reference)
+
+    def chunk(self, log: dict, k0: int, k1: int) -> None:
+        """Send rows ``k0:k1`` of the log (every signal, and the world at display rate)."""
+        if self._rec is None or k1 <= k0:
+            return
+        rr, rec = self._rr, self._rec
+        ticks = np.arange(k0, k1, dtype=np.int64)
+        index = [rr.TimeColumn("sim_time", duration=(ticks * self._dt_ns).astype("timedelta64[ns]")),
+                 rr.TimeColumn("tick", sequence=ticks)]
+        pos = log["pos"][k0:k1]
+        offsets = self._offsets
+        for path, block in self._signal_blocks(log, k0, k1, pos):
+            block = np.ascontiguousarray(block, dtype=np.float64)
+            width = 1 if block.ndim == 1 else block.shape[1]
+            key = (width, k1 - k0)
+            if key not in offsets:
+                offsets[key] = np.arange(0, width * (k1 - k0) + 1, width, dtype=np.int32)
+            # a float64 column cut into rows of `width` instances; same arrow data as
+            # rr.Scalars.columns(scalars=block) without its per-call conversions
+            column = rr.ComponentColumn(self._scalars, _Float64Batch(block.reshape(-1)), offsets=offsets[key])
+            rec.send_columns(path, index, [column])
+        # world entities at display rate: the rows k with k % stride == 0
+        first = -(-k0 // self._stride) * self._stride
+        if first < k1:
+            rows = np.arange(first, k1, self._stride)
+            sel = rows - k0
+            windex = [rr.TimeColumn("sim_time", duration=(rows * self._dt_ns).astype("timedelta64[ns]")),
+                      rr.TimeColumn("tick", sequence=rows)]
+            p = pos[sel]
+            rec.send_columns("/world/mass", windex, rr.Points2D.columns(positions=p))
+            for name, key in (("human", "force_human"), ("robot", "force_robot")):
+                rec.send_columns(f"/world/force/{name}", windex,
+                                 rr.Arrows2D.columns(origins=p, vectors=ARROW_SCALE * log[key][k0:k1][sel]))
+        self.rows_sent = k1
+        # start writing now (without waiting), so that a killed process keeps the chunks before
+        rec.flush(timeout_sec=0.0)
+
+    def end(self, log: dict, metrics: dict | None, complete: bool) -> None:
+        """Send the rows not yet sent, the final status and the metrics; close the file.
+
+        Never raises on behalf of the recording when the trial itself failed: the
+        trial's exception is the one that matters.
+        """
+        if self._rec is None:
+            return
+        rec = self._rec
+        try:
+            n = int(log["t"].shape[0])
+            if n > self.rows_sent:
+                self.chunk(log, self.rows_sent, n)
+            self.status = "complete" if complete else "interrupted"
+            rr = self._rr
+            rec.send_property("trial", rr.AnyValues(status=self.status, rows=np.int64(self.rows_sent)))
+            if metrics:
+                rec.send_property("metrics", rr.AnyValues(**{k: float(v) for k, v in metrics.items()}))
+        except Exception:
+            if complete:
+                raise
+        finally:
+            self._rec = None
+            rec.flush()
+            rec.disconnect()
+
+    # -- helpers ----------------------------------------------------------------
+    def _plan_arrays(self, reference, controller) -> None:
+        """Keep the schedules that the 1 kHz signals index (held past their end like the loop)."""
+        K = getattr(controller, "K_", None)
+        mean = getattr(controller, "mean_", None)
+        self._K = K if K is not None and K.shape[0] else None
+        self._mean = mean if mean is not None and mean.shape[0] else None
+        if reference is not None:
+            self._var = (np.ascontiguousarray(np.diagonal(reference.cov, axis1=1, axis2=2)),
+                         np.ascontiguousarray(np.diagonal(reference.force_cov, axis1=1, axis2=2)))
+        else:
+            self._var = None
+
+    def _signal_blocks(self, log, k0, k1, pos):
+        yield "/signals/pos", pos
+        yield "/signals/vel", log["vel"][k0:k1]
+        yield "/signals/force/human", log["force_human"][k0:k1]
+        yield "/signals/force/robot", log["force_robot"][k0:k1]
+        yield "/signals/error", self.track.project(pos)[1]
+        ticks = np.arange(k0, k1)
+        if self._mean is not None:
+            m = self._mean[np.minimum(ticks, self._mean.shape[0] - 1)]
+            yield "/signals/ref/pos", m[:, 0:2]
+            yield "/signals/ref/vel", m[:, 2:4]
+        if self._K is not None:
+            K = self._K[np.minimum(ticks, self._K.shape[0] - 1)]
+            yield "/signals/gain/pos", K[:, _GAIN_POS[0], _GAIN_POS[1]]
+            yield "/signals/gain/vel", K[:, _GAIN_VEL[0], _GAIN_VEL[1]]
+        if self._var is not None:
+            state, force = self._var
+            idx = np.minimum(ticks, state.shape[0] - 1)
+            s = state[idx]
+            yield "/signals/var/pos", s[:, 0:2]
+            yield "/signals/var/vel", s[:, 2:4]
+            yield "/signals/var/force", force[idx]
+
+    def _send_properties(self) -> None:
+        rr, rec, info = self._rr, self._rec, self.info
+        props = {}
+        if "trial_index" not in info and "trial" in info:
+            info["trial_index"] = info["trial"]
+        for key in PROPERTY_KEYS:
+            value = info.get(key)
+            if value is None:
+                continue
+            if isinstance(value, (bool, np.bool_)):
+                value = str(bool(value)).lower()
+            elif isinstance(value, (int, np.integer)):
+                value = np.int64(value)
+            elif isinstance(value, (float, np.floating)):
+                value = np.float64(value)
+            else:
+                value = str(value)
+            props[key] = value
+        props["status"] = "running"
+        props["info_json"] = json.dumps(info, default=_json_default, sort_keys=True)
+        rec.send_property("trial", rr.AnyValues(**props))
+        t = self.track
+        rec.send_property("track", rr.AnyValues(stem=t.stem, radius=t.radius, tail=t.tail, width=t.width,
+                                                duration=t.duration))
+        name = " ".join(str(info[k]) for k in ("participant", "condition") if info.get(k) is not None)
+        label = f"{name} {info['controller']}".strip()
+        if info.get("trial_index") is not None:
+            label += f" #{info['trial_index']}"
+        rec.send_recording_name(f"{label} seed {info.get('seed', '?')}")
+
+    def _send_static(self, track, reference) -> None:
+        rr, rec = self._rr, self._rec
+        # the 2D view draws y downwards; mirror the world so the 'p' stands upright
+        rec.log("/world", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
+        rec.log("/world/track", rr.LineStrips2D([track.polyline()], colors=[(120, 120, 120)], radii=0.0004),
+                static=True)
+        left, right = track.corridor()
+        rec.log("/world/corridor", rr.LineStrips2D([left, right], colors=[(60, 60, 60)], radii=0.0003),
+                static=True)
+        if reference is not None:
+            mean, tube = reference_tube(reference, track)
+            rec.log("/world/reference/mean", rr.LineStrips2D([mean], colors=[(148, 103, 189)], radii=0.0003),
+                    static=True)
+            rec.log("/world/reference/tube", rr.LineStrips2D(tube, colors=[(197, 176, 213)], radii=0.0002),
+                    static=True)
+        rec.log("/world/mass", rr.Points2D.from_fields(radii=MASS_RADIUS, colors=[(20, 20, 20)]), static=True)
+        rec.log("/world/force/human", rr.Arrows2D.from_fields(colors=[_HUMAN], radii=0.0006), static=True)
+        rec.log("/world/force/robot", rr.Arrows2D.from_fields(colors=[_ROBOT], radii=0.0006), static=True)
+        for path in self.signal_paths():
+            names = SIGNALS[path][0]
+            rec.log(path, rr.SeriesLines(names=list(names), colors=[_COLORS[n] for n in names]), static=True)
+
+    def signal_paths(self) -> list[str]:
+        """The ``/signals/...`` entities this trial records (known after :meth:`begin`)."""
+        paths = ["/signals/pos", "/signals/vel", "/signals/force/human", "/signals/force/robot", "/signals/error"]
+        if self._mean is not None:
+            paths += ["/signals/ref/pos", "/signals/ref/vel"]
+        if self._K is not None:
+            paths += ["/signals/gain/pos", "/signals/gain/vel"]
+        if self._var is not None:
+            paths += ["/signals/var/pos", "/signals/var/vel", "/signals/var/force"]
+        return paths
+
+
+def reference_tube(reference, track, every: int = 10) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The reference mean path and its 2-sigma tube across the track.
+
+    The half-width at step k is ``2 sqrt(n' S_k n)`` with ``S_k`` the predicted
+    position covariance and ``n`` the track's normal at the mean's projection
+    (the mean's own direction is undefined where it stands still).
+
+    Returns
+    -------
+    mean : ndarray, shape (M, 2)
+        Every ``every``-th mean position, m.
+    tube : list of two ndarray (M, 2)
+        Left and right edges, m.
+    """
+    idx = np.arange(0, reference.T, every)
+    if idx[-1] != reference.T - 1:
+        idx = np.append(idx, reference.T - 1)
+    mean = reference.mean[idx, 0:2]
+    s, _ = track.project(mean)
+    n = track.normal(s)
+    S = reference.cov[idx, 0:2, 0:2]
+    half = 2.0 * np.sqrt(np.maximum(np.einsum("ki,kij,kj->k", n, S, n), 0.0))
+    return mean, [mean + half[:, None] * n, mean - half[:, None] * n]
+
+
+class _Float64Batch:
+    """A flat float64 array as a Rerun component batch (zero-copy into arrow)."""
+
+    __slots__ = ("values",)
+
+    def __init__(self, values: np.ndarray):
+        self.values = values
+
+    def as_arrow_array(self):
+        import pyarrow as pa
+
+        return pa.array(self.values, type=pa.float64())
+
+
+def _json_default(value):
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return str(value)
