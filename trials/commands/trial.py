@@ -48,6 +48,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--time-limit", type=float, help="s (default: the human's duration + 15 s)")
     p.add_argument("--out", type=Path, default=Path("trial-out"), help="output folder (default: trial-out)")
     p.add_argument("--no-record", action="store_true", help="do not write the Rerun recording trial.rrd")
+    p.add_argument("--live", action="store_true",
+                   help="also stream the recording to a Rerun viewer (spawned if needed; needs a display)")
 
 
 def run(args) -> int:
@@ -55,12 +57,25 @@ def run(args) -> int:
     controllers.canonical(args.controller)
     profile_params(args.human)
     reference = Reference.load(args.reference) if args.reference else None
+    if args.live and args.no_record:
+        raise InputError("--live streams the recording: it cannot be combined with --no-record")
+    if args.live:
+        from trials.recording import display_available
+
+        if not display_available():
+            raise InputError("--live needs a display for the viewer (DISPLAY and WAYLAND_DISPLAY are unset)")
     out = writable_dir(args.out)
     params = {} if args.theta is None else {"theta": args.theta}
+    recorder = None
+    if not args.no_record:
+        from trials.recording import Recorder
+
+        recorder = Recorder(out / "trial.rrd", live=args.live)
     result = run_trial(args.controller, human=args.human, reference=reference, seed=args.seed,
-                       controller_params=params, time_limit=args.time_limit)
+                       controller_params=params, time_limit=args.time_limit, record=recorder)
     result.save(out)
     print(metrics_table(result.metrics, title=f"trial: controller={result.info['controller']} "
                         f"human={args.human} seed={args.seed}"))
-    print(f"wrote {out / 'trial.npz'}, {out / 'metrics.json'}")
+    written = [out / "trial.npz", out / "metrics.json"] + ([recorder.path] if recorder else [])
+    print("wrote " + ", ".join(str(p) for p in written))
     return 0
