@@ -90,8 +90,11 @@ def test_disagreeing_leaves_the_corridor_where_scripted():
     assert r.metrics["reached_goal"] == 1.0
     assert r.metrics["time_outside_corridor"] > 0.5
     assert r.metrics["max_lateral_error"] > 0.012
-    # it also pauses: it takes longer than the leader
-    assert r.metrics["completion_time"] > run_trial(seed=1).metrics["completion_time"] + 0.4
+    # on the stem it hesitates, then hurries: it falls behind the leader and catches up
+    lead = run_trial(seed=1)
+    y_gap = lead.log["pos"][:4000, 1] - r.log["pos"][:4000, 1]
+    assert y_gap[3000] > 0.01                      # over 1 cm behind after the hesitation
+    assert abs(r.metrics["completion_time"] - lead.metrics["completion_time"]) < 0.5
 
 
 def test_delayed_human_responds_150_ms_late():

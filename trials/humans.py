@@ -73,11 +73,15 @@ class HumanParams:
     segments: tuple = field(default_factory=tuple)
 
 
-#: the disagreement of the paper's second execution: widen the bowl by 1.5 cm
-#: (outside the corridor) and hesitate on the stem for 0.8 s
+#: the disagreement of the paper's second execution ("a slightly different path
+#: and velocity profiles"): on the stem hesitate (lose 0.5 s), then hurry to
+#: catch up (gain 0.5 s); widen the bowl by 1.5 cm, outside the corridor.
+#: Catching up keeps the two runs aligned in time after the stem, so the task
+#: model's time-indexed mean does not trail the leader for the rest of the task.
 DISAGREEMENT = (
+    {"kind": "pause", "t": 1.5, "duration": 0.5},
+    {"kind": "hurry", "t": 3.0, "duration": 0.5},
     {"kind": "offset", "s0": 0.17, "s1": 0.36, "offset": 0.015},
-    {"kind": "pause", "t": 2.5, "duration": 0.8},
 )
 
 PROFILES: dict[str, HumanParams] = {
@@ -119,12 +123,16 @@ def _check(name: str, p: HumanParams) -> None:
         raise InputError(f"human '{name}': duration and noise_tau must be > 0")
     for i, seg in enumerate(p.segments):
         kind = seg.get("kind")
-        need = {"offset": ("s0", "s1", "offset"), "pause": ("t", "duration")}.get(kind)
+        need = {"offset": ("s0", "s1", "offset"), "pause": ("t", "duration"),
+                "hurry": ("t", "duration")}.get(kind)
         if need is None:
-            raise InputError(f"human '{name}': segments[{i}].kind must be 'offset' or 'pause', got {kind!r}")
+            raise InputError(f"human '{name}': segments[{i}].kind must be 'offset', 'pause' or 'hurry', "
+                             f"got {kind!r}")
         for key in need:
             if not isinstance(seg.get(key), (int, float)) or not math.isfinite(seg[key]):
                 raise InputError(f"human '{name}': segments[{i}].{key} must be a finite number")
+        if kind in ("pause", "hurry") and not seg["duration"] > 0:
+            raise InputError(f"human '{name}': segments[{i}].duration must be > 0 s")
         if kind == "offset" and not seg["s1"] > seg["s0"]:
             raise InputError(f"human '{name}': segments[{i}]: s1 must be greater than s0")
 
@@ -142,6 +150,8 @@ def intended_trajectory(track: Track, params: HumanParams, n_steps: int, dt: flo
 
     * ``{"kind": "pause", "t": t0, "duration": P}`` slows the intended progress
       to a momentary stop centred at ``t0 + P``, losing ``P`` s in all;
+    * ``{"kind": "hurry", "t": t0, "duration": P}`` speeds it up to twice the
+      nominal rate at ``t0 + P``, gaining ``P`` s in all;
     * ``{"kind": "offset", "s0": a, "s1": b, "offset": d}`` moves the intended
       path by up to ``d`` m along the left normal between arc lengths a and b
       (positive d widens the clockwise bowl).
@@ -154,9 +164,10 @@ def intended_trajectory(track: Track, params: HumanParams, n_steps: int, dt: flo
     t = np.arange(n_steps) * dt
     rate = np.ones(n_steps)
     for seg in params.segments:
-        if seg["kind"] == "pause":
+        if seg["kind"] in ("pause", "hurry"):
             width = 2.0 * seg["duration"]
-            rate -= _raised_cosine((t - seg["t"]) / width)
+            sign = -1.0 if seg["kind"] == "pause" else 1.0
+            rate += sign * _raised_cosine((t - seg["t"]) / width)
     # intended (warped) time: the integral of the rate, trapezoidal
     tw = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * dt)])
     base = replace(track, duration=params.duration)

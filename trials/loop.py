@@ -133,8 +133,8 @@ def run_trial(controller="none", *, human="leader", reference: Reference | None 
     else:
         profile = human
         hp = profile_params(human, **(human_params or {}))
-        pauses = sum(s["duration"] for s in hp.segments if s["kind"] == "pause")
-        duration = hp.duration + pauses
+        lost = sum(s.get("duration", 0.0) * {"pause": 1, "hurry": -1}.get(s["kind"], 0) for s in hp.segments)
+        duration = hp.duration + max(lost, 0.0)
     limit = float(time_limit) if time_limit is not None else duration + EXTRA_TIME
     if not (math.isfinite(limit) and limit > 0):
         raise InputError(f"time limit must be a positive number of seconds, got {time_limit!r}")
