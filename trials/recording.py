@@ -89,7 +89,7 @@ _ROBOT = (30, 144, 255)
 
 #: trial properties taken from run_trial's info (``trial`` is an alias of ``trial_index``)
 PROPERTY_KEYS = ("participant", "condition", "controller", "theta", "seed", "trial_index", "human",
-                 "study", "repetition", "dt")
+                 "study", "phase", "repetition", "dt")
 
 
 def app_id_for(study: str | None) -> str:

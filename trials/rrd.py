@@ -272,6 +272,24 @@ def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split())
 
 
+def application_ids(paths) -> set[str]:
+    """The application ids of the recordings in ``paths`` (reads only the store headers)."""
+    import rerun as rr
+
+    apps = set()
+    for path in paths:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                stores = rr.chunk.RrdReader(path).recordings()
+        except (RuntimeError, ValueError, OSError) as exc:
+            raise InputError(f"{path}: not a readable Rerun recording ({_one_line(exc)})") from None
+        if not stores:
+            raise InputError(f"{path}: holds no recording (only a blueprint?)")
+        apps.update(s.application_id for s in stores)
+    return apps
+
+
 def read_trial_log(path) -> dict:
     """The trial-file arrays of a recording (see :meth:`Recording.trial_log`)."""
     return read_recording(path).trial_log()
