@@ -188,7 +188,7 @@ def test_report_tables_and_figures(finished, capsys):
     text = capsys.readouterr().out
     assert "risk-neutral" in text and "risk-averse" in text
     md = (finished / "report.md").read_text()
-    assert md.startswith("| controller | human |")
+    assert md.startswith("| condition | controller | human |")
     with open(finished / "report.csv", newline="") as fh:
         table = list(csv.DictReader(fh))
     # independent recomputation of one cell: mean human effort of risk-neutral for the leader

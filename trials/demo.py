@@ -1,4 +1,4 @@
-"""The paper end to end: one scripted participant, acquisition, then (a)-(d)."""
+"""The paper end to end: one scripted participant, acquisition, then (a)-(d) with and without feed-forward."""
 
 from __future__ import annotations
 
@@ -15,11 +15,17 @@ DEMO_STUDY = {
     "study": {"name": "demo", "seed": 1, "description": "assistlab demo: the paper end to end"},
     "participants": [{"id": "P1", "human": "leader"}],
     "acquisition": {"states": 40},
+    # (a)-(d) as in the paper, eq. (7); then the same gains with the feed-forward
+    # of exact tracking, which is what lowers the human's effort (README, "Findings")
     "conditions": [
         {"name": "a", "controller": "lqr"},
         {"name": "b", "controller": "risk-neutral"},
         {"name": "c", "controller": "risk-averse"},
         {"name": "d", "controller": "risk-seeking"},
+        {"name": "a+ff", "controller": "lqr", "params": {"feedforward": True}},
+        {"name": "b+ff", "controller": "risk-neutral", "params": {"feedforward": True}},
+        {"name": "c+ff", "controller": "risk-averse", "params": {"feedforward": True}},
+        {"name": "d+ff", "controller": "risk-seeking", "params": {"feedforward": True}},
     ],
     "evaluation": {"repetitions": 1, "order": "sequential"},
 }

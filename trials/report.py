@@ -44,16 +44,20 @@ def mean_ci(values) -> tuple[float, float, int]:
 
 
 def summarise(rows: list[dict]) -> list[dict]:
-    """One dict per (controller, human profile) of evaluation trials, plus the unassisted run 1."""
+    """One dict per (condition, controller, human profile) of evaluation trials, plus run 1.
+
+    Conditions keep apart what shares a controller (another theta, the
+    feed-forward option); the unassisted acquisition run 1 is the baseline.
+    """
     groups = defaultdict(list)
     for r in rows:
         if r["phase"] == "evaluation":
-            groups[(r["controller"], r["human"])].append(r)
+            groups[(r["human"], r["condition"], r["controller"])].append(r)
         elif r["phase"] == "acquisition" and r["condition"] == "run1":
-            groups[("none (acquisition run 1)", r["human"])].append(r)
+            groups[(r["human"], "unassisted (run 1)", "none")].append(r)
     out = []
-    for (controller, human), members in sorted(groups.items(), key=lambda kv: (kv[0][1], kv[0][0])):
-        entry = {"controller": controller, "human": human, "n": len(members)}
+    for (human, condition, controller), members in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][2] != "none", kv[0][1])):
+        entry = {"condition": condition, "controller": controller, "human": human, "n": len(members)}
         for key in REPORT_METRICS:
             m, h, _ = mean_ci(r[key] * _SCALE.get(key, 1.0) for r in members)
             entry[key] = m
@@ -70,11 +74,11 @@ def _cell(m: float, h: float) -> str:
 
 def tables(summary: list[dict]) -> tuple[str, str, str]:
     """(terminal text, CSV, Markdown) of the summary."""
-    header = ["controller", "human", "n"] + [f"{t} ({u})" for t, u in REPORT_METRICS.values()]
-    cells = [[s["controller"], s["human"], str(s["n"])] +
+    header = ["condition", "controller", "human", "n"] + [f"{t} ({u})" for t, u in REPORT_METRICS.values()]
+    cells = [[s["condition"], s["controller"], s["human"], str(s["n"])] +
              [_cell(s[k], s[k + "_ci95"]) for k in REPORT_METRICS] for s in summary]
     text = grid(header, cells)
-    csv_cols = ["controller", "human", "n"] + [c for k in REPORT_METRICS for c in (k, k + "_ci95")]
+    csv_cols = ["condition", "controller", "human", "n"] + [c for k in REPORT_METRICS for c in (k, k + "_ci95")]
     buf = io.StringIO()
     buf.write(",".join(csv_cols) + "\n")
     for s in summary:
@@ -88,7 +92,7 @@ def tables(summary: list[dict]) -> tuple[str, str, str]:
 
 
 def boxplots(rows: list[dict], path: Path) -> Path:
-    """Box plots of each report metric by controller (evaluation trials and run 1)."""
+    """Box plots of each report metric by condition (evaluation trials and the unassisted run 1)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -97,11 +101,13 @@ def boxplots(rows: list[dict], path: Path) -> Path:
 
     labels = []
     by = defaultdict(list)
+    color = {}
     for r in rows:
         if r["phase"] == "evaluation":
-            key = r["controller"]
+            key = f"{r['condition']} ({r['controller']})"
+            color[key] = r["controller"]
         elif r["phase"] == "acquisition" and r["condition"] == "run1":
-            key = "unassisted"
+            key = color.setdefault("unassisted", "unassisted")
         else:
             continue
         if key not in labels:
@@ -113,14 +119,14 @@ def boxplots(rows: list[dict], path: Path) -> Path:
         data = [[r[key] * _SCALE.get(key, 1.0) for r in by[lab] if r[key] == r[key]] for lab in labels]
         bp = ax.boxplot(data, patch_artist=True, widths=0.6)
         for patch, lab in zip(bp["boxes"], labels):
-            patch.set_facecolor(CONTROLLER_COLORS.get(lab, "#bbbbbb"))
+            patch.set_facecolor(CONTROLLER_COLORS.get(color[lab], "#bbbbbb"))
             patch.set_alpha(0.75)
         for i, d in enumerate(data, start=1):
             ax.plot(np.full(len(d), i) + np.linspace(-0.08, 0.08, len(d)), d, "k.", ms=4, alpha=0.6)
         ax.set_xticks(range(1, len(labels) + 1), labels, rotation=30, ha="right")
         ax.set_title(f"{title} ({unit})")
         ax.grid(axis="y", alpha=0.3)
-    fig.suptitle("evaluation trials by controller")
+    fig.suptitle("evaluation trials by condition")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -191,6 +191,8 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "") -> Study:
         where = f"conditions[{i}]"
         _unknown_keys(src, where, c, _SECTIONS["conditions"])
         cname = _str(src, f"{where}.name", c.get("name"))
+        if any(ch in cname for ch in "/\\ ") or cname.startswith("."):
+            _fail(src, f"{where}.name", f"must be a plain name (no spaces or slashes), got {cname!r}")
         try:
             ctrl = controllers.canonical(_str(src, f"{where}.controller", c.get("controller")))
         except InputError as exc:
