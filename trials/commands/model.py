@@ -27,8 +27,8 @@ def add_arguments(p):
     fit = sub.add_parser("fit", help="fit a model to demonstration files", description=(
         "Fit a left-to-right HMM on [t, x, y, vx, vy, u_x, u_y] to the demonstrations and, with "
         "Gaussian mixture regression on time, derive the reference (mean and covariance of the "
-        "state and the force at every control step). DEMO files: trial .npz, .csv (header "
-        "t,x,y,vx,vy,fx,fy), pbdlib 2Dletters .mat. Nothing is written when an input is bad."))
+        "state and the force at every control step). DEMO files: trial .npz, trial .rrd (Rerun "
+        "recording), .csv (header t,x,y,vx,vy,fx,fy), pbdlib 2Dletters .mat. Nothing is written when an input is bad."))
     fit.add_argument("demos", nargs="+", metavar="DEMO", type=Path, help="demonstration file(s)")
     fit.add_argument("--states", type=int, default=40, help="HMM states (default 40, as in the paper)")
     fit.add_argument("--out", type=Path, required=True, metavar="MODEL.npz", help="model file to write")
@@ -50,6 +50,7 @@ def add_arguments(p):
 def _run_fit(args) -> int:
     from models.demonstrations import MatImport, load_all
     from models.task_model import TaskModel
+    import trials.rrd  # noqa: F401  (registers the .rrd loader: recorded trials are demonstrations too)
 
     if args.seed < 0:
         raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
