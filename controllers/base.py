@@ -86,9 +86,11 @@ class Controller:
             self._nK = K.shape[0]
             self._nM = mean.shape[0]
             self.force = self._force_diag
+            self._K_rows = self._mean_rows = None  # a stale bound Controller.force fails loudly
         else:
             self._K_rows = K.reshape(K.shape[0], 8).tolist()
             self._mean_rows = mean.tolist()
+            self._kx = self._ky = self._kvx = self._kvy = None
         if feedforward is None:
             self.ff_ = np.zeros((K.shape[0], 2))
         else:

@@ -80,3 +80,28 @@ def synthetic_reference(duration: float = 20.0, dt: float = 1e-3, seed: int = 0,
     force_cov[:, 0, 1] = force_cov[:, 1, 0] = 0.2 * np.sqrt(force_cov[:, 0, 0] * force_cov[:, 1, 1])
     return Reference(t=t, dt=dt, mean=mean, cov=cov, force_mean=force_mean, force_cov=force_cov,
                      source=f"synthetic(seed={seed})")
+
+
+def constant_reference(T: int, dt: float = 1e-3, *, pos_var: float = 1e-5, vel_var: float = 1e-4,
+                       force_var: float = 100.0, mean=None) -> Reference:
+    """A Reference with constant diagonal covariances (constant Mahalanobis weights).
+
+    Parameters
+    ----------
+    T : int
+        Steps.
+    pos_var, vel_var : float or (2,) array
+        State variances, m^2 and m^2/s^2.
+    force_var : float or (2,) array
+        Force variance Sigma_eps, N^2.
+    mean : ndarray (T, 4), optional
+        State mean (zeros by default).
+    """
+    pos_var = np.broadcast_to(np.asarray(pos_var, dtype=float), (2,))
+    vel_var = np.broadcast_to(np.asarray(vel_var, dtype=float), (2,))
+    force_var = np.broadcast_to(np.asarray(force_var, dtype=float), (2,))
+    cov = np.tile(np.diag(np.concatenate([pos_var, vel_var])), (T, 1, 1))
+    force_cov = np.tile(np.diag(force_var), (T, 1, 1))
+    mean = np.zeros((T, 4)) if mean is None else mean
+    return Reference(t=np.arange(T) * dt, dt=dt, mean=mean, cov=cov, force_mean=np.zeros((T, 2)),
+                     force_cov=force_cov, source="constant-reference")
