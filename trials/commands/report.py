@@ -6,7 +6,7 @@ from pathlib import Path
 
 from trials.report import report
 
-HELP = "summarise a study folder: controller x profile table with 95% CIs, box plots, Fig. 7 per participant"
+HELP = "summarise a study folder: controller x profile table with 95 percent CIs, box plots, Fig. 7 per participant"
 
 
 def add_arguments(p):
