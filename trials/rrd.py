@@ -18,6 +18,7 @@ Importing this module registers the ``.rrd`` demonstration loader with
 from __future__ import annotations
 
 import json
+import tempfile
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,6 +52,10 @@ class Recording:
         Every entity -> number of temporal rows (0 for static-only entities).
     footer : bool
         Whether the file was closed properly (has its footer and manifest).
+    sim_time_ns : (int, int) or None
+        First and last ``sim_time`` of the 1 kHz signals, ns.
+    ignored_bytes : int
+        Bytes of a partly written last message that were not read (killed writer).
     """
 
     path: Path
@@ -62,6 +67,7 @@ class Recording:
     entities: dict = field(default_factory=dict)
     footer: bool = True
     sim_time_ns: tuple[int, int] | None = None
+    ignored_bytes: int = 0
 
     @property
     def trial(self) -> dict:
@@ -92,7 +98,10 @@ class Recording:
 
     @property
     def duration(self) -> float:
-        """Time spanned by the 1 kHz signals, s."""
+        """Time spanned by the trial rows in the file (first to last), s."""
+        dt = self.trial.get("dt")
+        if dt is not None:
+            return max(self.rows - 1, 0) * float(dt)
         if self.sim_time_ns is None:
             return 0.0
         return (self.sim_time_ns[1] - self.sim_time_ns[0]) * 1e-9
@@ -152,6 +161,8 @@ class Recording:
                 self.status, f"status {self.status}"))
         if not self.footer:
             why.append("no footer: the file was not closed")
+        if self.ignored_bytes:
+            why.append(f"the last {self.ignored_bytes} bytes, a partly written message, were ignored")
         lines = [f"recording   {self.path}",
                  f"status      {verdict}" + (f" ({'; '.join(why)})" if why else ""),
                  f"app id      {self.application_id}",
@@ -189,16 +200,67 @@ def _scalar(values):
 def read_recording(path) -> Recording:
     """Read every chunk of a trial recording.
 
+    A file whose writer was killed in the middle of a message ends in a partial
+    message, which ``RrdReader`` refuses; we then read a copy cut before that
+    message (the file itself is left alone) and report the bytes ignored.
+
     Raises
     ------
     InputError
         The file is missing, not an ``.rrd``, unreadable, or holds no recording.
     """
-    import rerun as rr
-
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such file")
+    try:
+        return _read(path, path)
+    except _Unreadable as exc:
+        cut = _complete_prefix(path)
+        if cut is None or cut == path.stat().st_size:
+            raise InputError(f"{path}: not a readable Rerun recording ({exc})") from None
+    with tempfile.TemporaryDirectory(prefix="assistlab-rrd-") as tmp:
+        copy = Path(tmp) / path.name
+        with open(path, "rb") as src, open(copy, "wb") as dst:
+            dst.write(src.read(cut))
+        try:
+            rec = _read(copy, path)
+        except _Unreadable as exc:
+            raise InputError(f"{path}: not a readable Rerun recording ({exc})") from None
+    rec.ignored_bytes = path.stat().st_size - cut
+    rec.footer = False
+    return rec
+
+
+class _Unreadable(Exception):
+    """RrdReader refused the file (message: its reason, on one line)."""
+
+
+#: RRD framing (rerun-sdk 0.41): a 12-byte file header ("RRF2", version, options),
+#: then messages, each a 16-byte header (kind u64, payload length u64, little endian) and its payload
+_FILE_HEADER = 12
+_MESSAGE_HEADER = 16
+
+
+def _complete_prefix(path: Path) -> int | None:
+    """Bytes of ``path`` up to the end of its last complete message (None: not an RRD)."""
+    size = path.stat().st_size
+    with open(path, "rb") as fh:
+        if fh.read(4) != b"RRF2":
+            return None
+        pos = _FILE_HEADER
+        while pos + _MESSAGE_HEADER <= size:
+            fh.seek(pos + 8)
+            length = int.from_bytes(fh.read(8), "little")
+            if pos + _MESSAGE_HEADER + length > size:
+                break
+            pos += _MESSAGE_HEADER + length
+    return pos
+
+
+def _read(path: Path, shown: Path) -> Recording:
+    """Read ``path`` into a Recording named ``shown``; raises _Unreadable when RrdReader fails."""
+    import rerun as rr
+
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
@@ -206,11 +268,11 @@ def read_recording(path) -> Recording:
             stores = reader.recordings()
         footer = not any("no footer" in str(w.message) for w in caught)
     except (RuntimeError, ValueError, OSError) as exc:
-        raise InputError(f"{path}: not a readable Rerun recording ({_one_line(exc)})") from None
+        raise _Unreadable(_one_line(exc)) from None
     if not stores:
-        raise InputError(f"{path}: holds no recording (only a blueprint?)")
+        raise InputError(f"{shown}: holds no recording (only a blueprint?)")
     store = stores[0]
-    rec = Recording(path=path, application_id=store.application_id, recording_id=store.recording_id,
+    rec = Recording(path=shown, application_id=store.application_id, recording_id=store.recording_id,
                     footer=footer)
     parts: dict[str, list] = {}
     props: dict[str, list] = {}
@@ -234,7 +296,7 @@ def read_recording(path) -> Recording:
                 widths = np.diff(offsets)
                 width = int(widths[0]) if widths.size else 0
                 if widths.size and np.any(widths != width):
-                    raise InputError(f"{path}: {entity} changes its number of series")
+                    raise InputError(f"{shown}: {entity} changes its number of series")
                 values = values[offsets[0]:offsets[-1]].reshape(-1, width) if width else values.reshape(0, 0)
                 parts.setdefault(entity, []).append((ticks, values))
                 if "sim_time" in names:
@@ -242,10 +304,8 @@ def read_recording(path) -> Recording:
                     if ns.size:
                         t_lo = int(ns.min()) if t_lo is None else min(t_lo, int(ns.min()))
                         t_hi = int(ns.max()) if t_hi is None else max(t_hi, int(ns.max()))
-    except InputError:
-        raise
     except (RuntimeError, ValueError, OSError) as exc:
-        raise InputError(f"{path}: damaged Rerun recording ({_one_line(exc)})") from None
+        raise _Unreadable(_one_line(exc)) from None
 
     for entity, blocks in parts.items():
         ticks = np.concatenate([b[0] for b in blocks])
