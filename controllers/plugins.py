@@ -41,7 +41,7 @@ import numpy as np
 
 from controllers import riccati, weights
 from controllers.base import Controller
-from controllers.registry import register
+from controllers.registry import get as _registry_get, register
 from models.errors import InputError
 from models.reference import Reference
 
@@ -330,3 +330,13 @@ def admissible_theta(A, B, dt, reference: Reference, horizon: int | None = None,
     ``params`` configure the controller (wp, wv, R, full_covariance, ...).
     """
     return RiskAverse(**params).admissible_theta(A, B, dt, reference, horizon)
+
+
+#: the paper's four controllers, in Fig. 7 order
+PAPER_SET = ("lqr", "risk-neutral", "risk-averse", "risk-seeking")
+
+
+def plan_paper_set(A, B, dt, reference: Reference, params: dict[str, dict] | None = None) -> dict[str, RiccatiController]:
+    """Plan (a)-(d) on one reference; ``params`` maps a name to its parameters (defaults otherwise)."""
+    params = params or {}
+    return {name: _registry_get(name, **params.get(name, {})).plan(A, B, dt, reference) for name in PAPER_SET}
