@@ -182,7 +182,6 @@ class Window:
         self.surface = pg.display.set_mode(size, flags)
         self._fonts: dict[int, object] = {}
         self._static = None
-        self._jpeg_surface = None
         self._layout()
 
     # -- geometry ---------------------------------------------------------------
@@ -459,20 +458,25 @@ class Window:
         """The last drawn frame as an array (height, width, 3) of uint8 RGB."""
         return np.ascontiguousarray(self.pg.surfarray.array3d(self.surface).transpose(1, 0, 2))
 
+    def snapshot(self):
+        """A copy of the last drawn frame (a Surface), for encoding elsewhere."""
+        return self.surface.copy()
+
+    def encode_jpeg(self, surface, max_width: int = 640) -> bytes:
+        """``surface`` scaled down to at most ``max_width`` px wide, as JPEG bytes.
+
+        Safe off the drawing thread: it touches only ``surface``.
+        """
+        w, h = surface.get_size()
+        if w > max_width:
+            surface = self.pg.transform.smoothscale(surface, (max_width, max(1, int(round(h * max_width / w)))))
+        buf = io.BytesIO()
+        self.pg.image.save(surface, buf, "frame.jpg")
+        return buf.getvalue()
+
     def jpeg(self, max_width: int = 640) -> bytes:
         """The last drawn frame, JPEG-encoded, scaled down to at most ``max_width`` px wide."""
-        pg = self.pg
-        w, h = self.size
-        src = self.surface
-        if w > max_width:
-            size = (max_width, max(1, int(round(h * max_width / w))))
-            if self._jpeg_surface is None or self._jpeg_surface.get_size() != size:
-                self._jpeg_surface = pg.Surface(size).convert()
-            pg.transform.smoothscale(self.surface, size, self._jpeg_surface)
-            src = self._jpeg_surface
-        buf = io.BytesIO()
-        pg.image.save(src, buf, "frame.jpg")
-        return buf.getvalue()
+        return self.encode_jpeg(self.surface, max_width)
 
     def save(self, path) -> Path:
         """Write the last drawn frame as an image (PNG by the file's suffix)."""

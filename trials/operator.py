@@ -32,6 +32,8 @@ Esc aborts the trial in progress only; the finished ones are the caller's.
 from __future__ import annotations
 
 import math
+import queue
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -54,6 +56,9 @@ CAPTURE_RATE = 10.0        #: Hz, window frames into the recording
 MAX_CATCHUP = 0.1          #: s of physics one frame may catch up; beyond, time is dropped
 TRAIL_SECONDS = 3.0        #: s of trail behind the object
 OPERATOR_TIME_LIMIT = 60.0 #: s, default length limit of an operator trial
+#: rows per recording chunk in operator sessions: ~1.7 ms every 15 frames rather than
+#: ~3 ms (and up to 7 ms) every 60; the cost is mostly per chunk, not per row
+OPERATOR_CHUNK_STEPS = 250
 COUNTDOWN = 3              #: s of countdown before a trial
 RATING_QUESTION = "How helpful was the assistance?  1 = not at all ... 7 = very"
 
@@ -128,6 +133,49 @@ class LoopStats:
                 "overruns": self.overruns, "dropped_steps": self.dropped_steps}
 
 
+class RecordWorker:
+    """One background thread that feeds a recording: chunks of signals and window frames.
+
+    The frame loop only hands work over; the recording's cost (arrow
+    conversion, JPEG encoding, file writes) then runs while the loop sleeps
+    between frames, instead of inside a frame.  Jobs run in order; the
+    recorder is touched by this thread only between ``begin`` and ``end``,
+    which the loop calls with the worker idle (:meth:`close`).  An error in a
+    job is raised again by :meth:`close`.
+    """
+
+    def __init__(self):
+        self._q: queue.SimpleQueue = queue.SimpleQueue()
+        self.error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="assistlab-record", daemon=True)
+        self._thread.start()
+
+    def submit(self, fn, *args) -> None:
+        self._q.put((fn, args))
+
+    def _run(self) -> None:
+        while True:
+            job = self._q.get()
+            if job is None:
+                return
+            if self.error is not None:
+                continue
+            fn, args = job
+            try:
+                fn(*args)
+            except BaseException as exc:  # raised on the loop's thread by close()
+                self.error = exc
+
+    def close(self) -> None:
+        """Finish the queued jobs and stop; raise the first job error, if any."""
+        if self._thread.is_alive():
+            self._q.put(None)
+            self._thread.join()
+        if self.error is not None:
+            error, self.error = self.error, None
+            raise error
+
+
 # -- one trial's physics and log -------------------------------------------------
 def plan_controller(controller, reference: Reference | None, params: dict | None = None):
     """A planned controller from a registry name (or an instance), checked against the reference."""
@@ -181,8 +229,11 @@ class TrialRun:
         self._flushed = 0
         self.info = dict(info or {}, controller=controller.name, theta=getattr(controller, "theta_", 0.0),
                          human="operator", input=input_device.name, dt=DT)
+        self.worker = None
+        self.pending: list[tuple] = []
         if record is not None:
             record.begin(self.info, track, reference, controller)
+            self.worker = RecordWorker()
 
     def advance(self, k_target: int) -> None:
         """Run steps until ``k`` rows are logged up to ``k_target`` (or the trial ends)."""
@@ -215,9 +266,29 @@ class TrialRun:
             k += 1
         self.k = k
         self.view.rows = k
-        if self.record is not None and (self.done or k - self._flushed >= self.record.chunk_steps):
-            self.record.chunk(self._views(k), self._flushed, k)
+
+    def flush_record(self) -> None:
+        """Send the rows logged since the last chunk once a chunk is full (or the trial is done).
+
+        Kept out of :meth:`advance` so that the recording's cost lands after the
+        frame is drawn, not between the clock and the physics.
+        """
+        k = self.k
+        if self.record is not None and k > self._flushed and (self.done or k - self._flushed >= self.record.chunk_steps):
+            self.pending.append((self.record.chunk, self._views(k), self._flushed, k))
             self._flushed = k
+
+    def dispatch(self) -> None:
+        """Hand the pending recording jobs to the worker thread.
+
+        The loop calls this at the end of a frame, just before it sleeps: the
+        worker then holds the GIL while the loop has nothing to do, instead
+        of stalling the frame in the middle.
+        """
+        if self.worker is not None and self.pending:
+            for fn, *args in self.pending:
+                self.worker.submit(fn, *args)
+            self.pending.clear()
 
     def _views(self, n: int) -> dict:
         """The log arrays as views of the buffer (no copy: a recorder reads rows k0:k1)."""
@@ -265,15 +336,21 @@ class TrialRun:
         metrics = trial_metrics(log, self.track, DT, self.reached, self.device.limits)
         self.info["coupling_saturation_steps"] = self.device.coupling_saturated
         if self.record is not None:
-            self.record.end(log, metrics if complete else None, complete=complete)
-            self.record = None
+            record, self.record = self.record, None
+            self.dispatch()
+            self.worker.close()
+            record.end(log, metrics if complete else None, complete=complete)
         return TrialResult(log=log, metrics=metrics, info=dict(self.info))
 
     def abort(self) -> None:
         """Close the recording as interrupted (the trial is not kept)."""
         if self.record is not None:
-            self.record.end(self.view.arrays(self.k), None, complete=False)
-            self.record = None
+            record, self.record = self.record, None
+            try:
+                self.dispatch()
+                self.worker.close()
+            finally:
+                record.end(self.view.arrays(self.k), None, complete=False)
 
 
 # -- recording the window -----------------------------------------------------------
@@ -283,9 +360,13 @@ def operator_recorder(path, **kwargs):
     Its ``frame(k, jpeg)`` logs one JPEG under ``/window/frame``
     (``rr.EncodedImage``, ``image/jpeg``) at ``sim_time = k dt`` and ``tick = k``,
     beside the signals, so a reviewer sees what the person saw.
-    ``kwargs`` go to the Recorder (``app_id``, ``properties``, ...).
+    ``kwargs`` go to the Recorder (``app_id``, ``properties``, ...); ``chunk_steps``
+    defaults to ``OPERATOR_CHUNK_STEPS``.
     """
     from trials.recording import Recorder
+    import pyarrow  # noqa: F401  (imported by the first chunk otherwise: a 15 ms hitch mid-trial)
+
+    kwargs.setdefault("chunk_steps", OPERATOR_CHUNK_STEPS)
 
     class OperatorRecorder(Recorder):
         frames_sent = 0
@@ -392,12 +473,18 @@ class OperatorLoop:
         self.capture = capture
         self.capture_width = capture_width
         self.frames = frames
+        #: stop after this many frames (headless runs); loops then return "frames"
+        self.max_frames: int | None = None
         self.stats = LoopStats(clock="simulated" if self.clock.simulated else "wall")
         self.hud_extra: list[tuple[str, str]] = []
         self.hints = ""
         self.message = ""
         self._message_until = 0.0
         self._last_lag = float("nan")
+
+    @property
+    def out_of_frames(self) -> bool:
+        return self.max_frames is not None and self.stats.frames >= self.max_frames
 
     def say(self, message: str, seconds: float = 4.0) -> None:
         """Show ``message`` on the message line for ``seconds`` of frames."""
@@ -423,7 +510,7 @@ class OperatorLoop:
             for ev in events:
                 self.input.handle(ev, w.view)
             if k_target is None:
-                k_target = int((self.clock.now() - t0) / DT) + 1
+                k_target = int((self.clock.now() - t0) / DT)
                 behind = k_target - run.k
                 cap = int(MAX_CATCHUP / DT)
                 if behind > cap:
@@ -437,14 +524,18 @@ class OperatorLoop:
                 lag = (self.clock.now() - t0) - run.k * DT
                 self._last_lag = lag
         w.draw(self.scene(run, overlay))
-        if run is not None and phase == "trial" and self.capture is not None:
-            self._maybe_capture(run)
+        if run is not None and phase == "trial":
+            if self.capture is not None:
+                self._maybe_capture(run)
+            run.flush_record()
         work = time.perf_counter() - start
         self.stats.frame_s.append(work)
         if lag is not None:
             self.stats.lag_s.append(lag)
         if work > self.clock.period:
             self.stats.overruns += 1
+        if run is not None:
+            run.dispatch()
         self.clock.wait_frame()
         return events
 
@@ -452,7 +543,12 @@ class OperatorLoop:
         due = getattr(run, "_next_capture", 0)
         if run.k >= due or run.done:
             k = max(0, run.k - 1)
-            self.capture(k, self.window.jpeg(self.capture_width))
+            if run.worker is not None:
+                # a scaled copy now; the encoding in the background
+                run.pending.append((_encode_and, self.capture, k, self.window.snapshot(), self.window,
+                                    self.capture_width))
+            else:
+                self.capture(k, self.window.jpeg(self.capture_width))
             run._next_capture = run.k + int(round(1.0 / (CAPTURE_RATE * DT)))
 
     def scene(self, run: TrialRun | None, overlay: Overlay | None = None) -> SceneState:
@@ -496,6 +592,8 @@ class OperatorLoop:
                         return answer
             if self.window.closed:
                 return "closed"
+            if self.out_of_frames and not run.done:
+                return "frames"
         return "done"
 
     def wait_key(self, phase: str, overlay: Overlay, run: TrialRun | None, keys: dict, timeout: float | None = None):
@@ -513,8 +611,14 @@ class OperatorLoop:
                         return keys[ev.key]
             if self.window.closed:
                 return "closed"
+            if self.out_of_frames:
+                return "frames"
             if t_end is not None and self.clock.now() >= t_end:
                 return None
+
+
+def _encode_and(capture, k: int, surface, window: Window, width: int) -> None:
+    capture(k, window.encode_jpeg(surface, width))
 
 
 # -- a study's operator trial -----------------------------------------------------------
@@ -525,7 +629,8 @@ class OperatorOutcome:
     Attributes
     ----------
     status : str
-        ``"done"``, ``"aborted"`` (Esc) or ``"closed"`` (window closed).
+        ``"done"``, ``"aborted"`` (Esc), ``"closed"`` (window closed) or
+        ``"frames"`` (the loop's ``max_frames`` ran out).
     result : TrialResult or None
         The trial, when done.
     rating : int or None
