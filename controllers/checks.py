@@ -51,7 +51,7 @@ def _rel(a, b) -> float:
     return float(np.linalg.norm(a - b) / max(np.linalg.norm(b), 1e-300))
 
 
-def _rel_steps(a, b) -> float:
+def rel_steps(a, b) -> float:
     """Largest per-step relative error ``||a[k] - b[k]|| / ||b[k]||``."""
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
@@ -231,7 +231,7 @@ def check_fast_vs_direct(A, B, dt, controller: str, duration: float = 5.0) -> Ch
     ref = synthetic_reference(duration=duration, dt=dt, seed=1)
     fast = get(controller).plan(A, B, dt, ref)
     direct = get(controller, solver="direct").plan(A, B, dt, ref)
-    err = max(_rel_steps(fast.K_, direct.K_), _rel_steps(fast.Pi_, direct.Pi_))
+    err = max(rel_steps(fast.K_, direct.K_), rel_steps(fast.Pi_, direct.Pi_))
     return Check(f"{fast.name}: axis-decoupled vs direct 4x4 ({ref.T} steps)", err, 1e-9,
                  f"solver {fast.solver_}")
 
