@@ -1,0 +1,177 @@
+"""The (risk-sensitive) Riccati recursion, eq. (8)-(9) and (12)-(13), against second derivations."""
+
+import re
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+import controllers
+from controllers import riccati, weights
+from controllers.riccati import RiccatiBreakdown, format_bound, guaranteed_theta
+import refs
+
+A, B = refs.plant()
+
+
+def literal_recursion(A, B, Q, R, Su, theta):
+    """Eq. (12)-(13) as printed, with explicit inverses (the code never inverts Pi).
+
+    Returns K (T-1, 2, 4), Pi (T, 4, 4) and the breakdown step (or None), found
+    from the eigenvalues of Pi^-1 + W.
+    """
+    T = Q.shape[0]
+    Rinv = np.linalg.inv(R)
+    Pi = np.empty((T, 4, 4))
+    K = np.empty((T - 1, 2, 4))
+    Pi[-1] = Q[-1]
+    for k in range(T - 2, -1, -1):
+        S = np.linalg.inv(Pi[k + 1]) + B @ Rinv @ B.T + theta * Su[k]
+        if np.linalg.eigvalsh(0.5 * (S + S.T))[0] <= 0:
+            return K, Pi, k
+        X = np.linalg.inv(S)
+        K[k] = Rinv @ B.T @ X @ A
+        Pi[k] = Q[k] + A.T @ X @ A
+    return K, Pi, None
+
+
+def full_Q(c):
+    return c.weights_ if c.weights_.ndim == 3 else np.einsum("ti,ij->tij", c.weights_, np.eye(4))
+
+
+def rel_steps(a, b):
+    axes = tuple(range(1, a.ndim))
+    return np.max(np.sqrt(((a - b) ** 2).sum(axes)) / np.sqrt((b ** 2).sum(axes)))
+
+
+@pytest.mark.parametrize("theta", [0.0, -2e-3, 2e-3])
+@pytest.mark.parametrize("full", [False, True])
+def test_plan_matches_the_printed_equations(theta, full):
+    ref = refs.random_reference(400, seed=1, correlation=0.4 if full else 0.0, force_correlation=0.3 if full else 0.0)
+    name = "risk-neutral" if theta == 0 else ("risk-averse" if theta < 0 else "risk-seeking")
+    c = controllers.get(name, theta=None if theta == 0 else theta, full_covariance=full).plan(A, B, refs.DT, ref)
+    sigma_eps = ref.force_cov if full else np.einsum("tii->ti", ref.force_cov)[:, :, None] * np.eye(2)
+    Su = B @ sigma_eps @ B.T                      # Sigma_u = B Sigma_eps B'
+    K, Pi, step = literal_recursion(A, B, full_Q(c), np.eye(2), Su, theta)
+    assert step is None
+    assert c.solver_ == ("direct" if full else "axes")
+    assert rel_steps(c.K_, K) < 1e-9
+    assert rel_steps(c.Pi_, Pi) < 1e-9
+
+
+@pytest.mark.parametrize("theta", [0.0, -3e-3, 3e-3])
+def test_axis_decoupled_equals_direct(theta):
+    ref = refs.random_reference(3000, seed=2)
+    name = "risk-neutral" if theta == 0 else ("risk-averse" if theta < 0 else "risk-seeking")
+    kw = {} if theta == 0 else {"theta": theta}
+    fast = controllers.get(name, **kw).plan(A, B, refs.DT, ref)
+    direct = controllers.get(name, solver="direct", **kw).plan(A, B, refs.DT, ref)
+    assert (fast.solver_, direct.solver_) == ("axes", "direct")
+    assert rel_steps(fast.K_, direct.K_) < 1e-9
+    assert rel_steps(fast.Pi_, direct.Pi_) < 1e-9
+    # feed-forward: the general per-axis loop against the direct affine recursion
+    fast = controllers.get(name, feedforward=True, **kw).plan(A, B, refs.DT, ref)
+    direct = controllers.get(name, feedforward=True, solver="direct", **kw).plan(A, B, refs.DT, ref)
+    assert rel_steps(fast.K_, direct.K_) < 1e-9
+    assert np.abs(fast.ff_ - direct.ff_).max() <= 1e-9 * np.abs(direct.ff_).max()
+
+
+@pytest.mark.parametrize("solver", ["axes", "direct"])
+def test_pi_symmetric_positive_definite(solver):
+    ref = refs.random_reference(2000, seed=3)
+    c = controllers.get("risk-averse", solver=solver).plan(A, B, refs.DT, ref)
+    Pi = c.Pi_
+    assert np.array_equal(Pi, np.swapaxes(Pi, 1, 2))
+    assert np.linalg.eigvalsh(Pi)[:, 0].min() > 0
+
+
+def test_mahalanobis_weights_diagonal_default():
+    ref = refs.random_reference(50, seed=4, correlation=0.5)
+    c = controllers.get("b").plan(A, B, refs.DT, ref)
+    var = np.array([[ref.cov[k, i, i] for i in range(4)] for k in range(ref.T)])
+    np.testing.assert_allclose(c.weights_, np.array([1e-2, 1e-2, 1e-3, 1e-3]) / var, rtol=1e-14)
+    lqr = controllers.get("a").plan(A, B, refs.DT, ref)
+    np.testing.assert_array_equal(lqr.weights_, np.tile([1e5, 1e5, 1e4, 1e4], (ref.T, 1)))
+
+
+def test_mahalanobis_full_covariance_is_symmetric_inverse_sqrt():
+    ref = refs.random_reference(30, seed=5, correlation=0.6)
+    c = controllers.get("b", full_covariance=True).plan(A, B, refs.DT, ref)
+    Q = np.diag([1e-2, 1e-2, 1e-3, 1e-3])
+    for k in (0, 13, 29):
+        Si = np.real(scipy.linalg.sqrtm(np.linalg.inv(ref.cov[k])))
+        np.testing.assert_allclose(c.weights_[k], Si @ Q @ Si, rtol=1e-8, atol=1e-8 * np.abs(Si @ Q @ Si).max())
+    # with uncorrelated covariances, the full path gives the diagonal plan
+    ref = refs.random_reference(1500, seed=6)
+    full = controllers.get("c", full_covariance=True).plan(A, B, refs.DT, ref)
+    diag = controllers.get("c").plan(A, B, refs.DT, ref)
+    assert rel_steps(full.K_, diag.K_) < 1e-9
+
+
+def test_breakdown_names_the_step_of_the_printed_equations():
+    ref = refs.random_reference(3000, seed=7, force_peak=25.0)
+    bound = controllers.admissible_theta(A, B, refs.DT, ref)
+    theta = 1.5 * bound
+    c = controllers.get("c", theta=theta)
+    with pytest.raises(RiccatiBreakdown) as info:
+        c.plan(A, B, refs.DT, ref)
+    Q = weights.mahalanobis_diag(ref, 1e-2, 1e-3)
+    Su = B @ (np.einsum("tii->ti", ref.force_cov)[:, :, None] * np.eye(2)) @ B.T
+    _, _, step = literal_recursion(A, B, np.einsum("ti,ij->tij", Q, np.eye(4)), np.eye(2), Su, theta)
+    assert info.value.step == step
+    msg = str(info.value)
+    m = re.fullmatch(r"theta=(-[0-9.e+-]+) breaks down at step (\d+); admissible theta > (-[0-9.e+-]+)", msg)
+    assert m, msg
+    assert float(m.group(1)) == pytest.approx(theta, rel=1e-5)
+    assert int(m.group(2)) == step
+    assert bound <= float(m.group(3)) <= bound * (1 - 1e-3)   # 4 digits, rounded toward zero
+    # the direct 4x4 path (Cholesky test) names the same step
+    with pytest.raises(RiccatiBreakdown) as info:
+        controllers.get("c", theta=theta, solver="direct").plan(A, B, refs.DT, ref)
+    assert info.value.step == step
+
+
+def test_admissible_bound_brackets_breakdown():
+    ref = refs.random_reference(4000, seed=8, force_peak=20.0)
+    bound = controllers.admissible_theta(A, B, refs.DT, ref)
+    sigma = weights.force_covariance(ref, False)
+    assert bound <= guaranteed_theta(np.eye(2), sigma) < 0
+    controllers.get("c", theta=bound * (1 - 1e-5)).plan(A, B, refs.DT, ref)
+    with pytest.raises(RiccatiBreakdown):
+        controllers.get("c", theta=bound * (1 + 1e-4)).plan(A, B, refs.DT, ref)
+
+
+def test_bound_tends_to_the_closed_form_on_long_horizons():
+    """Constant force variance s: R^-1 + theta s > 0 is the infinite-horizon condition."""
+    s = 150.0
+    assert guaranteed_theta(np.eye(2), np.tile(np.eye(2) * s, (3, 1, 1))) == pytest.approx(-1 / s, rel=1e-14)
+    ratios = []
+    for T in (2000, 6000, 20000):
+        ref = refs.reference(T, 3e-3, np.sqrt(s))
+        ratios.append(controllers.admissible_theta(A, B, refs.DT, ref) * s)
+    assert all(r < -1 for r in ratios)
+    assert ratios[0] < ratios[1] < ratios[2] < -1 / 1.1
+    # the horizon argument truncates the reference: a shorter horizon admits more
+    ref = refs.reference(6000, 3e-3, np.sqrt(s))
+    assert controllers.admissible_theta(A, B, refs.DT, ref, horizon=2000) == pytest.approx(ratios[0] / s, rel=1e-5)
+
+
+def test_no_force_variance_has_no_bound():
+    ref = refs.reference(500, 3e-3, 0.0)
+    assert controllers.admissible_theta(A, B, refs.DT, ref) == -np.inf
+    c = controllers.get("c", theta=-10.0).plan(A, B, refs.DT, ref)
+    b = controllers.get("b").plan(A, B, refs.DT, ref)
+    np.testing.assert_array_equal(c.K_, b.K_)
+
+
+def test_format_bound_rounds_toward_zero():
+    assert format_bound(-0.0057093811) == "-0.005709"
+    assert format_bound(-1.23456e-7) == "-1.234e-07"
+    assert float(format_bound(-0.99999)) >= -0.99999
+
+
+def test_guaranteed_theta_with_full_R_and_correlated_force():
+    R = np.array([[2.0, 0.5], [0.5, 1.0]])
+    sig = np.array([[[100.0, 30.0], [30.0, 50.0]], [[10.0, 0.0], [0.0, 10.0]]])
+    lam = max(np.linalg.eigvals(R @ s).real.max() for s in sig)   # eig(R S) = eig(R^1/2 S R^1/2)
+    assert guaranteed_theta(R, sig) == pytest.approx(-1 / lam, rel=1e-12)
