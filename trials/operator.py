@@ -510,7 +510,8 @@ class OperatorLoop:
             for ev in events:
                 self.input.handle(ev, w.view)
             if k_target is None:
-                k_target = int((self.clock.now() - t0) / DT)
+                # floor, with a nanosecond of slack so that 3/60 s is 50 steps, not 49
+                k_target = math.floor((self.clock.now() - t0) / DT + 1e-6)
                 behind = k_target - run.k
                 cap = int(MAX_CATCHUP / DT)
                 if behind > cap:

@@ -1,0 +1,222 @@
+"""Operator sessions headless: the autopilot drives the real input path; the trial files and the flow."""
+
+import os
+
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+
+import argparse
+
+import numpy as np
+import pytest
+
+from app.input_devices import KeyboardInput, MouseInput
+from app.track import Track
+from app.window import COLORS, Window
+from models.reference import Reference
+from trials.cli import main
+from trials.loop import run_trial
+from trials.operator import (MouseAutopilot, OperatorLoop, SimulatedClock, TrialRun, operator_recorder,
+                             operator_trial, plan_controller)
+
+M, D, H = 40.0, 90.0, 1e-3
+
+
+def track_reference(track, T=13000, dt=1e-3):
+    t = np.arange(T) * dt
+    pos, vel, acc = track.nominal_trajectory(t)
+    cov = np.zeros((T, 4, 4))
+    cov[:, 0, 0] = cov[:, 1, 1] = 0.003**2
+    cov[:, 2, 2] = cov[:, 3, 3] = 1e-4
+    return Reference(t=t, dt=dt, mean=np.hstack([pos, vel]), cov=cov, force_mean=M * acc + D * vel,
+                     force_cov=np.tile(4.0 * np.eye(2), (T, 1, 1)), source="test reference")
+
+
+def replay_error(log):
+    """Largest deviation of the logged states from eq. (3) driven by the logged forces."""
+    a, b = 1.0 - D * H / M, H / M
+    u = log["force_human"][:-1] + log["force_robot"][:-1]
+    pos = log["pos"][:-1] + H * log["vel"][:-1]
+    vel = a * log["vel"][:-1] + b * u
+    return max(np.abs(pos - log["pos"][1:]).max(), np.abs(vel - log["vel"][1:]).max())
+
+
+@pytest.fixture
+def window():
+    w = Window(Track(), render_mode="rgb_array", size=(960, 720))
+    yield w
+    w.close()
+
+
+def autopilot_loop(window, profile="leader", rating=5, **kw):
+    inp = MouseInput()
+    ap = MouseAutopilot(profile, window.track, 40_001, rating=rating)
+    return OperatorLoop(window, inp, SimulatedClock(), autopilot=ap, **kw)
+
+
+def test_mouse_autopilot_trial_has_the_headless_layout_and_follows_eq3(window):
+    track = window.track
+    ref = track_reference(track)
+    window.set_reference(ref)
+    loop = autopilot_loop(window)
+    run = TrialRun(plan_controller("lqr", ref), track, loop.input, time_limit=30.0, reference=ref)
+    assert loop.run_trial(run) == "done"
+    result = run.result()
+    log = result.log
+    headless = run_trial("lqr", reference=ref, seed=0).log
+    assert set(log) == set(headless)
+    for key in log:
+        assert log[key].shape[1:] == headless[key].shape[1:], key
+    n = len(log["t"])
+    np.testing.assert_allclose(log["t"], np.arange(n) * H, atol=1e-12)
+    assert replay_error(log) < 1e-12
+    # the person's force came through the mouse coupling, and the robot pushed too
+    assert np.abs(log["force_human"]).max() > 1.0 and np.abs(log["force_robot"]).max() > 0.01
+    assert result.metrics["reached_goal"] == 1.0
+    assert result.metrics["time_outside_corridor"] == 0.0
+    assert result.info["human"] == "operator" and result.info["input"] == "mouse"
+
+
+def test_object_is_drawn_where_the_state_is_and_moves(window):
+    loop = autopilot_loop(window)
+    run = TrialRun(plan_controller("none", None), window.track, loop.input, time_limit=30.0)
+    centres = []
+    for i in range(300):
+        loop.frame(run, "trial", t0=0.0)
+        if i in (30, 299):
+            mask = np.all(window.pixels() == COLORS["object"], axis=-1)
+            ys, xs = np.nonzero(mask)
+            centres.append((xs.mean(), ys.mean()))
+            px = window.view.to_px(*run.state()[:2])
+            assert np.hypot(xs.mean() - px[0], ys.mean() - px[1]) < 2.0
+    assert centres[1][1] < centres[0][1] - 50          # up the stem, > 50 px in 4.5 s
+
+
+def test_simulated_clock_gives_16_or_17_steps_a_frame(window):
+    loop = OperatorLoop(window, KeyboardInput(), SimulatedClock())
+    run = TrialRun(plan_controller("none", None), window.track, loop.input, time_limit=30.0)
+    ks = []
+    for _ in range(120):
+        loop.frame(run, "trial", t0=0.0)
+        ks.append(run.k)
+    # frame i runs at i / 60 s: floor(1000 i / 60) steps done, in integers
+    assert ks == [1000 * i // 60 for i in range(120)]
+    assert set(np.diff(ks)) == {16, 17}
+
+
+def test_arrow_keys_push_through_posted_events(window):
+    pg = window.pg
+    loop = OperatorLoop(window, KeyboardInput(force=30.0, tau=0.12), SimulatedClock())
+    run = TrialRun(plan_controller("none", None), window.track, loop.input, time_limit=30.0)
+    pg.event.post(pg.event.Event(pg.KEYDOWN, key=pg.K_RIGHT, mod=0, unicode=""))
+    for _ in range(61):
+        loop.frame(run, "trial", t0=0.0)
+    log = run.result().log
+    # a first-order ramp, one update a frame over the frame's simulated time: after the
+    # 60th frame (steps 983-999) it has ramped over 1000 steps, 30 (1 - e^(-1/0.12)) N
+    assert len(log["t"]) == 1000
+    assert log["force_human"][-1, 0] == pytest.approx(30.0 * (1 - np.exp(-1.0 / 0.12)), rel=1e-12)
+    assert np.all(log["force_human"][:, 1] == 0.0)
+    assert log["pos"][-1, 0] > 0.05
+    assert replay_error(log) < 1e-12
+
+
+def test_study_flow_returns_the_trial_and_the_rating(window):
+    loop = autopilot_loop(window, rating=6)
+    out = operator_trial(loop, "none", title="Trial 1 of 1", countdown=2)
+    assert out.status == "done" and out.rating == 6
+    assert out.result.metrics["reached_goal"] == 1.0
+    # instructions (1 frame), countdown (2 s at 60 Hz), the trial, feedback, rating
+    trial_frames = len(out.result.log["t"]) // 17
+    assert loop.stats.frames >= 1 + 120 + trial_frames
+
+
+class EscapeAt(MouseAutopilot):
+    """The autopilot, pressing Esc once the trial reaches step ``at``."""
+
+    def __init__(self, *a, at=2000, **kw):
+        super().__init__(*a, **kw)
+        self.at = at
+
+    def post(self, phase, k, view):
+        super().post(phase, k, view)
+        if phase == "trial" and k >= self.at:
+            pg = __import__("pygame")
+            pg.event.post(pg.event.Event(pg.KEYDOWN, key=pg.K_ESCAPE, mod=0, unicode="\x1b"))
+
+
+def test_escape_aborts_the_trial_and_keeps_the_finished_one(window, tmp_path):
+    loop = autopilot_loop(window, rating=None)
+    first = operator_trial(loop, "none", countdown=0, ask_rating=False)
+    assert first.status == "done" and first.rating is None
+    first.result.save(tmp_path / "trial-1")
+    loop.autopilot = EscapeAt("leader", window.track, 40_001)
+    rec = operator_recorder(tmp_path / "trial-2.rrd")
+    second = operator_trial(loop, "none", countdown=0, record=rec)
+    assert second.status == "aborted" and second.result is None
+    assert rec.status == "interrupted"
+    kept = np.load(tmp_path / "trial-1" / "trial.npz")
+    np.testing.assert_array_equal(kept["pos"], first.result.log["pos"])
+
+
+def test_recording_holds_the_signals_and_the_window_frames(window, tmp_path):
+    rr = pytest.importorskip("rerun")
+    loop = autopilot_loop(window)
+    rec = operator_recorder(tmp_path / "trial.rrd")
+    out = operator_trial(loop, "none", countdown=0, ask_rating=False, record=rec)
+    assert out.status == "done" and rec.status == "complete"
+    n = len(out.result.log["t"])
+    frames, pos_rows, blobs, media = 0, 0, [], set()
+    for chunk in rr.chunk.RrdReader(str(tmp_path / "trial.rrd")).stream():
+        batch = chunk.to_record_batch()
+        path = str(chunk.entity_path)
+        if path == "/window/frame":
+            frames += batch.num_rows
+            cols = batch.schema.names
+            blob = batch.column(cols.index("EncodedImage:blob")).to_pylist()
+            blobs += [bytes(b[0]) if isinstance(b, list) else bytes(b) for b in blob]
+            media |= {m[0] if isinstance(m, list) else m
+                      for m in batch.column(cols.index("EncodedImage:media_type")).to_pylist()}
+        elif path == "/signals/pos" and "sim_time" in batch.schema.names:   # not the static series style
+            pos_rows += batch.num_rows
+    assert pos_rows == n
+    duration = n * 1e-3
+    assert abs(frames - 10 * duration) <= 2             # ~10 Hz of simulated time
+    assert media == {"image/jpeg"}
+    assert all(b[:2] == b"\xff\xd8" for b in blobs)
+
+
+def test_free_play_keys_need_a_reference_for_a_to_d(window):
+    from trials.commands.play import FreePlay
+    pg = window.pg
+    loop = OperatorLoop(window, MouseInput(), SimulatedClock())
+    args = argparse.Namespace(theta=None, out=None, time_limit=10.0)
+    key2 = pg.event.Event(pg.KEYDOWN, key=pg.K_2, mod=0, unicode="2")
+    play = FreePlay(loop, window.track, None, "none", args)
+    assert play.on_event(key2) is None and "needs a reference" in loop.message
+    play = FreePlay(loop, window.track, track_reference(window.track), "none", args)
+    assert play.on_event(key2) == "switch" and play._switch_to == "risk-neutral"
+    assert play.on_event(pg.event.Event(pg.KEYDOWN, key=pg.K_r, mod=0, unicode="r")) == "restart"
+
+
+def test_play_headless_cli_writes_a_screenshot(tmp_path, capsys):
+    import pygame
+    shot = tmp_path / "shot.png"
+    assert main(["play", "--headless", "--autopilot", "leader", "--frames", "90", "--screenshot", str(shot)]) == 0
+    img = pygame.surfarray.array3d(pygame.image.load(str(shot))).transpose(1, 0, 2)
+    assert img.shape == (720, 960, 3)
+    assert np.count_nonzero(np.all(img == COLORS["corridor"], axis=-1)) > 5000
+    assert "90 frames" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--headless"], "--frames"),
+    (["--headless", "--frames", "5", "--autopilot", "nobody"], "nobody"),
+    (["--controller", "lqr", "--headless", "--frames", "5"], "reference"),
+    (["--headless", "--frames", "5", "--input", "gamepad"], "gamepad"),
+    (["--headless", "--frames", "5", "--screenshot", "/nonexistent-dir/x.png"], "nonexistent-dir"),
+])
+def test_play_bad_input_exits_2_with_one_line(argv, words, capsys):
+    assert main(["play", *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and words in err
