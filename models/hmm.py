@@ -9,29 +9,28 @@ EM does the fitting; this module only sets it up so that
 * the initial means and covariances come from splitting every demonstration into
   ``n_states`` equal time bins (state k starts as the k-th bin of all of them), not
   from k-means, which ignores the order in time;
-* covariances are regularised: ``min_covar`` is added to the diagonal after every
-  M-step, like scikit-learn's ``reg_covar``.  (hmmlearn's own ``min_covar`` only
-  guards the initial covariance, and its ``covars_prior`` adds a constant to every
-  entry divided by the state's occupancy; we switch that prior off.)
+* covariances are regularised through hmmlearn's own conjugate prior: its M-step
+  is ``covars = (covars_prior + S_k) / n_k`` (``S_k`` the state's weighted scatter,
+  ``n_k`` its occupancy, with ``covars_weight <= n_features``), so with
+  ``covars_prior = min_covar * n_bar * I`` (``n_bar`` the mean frames per state) a
+  state of average occupancy gets ``min_covar`` on its diagonal, and a state that
+  explains fewer frames, whose scatter is least trustworthy, gets more.  Being a
+  MAP step, this keeps EM monotone, which adding a floor after each M-step does
+  not.  (hmmlearn's ``min_covar`` itself only regularises its own initial
+  covariance, which we do not use; its default ``covars_prior=1e-2`` adds the same
+  constant to every entry, so we replace it.)
 
 Several demonstrations are fitted jointly through hmmlearn's ``lengths``.
 """
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 from hmmlearn.hmm import GaussianHMM
 
 from models.errors import InputError
-
-
-class _RegularisedGaussianHMM(GaussianHMM):
-    """hmmlearn's GaussianHMM with ``min_covar`` added to every covariance's diagonal."""
-
-    def _do_mstep(self, stats):
-        super()._do_mstep(stats)
-        if "c" in self.params:
-            self._covars_ = self._covars_ + self.min_covar * np.eye(self.n_features)
 
 
 class LeftRightHMM:
@@ -41,9 +40,10 @@ class LeftRightHMM:
     ----------
     n_states : int
         Number of hidden states K (the paper uses 40).
-    min_covar : float
-        Added to the diagonal of every state covariance after each M-step, in the
-        units of the features (the task model feeds standardised features).
+    min_covar : float or array (D,)
+        Diagonal regularisation of the state covariances, in the units of the
+        features (the task model feeds standardised features): the variance added
+        to a state of average occupancy (module docstring).
     n_iter : int
         Maximum number of EM iterations.
     tol : float
@@ -75,7 +75,11 @@ class LeftRightHMM:
     n_iter_ : int
         EM iterations done.
     converged_ : bool
-        Whether the last EM iteration gained less than ``tol``.
+        Whether EM stopped because an iteration gained less than ``tol`` per frame
+        (rather than running out of iterations).
+    last_gain_ : float
+        Log-likelihood change of the last iteration, per frame (may be slightly
+        negative: with the covariance prior EM maximises the penalised likelihood).
     history_ : list of float
         Log-likelihood of the last EM iterations (hmmlearn keeps the last two).
     """
@@ -89,8 +93,11 @@ class LeftRightHMM:
         self.tol = tol
         self.seed = seed
 
-    def _initial_parameters(self, sequences):
-        """Means, covariances and transitions from equal time bins of every sequence."""
+    def _initial_parameters(self, sequences, prior):
+        """Means, covariances and transitions from equal time bins of every sequence.
+
+        ``prior`` (D, D) is the covariance prior, applied as the M-step would.
+        """
         K = self.n_states
         D = sequences[0].shape[1]
         bins = [[] for _ in range(K)]
@@ -102,7 +109,8 @@ class LeftRightHMM:
         for k in range(K):
             frames = np.concatenate(bins[k])
             means[k] = frames.mean(axis=0)
-            covars[k] = np.cov(frames.T, bias=True).reshape(D, D) + self.min_covar * np.eye(D)
+            dev = frames - means[k]
+            covars[k] = (prior + dev.T @ dev) / len(frames)
         # expected stay of n frames in a state <=> self-transition 1 - 1/n
         frames_per_state = np.mean([len(X) for X in sequences]) / K
         stay = 1.0 - 1.0 / max(frames_per_state, 1.0 + 1e-9)
@@ -135,20 +143,30 @@ class LeftRightHMM:
             if X.ndim != 2 or X.shape[0] < K:
                 raise InputError(f"demonstration {i} has {X.shape[0]} samples after resampling, "
                                  f"fewer than the {K} states")
-        means, covars, transmat, startprob = self._initial_parameters(sequences)
         X = np.concatenate(sequences)
+        D = X.shape[1]
         lengths = [len(s) for s in sequences]
         tol = self.tol * len(X)
-        hmm = _RegularisedGaussianHMM(
-            n_components=K, covariance_type="full", min_covar=self.min_covar,
-            covars_prior=0.0, covars_weight=0.0, n_iter=self.n_iter, tol=tol,
+        floor = np.broadcast_to(np.asarray(self.min_covar, dtype=float), (D,))
+        prior = np.diag(floor) * (len(X) / K)
+        means, covars, transmat, startprob = self._initial_parameters(sequences, prior)
+        hmm = GaussianHMM(
+            n_components=K, covariance_type="full", min_covar=float(np.min(floor)),
+            covars_prior=np.broadcast_to(prior, (K, D, D)).copy(), covars_weight=0.0,
+            n_iter=self.n_iter, tol=tol,
             random_state=self.seed, init_params="", params="tmc", implementation=self.implementation)
         hmm.startprob_, hmm.transmat_, hmm.means_, hmm.covars_ = startprob, transmat, means, covars
-        with np.errstate(divide="ignore", invalid="ignore"):
-            try:
+        # hmmlearn logs a warning whenever the likelihood falls; we report the last gain instead
+        log = logging.getLogger("hmmlearn.base")
+        level = log.level
+        log.setLevel(logging.ERROR)
+        try:
+            with np.errstate(divide="ignore", invalid="ignore"):
                 hmm.fit(X, lengths)
-            except (ValueError, np.linalg.LinAlgError) as exc:
-                raise InputError(f"HMM fit failed with {K} states ({exc}); try fewer states") from None
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            raise InputError(f"HMM fit failed with {K} states ({exc}); try fewer states") from None
+        finally:
+            log.setLevel(level)
         if not (np.all(np.isfinite(hmm.means_)) and np.all(np.isfinite(hmm.covars_))):
             empty = np.flatnonzero(~np.all(np.isfinite(hmm.means_), axis=1))
             raise InputError(f"HMM state(s) {empty.tolist()} explain no data with {K} states; try fewer states")
@@ -160,8 +178,11 @@ class LeftRightHMM:
         self.priors_ = posteriors.mean(axis=0)
         self.log_likelihood_ = float(hmm.monitor_.history[-1])
         self.n_iter_ = int(hmm.monitor_.iter)
-        # hmmlearn's monitor_.converged is also True when n_iter ran out: use the tolerance
+        # hmmlearn's monitor_.converged is also True when n_iter ran out: ask whether its
+        # tolerance stopped EM.  The gain can be negative: hmmlearn stops on the
+        # likelihood, while a MAP step only guarantees that the penalised likelihood rises.
         history = hmm.monitor_.history
+        self.last_gain_ = float(history[-1] - history[-2]) / len(X) if len(history) >= 2 else float("nan")
         self.converged_ = bool(len(history) >= 2 and history[-1] - history[-2] < tol)
         self.history_ = [float(v) for v in hmm.monitor_.history]
         self.lengths_ = np.asarray(lengths)

@@ -15,8 +15,8 @@ about a trajectory whose features change over tens of milliseconds.  What it doe
 the state means and covariances are weighted moments of the frames, which a
 100 Hz subsample estimates to well within the spread between demonstrations;
 the log-likelihood scales with the number of frames (compare models by the
-per-frame value); and ``min_covar``, added per M-step, does not depend on the
-rate.  A demonstration that would keep fewer than ``2 * states`` frames keeps
+per-frame value); the covariance prior is scaled by the frames per state, so
+the regularisation does not depend on the rate.  A demonstration that would keep fewer than ``2 * states`` frames keeps
 ``min(N, 2 * states)`` instead; ``fit_rate=None`` fits every sample.
 
 Outside the demonstrated time span, ``[0, longest duration]``, the regression
@@ -60,6 +60,7 @@ class FitSummary:
     log_likelihood: float
     n_iter: int
     converged: bool
+    last_gain: float
     seconds: float
 
     def lines(self) -> list[str]:
@@ -67,8 +68,8 @@ class FitSummary:
                 f"demonstrations    {self.demonstrations} ({self.frames} frames fitted)",
                 f"log-likelihood    {self.log_likelihood:.6g} ({self.log_likelihood / self.frames:.4g} per frame, "
                 "standardised features)",
-                f"EM iterations     {self.n_iter}",
-                f"converged         {'yes' if self.converged else 'no'}",
+                f"EM iterations     {self.n_iter} (last change {self.last_gain:+.2g} per frame)",
+                f"converged         {'yes' if self.converged else 'no (iteration limit)'}",
                 f"seconds           {self.seconds:.2f}"]
 
 
@@ -94,8 +95,10 @@ class TaskModel:
     fit_rate : float or None
         Resampling rate for fitting, Hz (module docstring); None fits every sample.
     min_covar : float
-        Diagonal regularisation of the state covariances, in standardised units
-        (a variance floor of ``min_covar * std**2`` per feature).
+        Diagonal regularisation of the state covariances, in standardised units:
+        about ``min_covar * std**2`` of variance per feature for a state of average
+        occupancy (:mod:`models.hmm`); with the default 1e-4 and a 0.2 m letter
+        (position std about 4 cm) that is a floor of about 0.4 mm standard deviation.
     n_iter, tol : int, float
         EM limits: at most ``n_iter`` iterations, stop when the log-likelihood
         gains less than ``tol`` per frame (see :class:`models.hmm.LeftRightHMM`).
@@ -118,8 +121,8 @@ class TaskModel:
         Frames fitted per demonstration.
     durations_ : ndarray (n_demos,)
         Duration of each demonstration, s.
-    log_likelihood_, n_iter_, converged_, fit_seconds_ :
-        EM result and the wall time of :meth:`fit`.
+    log_likelihood_, n_iter_, converged_, last_gain_, fit_seconds_ :
+        EM result (see :class:`models.hmm.LeftRightHMM`) and the wall time of :meth:`fit`.
     sources_ : list of str
         Where the demonstrations came from.
     """
@@ -169,6 +172,7 @@ class TaskModel:
         self.lengths_ = hmm.lengths_
         self.durations_ = np.array([d.duration for d in demos])
         self.log_likelihood_, self.n_iter_, self.converged_ = hmm.log_likelihood_, hmm.n_iter_, hmm.converged_
+        self.last_gain_ = hmm.last_gain_
         self.sources_ = [d.source for d in demos]
         self.fit_seconds_ = time.perf_counter() - start
         return self
@@ -177,6 +181,7 @@ class TaskModel:
         return FitSummary(states=int(self.states), demonstrations=len(self.durations_),
                           frames=int(np.sum(self.lengths_)), log_likelihood=float(self.log_likelihood_),
                           n_iter=int(self.n_iter_), converged=bool(self.converged_),
+                          last_gain=float(self.last_gain_),
                           seconds=float(self.fit_seconds_))
 
     # -- regression -------------------------------------------------------------------------
@@ -234,7 +239,7 @@ class TaskModel:
             fit_rate=np.float64(np.nan if self.fit_rate is None else self.fit_rate),
             min_covar=np.float64(self.min_covar), tol=np.float64(self.tol), n_iter_max=np.int64(self.n_iter),
             log_likelihood=np.float64(self.log_likelihood_), n_iter=np.int64(self.n_iter_),
-            converged=np.bool_(self.converged_), seed=np.int64(self.seed),
+            converged=np.bool_(self.converged_), last_gain=np.float64(self.last_gain_), seed=np.int64(self.seed),
             fit_seconds=np.float64(self.fit_seconds_), sources=np.array(self.sources_, dtype=str))
 
     @classmethod
@@ -248,6 +253,7 @@ class TaskModel:
             fit_rate = float(data["fit_rate"])
             model = cls(K, fit_rate=None if np.isnan(fit_rate) else fit_rate,
                         min_covar=float(data["min_covar"]), seed=int(data["seed"]))
+            model.last_gain_ = float(data.get("last_gain", np.nan))
             for key in ("log_likelihood", "fit_seconds"):
                 setattr(model, key + "_", float(data[key]))
             model.n_iter_, model.converged_ = int(data["n_iter"]), bool(data["converged"])
