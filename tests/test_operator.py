@@ -220,3 +220,18 @@ def test_play_bad_input_exits_2_with_one_line(argv, words, capsys):
     assert main(["play", *argv]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and words in err
+
+
+def test_open_session_with_a_scripted_stick_runs_the_whole_flow():
+    from trials.operator import open_session
+    loop = open_session("gamepad", headless=True, autopilot="leader", rating=3)
+    try:
+        ref = track_reference(loop.window.track)
+        out = operator_trial(loop, "lqr", reference=ref, countdown=1)
+    finally:
+        loop.window.close()
+    assert out.status == "done" and out.rating == 3
+    assert out.result.info["input"] == "scripted"
+    assert out.frame_overruns == out.result.info["realtime"]["frame_overruns"]
+    assert out.result.metrics["reached_goal"] == 1.0
+    assert replay_error(out.result.log) < 1e-12

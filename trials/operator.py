@@ -231,6 +231,8 @@ class TrialRun:
                          human="operator", input=input_device.name, dt=DT)
         self.worker = None
         self.pending: list[tuple] = []
+        #: frames, overruns, p99 frame time and lag of this trial (set by OperatorLoop.run_trial)
+        self.realtime: dict | None = None
         if record is not None:
             record.begin(self.info, track, reference, controller)
             self.worker = RecordWorker()
@@ -335,6 +337,8 @@ class TrialRun:
             log["gains"] = ctrl.K_[np.minimum(np.arange(n), ctrl.K_.shape[0] - 1)]
         metrics = trial_metrics(log, self.track, DT, self.reached, self.device.limits)
         self.info["coupling_saturation_steps"] = self.device.coupling_saturated
+        if self.realtime is not None:
+            self.info["realtime"] = dict(self.realtime)
         if self.record is not None:
             record, self.record = self.record, None
             self.dispatch()
@@ -387,7 +391,32 @@ def operator_recorder(path, **kwargs):
 
 
 # -- the mouse autopilot: a scripted human moving the cursor ----------------------
-class MouseAutopilot:
+class ScreenAutopilot:
+    """Answers the flow's screens as a participant would: Space to go on, a digit to rate.
+
+    Parameters
+    ----------
+    rating : int or None
+        The 1-7 rating it gives (None: it skips the question).
+    """
+
+    def __init__(self, rating: int | None = 5):
+        if rating is not None and not (isinstance(rating, int) and 1 <= rating <= 7):
+            raise InputError(f"autopilot rating must be an integer 1-7 or None, got {rating!r}")
+        self.rating = rating
+
+    def reset(self) -> None:
+        pass
+
+    def post(self, phase: str, k: int, view) -> None:
+        """Post this frame's events for ``phase`` (``trial``, ``instructions``, ``rating``, ...)."""
+        if phase in ("instructions", "feedback") or (phase == "rating" and self.rating is None):
+            pg.event.post(pg.event.Event(pg.KEYDOWN, key=pg.K_SPACE, mod=0, unicode=" "))
+        elif phase == "rating":
+            pg.event.post(pg.event.Event(pg.KEYDOWN, key=pg.K_0 + self.rating, mod=0, unicode=str(self.rating)))
+
+
+class MouseAutopilot(ScreenAutopilot):
     """A scripted human that drags the object by moving the mouse: real pygame events.
 
     Each frame it posts a ``MOUSEMOTION`` (left button held) to the pixel of
@@ -397,43 +426,33 @@ class MouseAutopilot:
     the profile's feed-forward plus a ``K_c`` spring to ``p_d``.  The window
     reads those events like a person's, through :class:`app.input_devices.MouseInput`.
     Delays and motor noise of the profile are not modelled here (the pixel
-    grid quantises the cursor, about 0.5 mm).
-
-    It also answers the flow's screens: Space at the instructions, ``rating``
-    at the rating screen.
+    grid quantises the cursor, about 0.5 mm).  The flow's screens it answers
+    as :class:`ScreenAutopilot`.
     """
 
     def __init__(self, profile: str, track: Track, n_steps: int, coupling: VirtualCoupling | None = None,
                  rating: int | None = 5, **overrides):
+        super().__init__(rating)
         params = profile_params(profile, **overrides)
         pos, vel, acc = intended_trajectory(track, params, n_steps, DT)
         k_c = (coupling or VirtualCoupling()).stiffness
         ff = params.feedforward * (params.mass_estimate * acc + params.damping_estimate * vel)
         self.cursor_path = pos + ff / k_c
         self.profile = profile
-        self.rating = rating
         self._pressed = False
 
     def reset(self) -> None:
         self._pressed = False
 
     def post(self, phase: str, k: int, view) -> None:
-        """Post this frame's events for ``phase`` (``trial``, ``instructions``, ``rating``, ...)."""
-        if phase == "trial":
-            c = self.cursor_path[min(k, len(self.cursor_path) - 1)]
-            px = view.to_pxi(c[0], c[1])
-            if not self._pressed:
-                pg.event.post(pg.event.Event(pg.MOUSEBUTTONDOWN, pos=px, button=1))
-                self._pressed = True
-            pg.event.post(pg.event.Event(pg.MOUSEMOTION, pos=px, rel=(0, 0), buttons=(1, 0, 0)))
-        elif phase in ("instructions", "feedback"):
-            pg.event.post(pg.event.Event(pg.KEYDOWN, key=pg.K_SPACE, mod=0, unicode=" "))
-        elif phase == "rating":
-            if self.rating is None:
-                pg.event.post(pg.event.Event(pg.KEYDOWN, key=pg.K_SPACE, mod=0, unicode=" "))
-            else:
-                key = pg.K_0 + int(self.rating)
-                pg.event.post(pg.event.Event(pg.KEYDOWN, key=key, mod=0, unicode=str(self.rating)))
+        if phase != "trial":
+            return super().post(phase, k, view)
+        c = self.cursor_path[min(k, len(self.cursor_path) - 1)]
+        px = view.to_pxi(c[0], c[1])
+        if not self._pressed:
+            pg.event.post(pg.event.Event(pg.MOUSEBUTTONDOWN, pos=px, button=1))
+            self._pressed = True
+        pg.event.post(pg.event.Event(pg.MOUSEMOTION, pos=px, rel=(0, 0), buttons=(1, 0, 0)))
 
 
 def scripted_input(profile: str, track: Track, n_steps: int, seed: int = 0, **overrides) -> ScriptedInput:
@@ -582,6 +601,20 @@ class OperatorLoop:
         self.input.reset()
         if self.autopilot is not None:
             self.autopilot.reset()
+        first = (self.stats.frames, len(self.stats.lag_s), self.stats.overruns, self.stats.dropped_steps)
+        try:
+            return self._run_frames(run, on_event)
+        finally:
+            st = self.stats
+            f = np.asarray(st.frame_s[first[0]:]) * 1e3
+            lag = np.asarray(st.lag_s[first[1]:]) * 1e3
+            run.realtime = {
+                "clock": st.clock, "frames": int(f.size), "frame_overruns": st.overruns - first[2],
+                "dropped_steps": st.dropped_steps - first[3],
+                "frame_ms_p99": float(np.percentile(f, 99)) if f.size else float("nan"),
+                "lag_ms_p99": float(np.percentile(lag, 99)) if lag.size else float("nan")}
+
+    def _run_frames(self, run: TrialRun, on_event) -> str:
         t0 = self.clock.now()
         while not run.done:
             for ev in self.frame(run, "trial", t0=t0):
@@ -642,6 +675,13 @@ class OperatorOutcome:
     result: TrialResult | None = None
     rating: int | None = None
 
+    @property
+    def frame_overruns(self) -> int | None:
+        """Frames of the trial whose work exceeded the frame period (for ``trials.csv``)."""
+        if self.result is None or "realtime" not in self.result.info:
+            return None
+        return int(self.result.info["realtime"]["frame_overruns"])
+
 
 def operator_trial(loop: OperatorLoop, controller, *, reference: Reference | None = None,
                    track: Track | None = None, time_limit: float = OPERATOR_TIME_LIMIT,
@@ -675,9 +715,10 @@ def operator_trial(loop: OperatorLoop, controller, *, reference: Reference | Non
         Esc at any screen gives status ``"aborted"`` and no result; the
         recording of an aborted trial is closed as interrupted.
     """
-    track = track or Track()
+    track = track or loop.window.track
     ctrl = plan_controller(controller, reference, controller_params) if isinstance(controller, str) \
         else controller
+    loop.window.set_reference(reference)
     hint = loop.input.hint
     answer = loop.wait_key("instructions", Overlay(title, [
         "Move the disc from START to the GOAL, inside the corridor.",
@@ -728,3 +769,58 @@ def operator_trial(loop: OperatorLoop, controller, *, reference: Reference | Non
             return OperatorOutcome(r, result=result)
         rating = r
     return OperatorOutcome("done", result=result, rating=rating)
+
+
+def open_session(input_name: str = "mouse", *, headless: bool = False, autopilot: str | None = None,
+                 frames: bool = True, realtime: bool | None = None, size=(960, 720), track: Track | None = None,
+                 seed: int = 0, rating: int | None = 5) -> OperatorLoop:
+    """A window and its frame loop for operator trials: the study manager's entry point.
+
+    Parameters
+    ----------
+    input_name : {"mouse", "gamepad", "keyboard"}
+    headless : bool
+        SDL's dummy video driver (set before pygame starts); needs ``autopilot``
+        for anything to move.
+    autopilot : str, optional
+        A scripted profile that drives the input: by posted mouse events for
+        ``mouse``, through the device interface otherwise.
+    frames : bool
+        Send the window to recorders that take frames (``--no-frames``: False).
+    realtime : bool, optional
+        Lock frames to the wall clock; default: True unless headless.
+    rating : int or None
+        What the autopilot answers at the rating screen.
+
+    Returns
+    -------
+    OperatorLoop
+        Use with :func:`operator_trial`; close with ``loop.window.close()``.
+    """
+    import os
+
+    from app.input_devices import make_input
+
+    if headless:
+        os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+        os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+    track = track or Track()
+    n = int(round(4 * OPERATOR_TIME_LIMIT / DT)) + 1
+    pilot = None
+    if autopilot is not None:
+        profile_params(autopilot)
+    window = Window(track, render_mode="rgb_array" if headless else "human", size=size, title="assistlab")
+    try:
+        if autopilot is not None and input_name == "mouse":
+            inp = MouseInput()
+            pilot = MouseAutopilot(autopilot, track, n, rating=rating)
+        elif autopilot is not None:
+            inp = scripted_input(autopilot, track, n, seed)
+            pilot = ScreenAutopilot(rating)
+        else:
+            inp = make_input(input_name)
+    except BaseException:
+        window.close()
+        raise
+    live = (not headless) if realtime is None else realtime
+    return OperatorLoop(window, inp, WallClock() if live else SimulatedClock(), autopilot=pilot, frames=frames)
