@@ -1,0 +1,251 @@
+"""Controller plugins (a)-(d): registry, entry points, defaults, the force law, and the paper's claims."""
+
+import textwrap
+
+import numpy as np
+import pytest
+
+import controllers
+from controllers.plugins import DEFAULT_BETA, LQR, RiskAverse, RiskNeutral, RiskSeeking
+from models.errors import InputError
+import refs
+
+A, B = refs.plant()
+
+
+# -- registry -------------------------------------------------------------------
+def test_builtin_names_and_aliases():
+    for alias, name, cls in (("a", "lqr", LQR), ("b", "risk-neutral", RiskNeutral),
+                             ("c", "risk-averse", RiskAverse), ("d", "risk-seeking", RiskSeeking)):
+        assert controllers.canonical(alias) == name
+        assert type(controllers.get(alias)) is cls
+        assert type(controllers.get(name)) is cls
+    assert controllers.available()[:5] == ["none", "lqr", "risk-neutral", "risk-averse", "risk-seeking"]
+
+
+def test_third_party_plugin_through_entry_point(tmp_path, monkeypatch):
+    """A real distribution on sys.path: importlib.metadata finds its entry point."""
+    (tmp_path / "myplug_mod.py").write_text(textwrap.dedent('''
+        import numpy as np
+        from controllers.base import Controller
+
+        class MyPlug(Controller):
+            name = "myplug"
+
+            def __init__(self, gain=7.0):
+                self.gain = gain
+
+            def plan(self, A, B, dt, reference):
+                T = reference.T
+                K = np.zeros((T - 1, 2, 4))
+                K[:, 0, 0] = K[:, 1, 1] = self.gain
+                self._set_schedule(K, reference.mean, 0.0)
+                return self
+    '''))
+    info = tmp_path / "myplug_pkg-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: myplug-pkg\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[assistlab.controllers]\nmyplug = myplug_mod:MyPlug\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert "myplug" in controllers.available()
+    plug = controllers.get("myplug", gain=3.0)
+    assert type(plug).__name__ == "MyPlug" and plug.gain == 3.0
+    ref = refs.reference(10, 1e-3, 1.0)
+    plug.plan(A, B, refs.DT, ref)
+    m = ref.mean[2]
+    assert plug.force(2, m[0] + 0.1, m[1], m[2], m[3]) == pytest.approx((-0.3, 0.0))
+
+
+def test_unknown_controller_is_input_error():
+    with pytest.raises(InputError, match="unknown controller 'risk-avers'.*did you mean 'risk-averse'"):
+        controllers.get("risk-avers")
+
+
+# -- defaults and parameters ----------------------------------------------------
+def test_paper_defaults():
+    ref = refs.random_reference(300, seed=1)
+    a, b, c, d = (controllers.get(n).plan(A, B, refs.DT, ref) for n in "abcd")
+    assert (a.wp, a.wv) == (1e5, 1e4)
+    for ctrl in (b, c, d):
+        assert (ctrl.wp, ctrl.wv) == (1e-2, 1e-3)
+    for ctrl in (a, b, c, d):
+        np.testing.assert_array_equal(ctrl.R, np.eye(2))
+        assert not ctrl.full_covariance and not ctrl.feedforward
+    assert (a.theta_, b.theta_, c.theta_, d.theta_) == (0.0, 0.0, -DEFAULT_BETA, DEFAULT_BETA)
+    assert a.K_.shape == (299, 2, 4) and a.mean_.shape == (300, 4) and a.ff_.shape == (299, 2)
+    np.testing.assert_array_equal(a.mean_, ref.mean)
+    np.testing.assert_array_equal(a.ff_, 0.0)
+
+
+def test_beta_auto_is_a_fraction_of_the_closed_form_bound():
+    ref = refs.random_reference(300, seed=2, force_peak=20.0)
+    c = controllers.get("c", beta="auto").plan(A, B, refs.DT, ref)
+    s_max = np.einsum("tii->ti", ref.force_cov).max()
+    assert c.theta_ == pytest.approx(-0.5 / s_max, rel=1e-12)
+    d = controllers.get("d", beta=2e-3).plan(A, B, refs.DT, ref)
+    assert d.theta_ == 2e-3
+
+
+@pytest.mark.parametrize("name, params, match", [
+    ("c", {"theta": 0.01}, "risk-averse needs theta < 0"),
+    ("d", {"theta": -0.01}, "risk-seeking needs theta > 0"),
+    ("b", {"theta": 0.01}, "risk-neutral has theta = 0"),
+    ("a", {"theta": -1e-3}, "lqr has theta = 0"),
+    ("a", {"full_covariance": True}, "Euclidean"),
+    ("c", {"beta": -1.0}, "beta must be a positive number"),
+    ("c", {"wp": 0.0}, "wp must be a positive number"),
+    ("c", {"R": [[1.0, 2.0], [2.0, 1.0]]}, "R must be symmetric positive definite"),
+    ("c", {"solver": "fast"}, "solver must be one of"),
+    ("c", {"bogus": 1}, "unexpected keyword"),
+    ("none", {"theta": 0.1}, "takes no arguments"),
+])
+def test_bad_parameters_are_input_errors(name, params, match):
+    with pytest.raises(InputError, match=match):
+        controllers.get(name, **params)
+
+
+def test_bad_plans_are_input_errors():
+    ref = refs.random_reference(100, seed=3)
+    with pytest.raises(InputError, match="dt=0.001 s does not match the plant's dt=0.002 s"):
+        controllers.get("b").plan(A, B, 2e-3, ref)
+    with pytest.raises(InputError, match="needs a reference"):
+        controllers.get("b").plan(A, B, refs.DT, None)
+    cov = ref.cov.copy()
+    cov[40, 3, 3] = 0.0
+    bad = type(ref)(t=ref.t, dt=ref.dt, mean=ref.mean, cov=cov, force_mean=ref.force_mean,
+                    force_cov=ref.force_cov, source="bad.npz")
+    with pytest.raises(InputError, match=r"bad.npz: cov\[40\] has variance 0 for vy"):
+        controllers.get("b").plan(A, B, refs.DT, bad)
+    controllers.get("a").plan(A, B, refs.DT, bad)      # Euclidean does not need the variances
+
+
+# -- the force law in the trial loop --------------------------------------------
+def _eq7(ctrl, k, xi):
+    K = ctrl.K_[min(k, ctrl.K_.shape[0] - 1)]
+    m = ctrl.mean_[min(k, ctrl.mean_.shape[0] - 1)]
+    ff = ctrl.ff_[k] if k < ctrl.ff_.shape[0] else 0.0
+    return -K @ (xi - m) - ff
+
+
+@pytest.mark.parametrize("params", [{}, {"full_covariance": True}, {"feedforward": True}])
+def test_force_is_eq7(params):
+    ref = refs.random_reference(200, seed=4, correlation=0.5, force_correlation=0.4)
+    ctrl = controllers.get("c", **params).plan(A, B, refs.DT, ref)
+    if params.get("full_covariance"):
+        assert np.abs(ctrl.K_[:, 0, 1]).max() > 0     # the axes couple: the full-row path
+    rng = np.random.default_rng(0)
+    for k in (0, 57, 198, 199, 250):
+        xi = ref.mean[min(k, 199)] + rng.normal(scale=[1e-2, 1e-2, 0.1, 0.1])
+        np.testing.assert_allclose(ctrl.force(k, *xi), _eq7(ctrl, k, xi), rtol=1e-12, atol=1e-12)
+
+
+def test_replanning_switches_the_force_path():
+    ref = refs.random_reference(200, seed=5, correlation=0.5)
+    ctrl = controllers.get("b").plan(A, B, refs.DT, ref)
+    xi = ref.mean[10] + 0.01
+    diag_force = ctrl.force(10, *xi)
+    ctrl.full_covariance = True
+    ctrl.plan(A, B, refs.DT, ref)
+    np.testing.assert_allclose(ctrl.force(10, *xi), _eq7(ctrl, 10, xi), rtol=1e-12)
+    assert ctrl.force(10, *xi) != diag_force
+
+
+def _rollout_cost(ctrl, A, B, mean, delta=None):
+    """Noise-free: the robot alone moves the mass from mean[0]; paper cost (5)/(6) and position errors."""
+    T = mean.shape[0]
+    Q = ctrl.weights_
+    xi = mean[0].copy()
+    J = 0.0
+    err = []
+    for k in range(T - 1):
+        u = np.array(ctrl.force(k, *xi)) + (delta[k] if delta is not None else 0.0)
+        z = xi - mean[k]
+        J += z @ (Q[k] * z) + u @ u
+        xi = A @ xi + B @ u
+        err.append(np.linalg.norm(xi[:2] - mean[k + 1, :2]))
+    z = xi - mean[-1]
+    return J + z @ (Q[-1] * z), np.sqrt(np.mean(np.square(err)))
+
+
+@pytest.mark.parametrize("name", ["lqr", "risk-neutral"])
+def test_feedforward_is_optimal_for_a_moving_reference(name):
+    """The affine plan minimises the paper's cost over the true error dynamics; eq. (7) lags."""
+    T = 2000
+    t = np.arange(T) * refs.DT
+    mean = np.column_stack([0.1 * np.sin(2 * t), 0.05 * t, 0.2 * np.cos(2 * t), 0.05 + 0 * t])
+    ref = refs.reference(T, 3e-3, 5.0, mean=mean)
+    plain = controllers.get(name).plan(A, B, refs.DT, ref)
+    ff = controllers.get(name, feedforward=True).plan(A, B, refs.DT, ref)
+    J_plain, e_plain = _rollout_cost(plain, A, B, mean)
+    J_ff, e_ff = _rollout_cost(ff, A, B, mean)
+    assert J_ff < 0.95 * J_plain and e_ff < e_plain
+    # first-order optimality: any small input perturbation costs more
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        J_pert, _ = _rollout_cost(ff, A, B, mean, delta=rng.normal(scale=0.05, size=(T, 2)))
+        assert J_pert > J_ff
+
+
+# -- the paper's claims, Sec. V.B -------------------------------------------------
+@pytest.fixture(scope="module")
+def claims():
+    """14 s: a position-variance bump (x) at 5 s, a force-variance bump (x) at 9 s."""
+    T = 14000
+    t = np.arange(T) * refs.DT
+    pos = np.column_stack([1.5e-3 + 8.5e-3 * refs.bump(t, 5.0, 0.6), np.full(T, 3e-3)])
+    force = np.column_stack([2.0 + 13.0 * refs.bump(t, 9.0, 0.6), np.full(T, 2.0)])
+    ref = refs.reference(T, pos, force)
+    return t, ref, controllers.plan_paper_set(A, B, refs.DT, ref)
+
+
+END = 3000   # the last 3 s feel the end of the horizon
+
+
+def test_lqr_gains_nearly_constant_away_from_the_end(claims):
+    t, ref, P = claims
+    K = P["lqr"].K_[:-END]
+    assert np.ptp(K, axis=0).max() <= 1e-5 * np.abs(K).max()
+    assert np.abs(P["lqr"].K_[-1]).max() < 0.99 * np.abs(K).max()    # and fall at the end
+
+
+def test_mahalanobis_gains_fall_where_variance_rises(claims):
+    """Gains anticipate over the cost-to-go: compare with the precision over the coming second."""
+    t, ref, P = claims
+    T = ref.T
+    prec = 1.0 / ref.cov[:, 0, 0]
+    cs = np.concatenate([[0.0], np.cumsum(prec)])
+    k = np.arange(T - 1 - END)
+    coming = (cs[k + 1000] - cs[k]) / 1000.0
+    for name in ("risk-neutral", "risk-averse", "risk-seeking"):
+        Kx = P[name].K_[: T - 1 - END, 0, 0]
+        assert np.corrcoef(Kx, coming)[0, 1] > 0.8, name
+        t_min = t[np.argmin(Kx)]
+        assert 3.0 < t_min < 5.0, (name, t_min)     # the lowest gain precedes the variance peak (5 s)
+        assert Kx.min() < 0.6 * Kx[:1000].min()
+
+
+def test_risk_ordering_at_every_step(claims):
+    t, ref, P = claims
+    b, c, d = (P[n].K_ for n in ("risk-neutral", "risk-averse", "risk-seeking"))
+    scale = np.abs(b).max()
+    assert np.all(c - b >= -1e-12 * scale)
+    assert np.all(b - d >= -1e-12 * scale)
+
+
+def test_spread_largest_where_force_variance_high_and_small_where_low(claims):
+    t, ref, P = claims
+    b, c, d = (P[n].K_[:, 0, 0] for n in ("risk-neutral", "risk-averse", "risk-seeking"))
+    n = ref.T - 1 - END
+    spread = (c[:n] - d[:n]) / b[:n]
+    at_bump = spread[(t[:n] > 8.5) & (t[:n] < 9.5)]
+    std = np.sqrt(ref.force_cov[:, 0, 0])
+    cs = np.concatenate([[0.0], np.cumsum(std)])
+    k = np.arange(n)
+    low = np.maximum.accumulate(std[::-1])[::-1][:n] <= 2.5   # no high force variance from here on...
+    low |= (cs[k + 2500] - cs[k]) / 2500 <= 2.5                # ...or within the coming 2.5 s
+    low &= std[:n] <= 2.5
+    assert low.sum() > 3000
+    assert at_bump.min() > 0.04 and at_bump.max() > 0.1
+    assert spread[low].max() < 0.015
+    assert at_bump.max() > 10 * spread[low].max()
+    assert t[np.argmax(spread)] == pytest.approx(9.0, abs=1.0)
