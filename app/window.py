@@ -57,7 +57,7 @@ COLORS = {
 }
 
 OBJECT_RADIUS = 0.006     #: m, drawn disc (the object is a point mass)
-ARROW_M_PER_N = 0.0012    #: m of arrow per N of force (50 N -> 6 cm)
+ARROW_M_PER_N = 0.002     #: m of arrow per N of force (10 N -> 2 cm)
 TUBE_SIGMAS = 2.0         #: half-width of the uncertainty tube, in standard deviations
 GOAL_MARK_RADIUS = 0.005  #: m, matches trials.loop.GOAL_RADIUS
 
@@ -342,8 +342,8 @@ class Window:
         pg.draw.circle(s, COLORS["object_out"] if scene.outside else COLORS["object"], p, r)
         pg.draw.circle(s, COLORS["outline"], p, max(2, r // 4))
 
-        self._arrow(s, (x, y), scene.force_robot, COLORS["robot"])
-        self._arrow(s, (x, y), scene.force_human, COLORS["human"])
+        self._arrow(s, (x, y), scene.force_robot, COLORS["robot"], r + 2)
+        self._arrow(s, (x, y), scene.force_human, COLORS["human"], r + 2)
 
         self._hud(s, scene)
         if scene.overlay is not None:
@@ -368,15 +368,17 @@ class Window:
         pts.append(c)
         self.pg.draw.aalines(s, COLORS["spring"], False, pts)
 
-    def _arrow(self, s, origin, force, color) -> None:
+    def _arrow(self, s, origin, force, color, start_px: float = 0.0) -> None:
+        """An arrow of ``ARROW_M_PER_N`` per N, starting ``start_px`` out from ``origin`` (the disc's rim)."""
         fx, fy = force
         n = math.hypot(fx, fy)
         v = self.view
         length_px = n * ARROW_M_PER_N * v.scale
         if length_px < 3:
             return
-        x0, y0 = v.to_px(*origin)
         ux, uy = fx / n, -fy / n                  # pixel direction (y down)
+        x0, y0 = v.to_px(*origin)
+        x0, y0 = x0 + ux * start_px, y0 + uy * start_px
         x1, y1 = x0 + ux * length_px, y0 + uy * length_px
         head = min(0.4 * length_px, max(8.0, v.scale * 0.004))
         width = max(2, int(v.scale * 0.0012))
