@@ -25,7 +25,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers import riccati
 from controllers.registry import get
 from controllers.synthetic import constant_reference, synthetic_reference
 from models.reference import Reference

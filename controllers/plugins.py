@@ -83,7 +83,9 @@ class RiccatiController(Controller):
         Risk sensitivity of eq. (10)-(13), N^-2 (negative: risk-averse).  The
         plugin's default when omitted: 0, -beta or +beta.
     beta : float or "auto"
-        |theta| default for (c), (d); see the module docstring.
+        |theta| default for (c), (d), N^-2; see the module docstring.  "auto"
+        takes AUTO_FRACTION of the closed-form bound of the reference planned
+        (DEFAULT_BETA if it has no force variance, where theta has no effect).
     full_covariance : bool
         Use the full 4x4 state covariance (symmetric inverse square root) and
         the full force covariance instead of their diagonals (Mahalanobis only).

@@ -7,7 +7,7 @@ import pytest
 import scipy.linalg
 
 import controllers
-from controllers import riccati, weights
+from controllers import weights
 from controllers.riccati import RiccatiBreakdown, format_bound, guaranteed_theta
 import refs
 
