@@ -249,3 +249,22 @@ def test_spread_largest_where_force_variance_high_and_small_where_low(claims):
     assert spread[low].max() < 0.015
     assert at_bump.max() > 10 * spread[low].max()
     assert t[np.argmax(spread)] == pytest.approx(9.0, abs=1.0)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_default_beta_plans_realistic_references(seed):
+    """Force std 2 N up to 25 N in disagreement segments, 20 s: the default never breaks down."""
+    ref = refs.random_reference(20000, seed=seed, force_peak=25.0)
+    c = controllers.get("risk-averse").plan(A, B, refs.DT, ref)
+    assert c.theta_ == -DEFAULT_BETA
+    assert controllers.admissible_theta(A, B, refs.DT, ref) < -DEFAULT_BETA
+
+
+def test_controllers_import_no_app_libraries():
+    import subprocess
+    import sys
+
+    code = ("import sys, controllers, controllers.checks, controllers.synthetic; "
+            "print(sorted(m for m in ('pymunk', 'pygame', 'rerun', 'app', 'trials') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
