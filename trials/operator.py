@@ -31,6 +31,7 @@ Esc aborts the trial in progress only; the finished ones are the caller's.
 
 from __future__ import annotations
 
+import gc
 import math
 import queue
 import threading
@@ -602,9 +603,13 @@ class OperatorLoop:
         if self.autopilot is not None:
             self.autopilot.reset()
         first = (self.stats.frames, len(self.stats.lag_s), self.stats.overruns, self.stats.dropped_steps)
+        # the objects alive now (modules, the recorder, pygame) leave the collector's
+        # view for the trial: a full collection over them took ~30 ms, two frames
+        gc.freeze()
         try:
             return self._run_frames(run, on_event)
         finally:
+            gc.unfreeze()
             st = self.stats
             f = np.asarray(st.frame_s[first[0]:]) * 1e3
             lag = np.asarray(st.lag_s[first[1]:]) * 1e3
