@@ -186,14 +186,14 @@ def _simulate(buf, device, human_force, robot_force, goal, dt, record, log_view)
         buf[k] = (k * dt, x, y, vx, vy, hx, hy, rx, ry)
         log_view.rows = k + 1
         if chunk and k + 1 - flushed >= chunk:
-            record.chunk(log_view.arrays(k + 1), flushed, k + 1)
+            record.chunk(log_view.views(k + 1), flushed, k + 1)
             flushed = k + 1
         if (x - gx) ** 2 + (y - gy) ** 2 < r2 and vx * vx + vy * vy < v2:
             break
         step()
     n = log_view.rows
     if chunk and n > flushed:
-        record.chunk(log_view.arrays(n), flushed, n)
+        record.chunk(log_view.views(n), flushed, n)
     return n
 
 
@@ -208,6 +208,12 @@ class _LogView:
         b = self.buf[:n]
         return {"t": b[:, 0].copy(), "pos": b[:, 1:3].copy(), "vel": b[:, 3:5].copy(),
                 "force_human": b[:, 5:7].copy(), "force_robot": b[:, 7:9].copy()}
+
+    def views(self, n: int) -> dict:
+        """Like :meth:`arrays` without the copies (for the recorder: rows < n never change)."""
+        b = self.buf[:n]
+        return {"t": b[:, 0], "pos": b[:, 1:3], "vel": b[:, 3:5], "force_human": b[:, 5:7],
+                "force_robot": b[:, 7:9]}
 
 
 def _jsonable(params) -> dict:

@@ -203,48 +203,82 @@ class Recorder:
         rec.set_sinks(*sinks, default_blueprint=default_blueprint())
         self._rec = rec
         self.status = "running"
+        import pyarrow as pa
+
+        self._pa = pa
         self._scalars = rr.Scalars.descriptor_scalars()
+        self._positions = rr.Points2D.descriptor_positions()
+        self._origins = rr.Arrows2D.descriptor_origins()
+        self._vectors = rr.Arrows2D.descriptor_vectors()
+        self._vec2_type = rr.components.Position2DBatch([[0.0, 0.0]]).as_arrow_array().type
         self._offsets = {}
 
         self._plan_arrays(reference, controller)
         self._send_properties()
         self._send_static(track, reference)
+        # logged rows wait in the batcher while record batches go straight to the file:
+        # write the properties and the scene first, so that any prefix of the file has them
+        rec.flush()
 
     def chunk(self, log: dict, k0: int, k1: int) -> None:
-        """Send rows ``k0:k1`` of the log (every signal, and the world at display rate)."""
+        """Send rows ``k0:k1`` of the log (every signal, and the world at display rate).
+
+        One Arrow record batch carries all 1 kHz signals of the chunk and one the
+        world entities: Rerun splits each into one chunk per entity (the
+        ``rerun:*`` field metadata name entity, archetype and component), at a
+        fraction of the cost of one ``send_columns`` call per entity.
+        """
         if self._rec is None or k1 <= k0:
             return
-        rr, rec = self._rr, self._rec
+        pa, rec = self._pa, self._rec
         ticks = np.arange(k0, k1, dtype=np.int64)
-        index = [rr.TimeColumn("sim_time", duration=(ticks * self._dt_ns).astype("timedelta64[ns]")),
-                 rr.TimeColumn("tick", sequence=ticks)]
         pos = log["pos"][k0:k1]
-        offsets = self._offsets
+        columns = []
         for path, block in self._signal_blocks(log, k0, k1, pos):
             block = np.ascontiguousarray(block, dtype=np.float64)
             width = 1 if block.ndim == 1 else block.shape[1]
-            key = (width, k1 - k0)
-            if key not in offsets:
-                offsets[key] = np.arange(0, width * (k1 - k0) + 1, width, dtype=np.int32)
-            # a float64 column cut into rows of `width` instances; same arrow data as
-            # rr.Scalars.columns(scalars=block) without its per-call conversions
-            column = rr.ComponentColumn(self._scalars, _Float64Batch(block.reshape(-1)), offsets=offsets[key])
-            rec.send_columns(path, index, [column])
+            columns.append((path, self._scalars, pa.array(block.reshape(-1), type=pa.float64()), width))
+        rec.send_record_batch(self._batch(ticks, columns), index=["sim_time", "tick"])
         # world entities at display rate: the rows k with k % stride == 0
         first = -(-k0 // self._stride) * self._stride
         if first < k1:
             rows = np.arange(first, k1, self._stride)
             sel = rows - k0
-            windex = [rr.TimeColumn("sim_time", duration=(rows * self._dt_ns).astype("timedelta64[ns]")),
-                      rr.TimeColumn("tick", sequence=rows)]
-            p = pos[sel]
-            rec.send_columns("/world/mass", windex, rr.Points2D.columns(positions=p))
+            p = self._vec2(pos[sel])
+            columns = [("/world/mass", self._positions, p, 1), ("/world/force/human", self._origins, p, 1),
+                       ("/world/force/robot", self._origins, p, 1)]
             for name, key in (("human", "force_human"), ("robot", "force_robot")):
-                rec.send_columns(f"/world/force/{name}", windex,
-                                 rr.Arrows2D.columns(origins=p, vectors=ARROW_SCALE * log[key][k0:k1][sel]))
+                vectors = self._vec2(ARROW_SCALE * log[key][k0:k1][sel])
+                columns.append((f"/world/force/{name}", self._vectors, vectors, 1))
+            rec.send_record_batch(self._batch(rows, columns), index=["sim_time", "tick"])
         self.rows_sent = k1
-        # start writing now (without waiting), so that a killed process keeps the chunks before
-        rec.flush(timeout_sec=0.0)
+
+    def _vec2(self, xy: np.ndarray):
+        """(n, 2) -> the arrow array of n Vec2D (float32, as the viewer stores positions)."""
+        pa = self._pa
+        flat = pa.array(np.ascontiguousarray(xy, dtype=np.float32).reshape(-1), type=pa.float32())
+        return pa.FixedSizeListArray.from_arrays(flat, type=self._vec2_type)
+
+    def _batch(self, ticks: np.ndarray, columns):
+        """A record batch: the ``sim_time`` (int ns) and ``tick`` timelines, then one list column per
+        (entity, component descriptor, flat values, instances per row)."""
+        pa = self._pa
+        n = ticks.shape[0]
+        arrays = [pa.array((ticks * self._dt_ns).astype("timedelta64[ns]"), type=pa.duration("ns")),
+                  pa.array(ticks, type=pa.int64())]
+        fields = [pa.field("sim_time", pa.duration("ns")), pa.field("tick", pa.int64())]
+        for path, descriptor, values, width in columns:
+            key = (width, n)
+            if key not in self._offsets:
+                self._offsets[key] = pa.array(np.arange(0, width * n + 1, width, dtype=np.int32))
+            array = pa.ListArray.from_arrays(self._offsets[key], values)
+            arrays.append(array)
+            fields.append(pa.field(f"{path}:{descriptor.component}", array.type,
+                                   metadata={"rerun:kind": "data", "rerun:entity_path": path,
+                                             "rerun:archetype": descriptor.archetype,
+                                             "rerun:component": descriptor.component,
+                                             "rerun:component_type": descriptor.component_type}))
+        return pa.RecordBatch.from_arrays(arrays, schema=pa.schema(fields))
 
     def end(self, log: dict, metrics: dict | None, complete: bool) -> None:
         """Send the rows not yet sent, the final status and the metrics; close the file.
@@ -395,20 +429,6 @@ def reference_tube(reference, track, every: int = 10) -> tuple[np.ndarray, list[
     S = reference.cov[idx, 0:2, 0:2]
     half = 2.0 * np.sqrt(np.maximum(np.einsum("ki,kij,kj->k", n, S, n), 0.0))
     return mean, [mean + half[:, None] * n, mean - half[:, None] * n]
-
-
-class _Float64Batch:
-    """A flat float64 array as a Rerun component batch (zero-copy into arrow)."""
-
-    __slots__ = ("values",)
-
-    def __init__(self, values: np.ndarray):
-        self.values = values
-
-    def as_arrow_array(self):
-        import pyarrow as pa
-
-        return pa.array(self.values, type=pa.float64())
 
 
 def _json_default(value):

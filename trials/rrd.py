@@ -31,6 +31,7 @@ from models.errors import InputError
 #: signals that every recorded trial has; their common length is the trial's
 MEASURED = ("/signals/pos", "/signals/vel", "/signals/force/human", "/signals/force/robot")
 _PROPERTIES = "/__properties"
+_ROW_ID = "rerun.controls.RowId"
 
 
 @dataclass
@@ -316,15 +317,21 @@ def _read(path: Path, shown: Path) -> Recording:
     rec.sim_time_ns = None if t_lo is None else (t_lo, t_hi)
     for entity, batches in props.items():
         name = "RecordingInfo" if entity == _PROPERTIES else entity[len(_PROPERTIES) + 1:]
-        merged = rec.properties.setdefault(name, {})
-        for batch in batches:  # file order: later values win, as in the viewer
+        latest: dict[str, tuple[bytes, object]] = {}
+        # the latest value wins, as in the viewer; file order is not logging order, row ids
+        # (time-ordered TUIDs, compared as big-endian bytes) are
+        for batch in batches:
+            row_ids = batch.column(_ROW_ID).to_pylist()
             for column_name in batch.schema.names:
-                if column_name.startswith("rerun.controls"):
+                if column_name == _ROW_ID:
                     continue
-                values = batch.column(column_name).to_pylist()
-                if values and values[-1] is not None:
+                for row_id, value in zip(row_ids, batch.column(column_name).to_pylist()):
+                    if value is None:
+                        continue
                     key = column_name.split(":", 1)[1] if name == "RecordingInfo" else column_name
-                    merged[key] = _scalar(values[-1])
+                    if key not in latest or row_id > latest[key][0]:
+                        latest[key] = (row_id, _scalar(value))
+        rec.properties[name] = {k: v for k, (_, v) in latest.items()}
     return rec
 
 
