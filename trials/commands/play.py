@@ -89,14 +89,24 @@ def _check(args):
     reference = Reference.load(args.reference) if args.reference else None
     if reference is None and controllers.get(name).needs_reference:
         raise InputError(f"--controller {args.controller}: it needs a reference (--reference REF.npz)")
+    from trials.operator import plan_controller
+    # plan the first controller now: a bad reference or theta exits 2 before any window opens
+    planned = plan_controller(name, reference, _params(name, args.theta))
     if args.out is not None:
         from trials.commands.trial import writable_dir
         writable_dir(args.out)
-    return name, reference
+    return name, reference, planned
+
+
+def _params(name: str, theta) -> dict:
+    """Plugin parameters: ``--theta`` for the risk-sensitive plugins."""
+    if theta is not None and name in ("risk-neutral", "risk-averse", "risk-seeking"):
+        return {"theta": theta}
+    return {}
 
 
 def run(args) -> int:
-    name, reference = _check(args)
+    name, reference, planned = _check(args)
     if args.headless:
         os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
         os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
@@ -126,6 +136,7 @@ def run(args) -> int:
         loop = OperatorLoop(window, inp, clock, autopilot=autopilot, frames=not args.no_frames)
         loop.max_frames = args.frames
         session = FreePlay(loop, track, reference, name, args)
+        session._planned[name] = planned
         session.play()
         if args.screenshot is not None:
             window.save(args.screenshot)
@@ -161,10 +172,7 @@ class FreePlay:
         from trials.operator import plan_controller
 
         if name not in self._planned:
-            params = {}
-            if self.args.theta is not None and name in ("risk-neutral", "risk-averse", "risk-seeking"):
-                params["theta"] = self.args.theta
-            self._planned[name] = plan_controller(name, self.reference, params)
+            self._planned[name] = plan_controller(name, self.reference, _params(name, self.args.theta))
         return self._planned[name]
 
     def on_event(self, ev):
@@ -190,6 +198,11 @@ class FreePlay:
         if needs and self.reference is None:
             self.loop.say(f"{name} ({alias}) needs a reference: run assistlab play --reference REF.npz")
             return None
+        try:
+            self.controller(name)          # planned now (~30 ms): a failure keeps the current one
+        except InputError as exc:
+            self.loop.say(f"{name}: {exc}")
+            return None
         self._switch_to = name
         return "switch"
 
@@ -208,12 +221,7 @@ class FreePlay:
         loop = self.loop
         index = 1
         while not loop.out_of_frames:
-            try:
-                ctrl = self.controller(self.name)
-            except InputError as exc:
-                loop.say(str(exc))
-                self.name = "none"
-                continue
+            ctrl = self.controller(self.name)
             record, partial = self._recorder(index)
             run = TrialRun(ctrl, self.track, loop.input, time_limit=self.args.time_limit, record=record,
                            info={"trial_index": index, "mode": "play"}, reference=self.reference)
