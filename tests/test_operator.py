@@ -235,3 +235,15 @@ def test_open_session_with_a_scripted_stick_runs_the_whole_flow():
     assert out.frame_overruns == out.result.info["realtime"]["frame_overruns"]
     assert out.result.metrics["reached_goal"] == 1.0
     assert replay_error(out.result.log) < 1e-12
+
+
+def test_play_out_saves_finished_runs_only(tmp_path, capsys):
+    out = tmp_path / "runs"
+    # a leader run reaches the goal in ~10.7 s (~640 frames); the second run is cut by --frames
+    assert main(["play", "--headless", "--autopilot", "leader", "--frames", "700", "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["run-001"]
+    files = sorted(p.name for p in (out / "run-001").iterdir())
+    assert files == ["metrics.json", "trial.npz", "trial.rrd"]
+    with np.load(out / "run-001" / "trial.npz") as z:
+        log = {k: z[k] for k in ("t", "pos", "vel", "force_human", "force_robot")}
+    assert replay_error(log) < 1e-12
