@@ -193,14 +193,18 @@ KILLED = textwrap.dedent("""
                 os.kill(os.getpid(), signal.SIGKILL)
             return super().force(k, x, y, vx, vy)
 
-    run_trial("none", human=Killed({stop}, None), seed=0, record=Recorder({path!r}))
+    run_trial("none", human=Killed({stop}, None), seed=0, record=Recorder({path!r}, **{options!r}))
 """)
 
 
-def test_killed_process_leaves_a_readable_incomplete_recording(tmp_path):
+@pytest.mark.parametrize("options", [{}, {"batch_steps": 10**6, "max_wait": 0.0}],
+                         ids=["batched", "real-time"])
+def test_killed_process_leaves_a_readable_incomplete_recording(tmp_path, options):
+    """Killed after the chunk at 5000 rows: rows sent in batches of 5000 (a fast scripted
+    trial) or at every chunk (a real-time session) are all in the file."""
     stop = 5 * CHUNK_STEPS + 300
     path = tmp_path / "trial.rrd"
-    script = KILLED.format(root=str(ROOT), stop=stop, path=str(path))
+    script = KILLED.format(root=str(ROOT), stop=stop, path=str(path), options=options)
     proc = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, timeout=120)
     assert proc.returncode == -signal.SIGKILL, proc.stderr.decode()[-2000:]
     rec = read_recording(path)

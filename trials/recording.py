@@ -33,10 +33,15 @@ at the end, ``metrics``.  ``status`` is ``"running"`` from :meth:`Recorder.begin
 ``"complete"`` after a finished trial and ``"interrupted"`` after an exception or
 Ctrl-C; a killed process leaves ``"running"`` and a file without footer.
 
-Cost: the 1 kHz signals go out with ``send_columns`` every ``chunk_steps`` rows
-(per-row ``rr.log`` would cost more than the trial itself); each chunk is
-flushed to the file, so a killed process loses at most the rows since the last
-chunk.  ``trials.benchmarks.recording`` measures the overhead.
+Cost and safety: the loop hands over the log every ``chunk_steps`` rows; the
+rows go out as columns (per-row ``rr.log`` would cost more than the trial
+itself), all signals of a batch in one Arrow record batch, once ``batch_steps``
+rows wait or ``max_wait`` s have passed since the last send.  Rerun writes them
+to the file in the background, so a killed process keeps every batch sent
+before it died (``trials.rrd`` also reads a file cut inside a message); an
+exception or Ctrl-C reaches :meth:`Recorder.end`, which sends the rest, marks
+the trial ``interrupted`` and closes the file.  ``trials.benchmarks.recording``
+measures the overhead.
 """
 
 from __future__ import annotations
@@ -44,6 +49,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+import time
 import uuid
 from pathlib import Path
 
@@ -51,8 +57,12 @@ import numpy as np
 
 from models.errors import InputError
 
-#: rows per ``send_columns`` chunk (1 s at 1 kHz): the most a killed process can lose
+#: rows between the loop's calls of :meth:`Recorder.chunk` (1 s at 1 kHz)
 CHUNK_STEPS = 1000
+#: rows held back at most before they are sent
+BATCH_STEPS = 5000
+#: s; rows are sent at the next chunk once this long has passed since the last send
+MAX_WAIT = 0.5
 #: display rate of the world entities, Hz
 DISPLAY_RATE = 60.0
 #: length of a force arrow per newton, m/N (100 N, the sensor limit, is 5 cm)
@@ -146,7 +156,12 @@ class Recorder:
         Also stream to a Rerun viewer (spawned if none listens on the default port).
         Needs a display; never in CI.
     chunk_steps : int
-        Rows per chunk of 1 kHz signals.
+        Rows between the loop's calls of :meth:`chunk`.
+    batch_steps, max_wait : int, float
+        Rows are sent once ``batch_steps`` of them wait or ``max_wait`` s have
+        passed since the last send (checked at every chunk), so a killed process
+        loses at most ``batch_steps`` rows, and in a real-time session at most
+        about ``chunk_steps`` rows.
     properties : dict, optional
         Extra trial properties (participant, condition, trial_index, ...); they
         override the keys of the same name in run_trial's ``info``.
@@ -161,7 +176,8 @@ class Recorder:
     """
 
     def __init__(self, path, *, app_id: str = APP_ID, recording_id: str | None = None, live: bool = False,
-                 chunk_steps: int = CHUNK_STEPS, properties: dict | None = None):
+                 chunk_steps: int = CHUNK_STEPS, batch_steps: int = BATCH_STEPS, max_wait: float = MAX_WAIT,
+                 properties: dict | None = None):
         self.path = Path(path)
         if self.path.suffix != ".rrd":
             raise InputError(f"{self.path}: a recording file must end in .rrd")
@@ -170,14 +186,20 @@ class Recorder:
         folder = self.path.parent if str(self.path.parent) else Path(".")
         if not folder.is_dir() or not os.access(folder, os.W_OK):
             raise InputError(f"{self.path}: folder {folder} does not exist or is not writable")
-        if isinstance(chunk_steps, bool) or not isinstance(chunk_steps, int) or chunk_steps < 1:
-            raise InputError(f"chunk_steps must be a positive integer, got {chunk_steps!r}")
+        for name, value in (("chunk_steps", chunk_steps), ("batch_steps", batch_steps)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise InputError(f"{name} must be a positive integer, got {value!r}")
+        if not (isinstance(max_wait, (int, float)) and max_wait >= 0):
+            raise InputError(f"max_wait must be a non-negative number of seconds, got {max_wait!r}")
         if live and not display_available():
             raise InputError("--live needs a display for the viewer (DISPLAY and WAYLAND_DISPLAY are unset)")
         self.app_id = app_id
         self.recording_id = recording_id or uuid.uuid4().hex
         self.live = bool(live)
         self.chunk_steps = chunk_steps
+        self.batch_steps = batch_steps
+        self.max_wait = float(max_wait)
+        self._last_send = time.monotonic()
         self.properties = dict(properties or {})
         self.rows_sent = 0
         self.status = "new"
@@ -202,6 +224,7 @@ class Recorder:
             sinks.append(rr.GrpcSink())
         rec.set_sinks(*sinks, default_blueprint=default_blueprint())
         self._rec = rec
+        self._last_send = time.monotonic()
         self.status = "running"
         import pyarrow as pa
 
@@ -221,6 +244,19 @@ class Recorder:
         rec.flush()
 
     def chunk(self, log: dict, k0: int, k1: int) -> None:
+        """New rows ``k0:k1``: send every row not yet sent, unless they are few and recent.
+
+        Rows are held back while fewer than ``batch_steps`` wait and the last send
+        is less than ``max_wait`` s ago: a scripted trial (hundreds of times faster
+        than real time) then goes out in a few large batches, which costs far less
+        than many small ones, while a real-time session sends every chunk.
+        """
+        if self._rec is None or k1 <= self.rows_sent:
+            return
+        if k1 - self.rows_sent >= self.batch_steps or time.monotonic() - self._last_send >= self.max_wait:
+            self._send_rows(log, self.rows_sent, k1)
+
+    def _send_rows(self, log: dict, k0: int, k1: int) -> None:
         """Send rows ``k0:k1`` of the log (every signal, and the world at display rate).
 
         One Arrow record batch carries all 1 kHz signals of the chunk and one the
@@ -252,6 +288,7 @@ class Recorder:
                 columns.append((f"/world/force/{name}", self._vectors, vectors, 1))
             rec.send_record_batch(self._batch(rows, columns), index=["sim_time", "tick"])
         self.rows_sent = k1
+        self._last_send = time.monotonic()
 
     def _vec2(self, xy: np.ndarray):
         """(n, 2) -> the arrow array of n Vec2D (float32, as the viewer stores positions)."""
@@ -292,7 +329,7 @@ class Recorder:
         try:
             n = int(log["t"].shape[0])
             if n > self.rows_sent:
-                self.chunk(log, self.rows_sent, n)
+                self._send_rows(log, self.rows_sent, n)
             self.status = "complete" if complete else "interrupted"
             rr = self._rr
             rec.send_property("trial", rr.AnyValues(status=self.status, rows=np.int64(self.rows_sent)))
