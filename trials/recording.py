@@ -239,9 +239,6 @@ class Recorder:
         self._plan_arrays(reference, controller)
         self._send_properties()
         self._send_static(track, reference)
-        # logged rows wait in the batcher while record batches go straight to the file:
-        # write the properties and the scene first, so that any prefix of the file has them
-        rec.flush()
 
     def chunk(self, log: dict, k0: int, k1: int) -> None:
         """New rows ``k0:k1``: send every row not yet sent, unless they are few and recent.
@@ -332,9 +329,12 @@ class Recorder:
                 self._send_rows(log, self.rows_sent, n)
             self.status = "complete" if complete else "interrupted"
             rr = self._rr
-            rec.send_property("trial", rr.AnyValues(status=self.status, rows=np.int64(self.rows_sent)))
+            chunks = [rr.chunk.Chunk.from_property("trial", rr.AnyValues(status=self.status,
+                                                                          rows=np.int64(self.rows_sent)))]
             if metrics:
-                rec.send_property("metrics", rr.AnyValues(**{k: float(v) for k, v in metrics.items()}))
+                chunks.append(rr.chunk.Chunk.from_property(
+                    "metrics", rr.AnyValues(**{k: float(v) for k, v in metrics.items()})))
+            rec.send_chunks(chunks)
         except Exception:
             if complete:
                 raise
@@ -399,10 +399,11 @@ class Recorder:
             props[key] = value
         props["status"] = "running"
         props["info_json"] = json.dumps(info, default=_json_default, sort_keys=True)
-        rec.send_property("trial", rr.AnyValues(**props))
         t = self.track
-        rec.send_property("track", rr.AnyValues(stem=t.stem, radius=t.radius, tail=t.tail, width=t.width,
-                                                duration=t.duration))
+        # as chunks: they take the record batches' direct path to the file, so they come first
+        rec.send_chunks([rr.chunk.Chunk.from_property("trial", rr.AnyValues(**props)),
+                         rr.chunk.Chunk.from_property("track", rr.AnyValues(
+                             stem=t.stem, radius=t.radius, tail=t.tail, width=t.width, duration=t.duration))])
         name = " ".join(str(info[k]) for k in ("participant", "condition") if info.get(k) is not None)
         label = f"{name} {info['controller']}".strip()
         if info.get("trial_index") is not None:
@@ -410,26 +411,12 @@ class Recorder:
         rec.send_recording_name(f"{label} seed {info.get('seed', '?')}")
 
     def _send_static(self, track, reference) -> None:
-        rr, rec = self._rr, self._rec
-        # the 2D view draws y downwards; mirror the world so the 'p' stands upright
-        rec.log("/world", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
-        rec.log("/world/track", rr.LineStrips2D([track.polyline()], colors=[(120, 120, 120)], radii=0.0004),
-                static=True)
-        left, right = track.corridor()
-        rec.log("/world/corridor", rr.LineStrips2D([left, right], colors=[(60, 60, 60)], radii=0.0003),
-                static=True)
+        """The scene and the series styles, as static chunks (built once per track and reference)."""
+        chunks = _scene_chunks(self._rr, track)
         if reference is not None:
-            mean, tube = reference_tube(reference, track)
-            rec.log("/world/reference/mean", rr.LineStrips2D([mean], colors=[(148, 103, 189)], radii=0.0003),
-                    static=True)
-            rec.log("/world/reference/tube", rr.LineStrips2D(tube, colors=[(197, 176, 213)], radii=0.0002),
-                    static=True)
-        rec.log("/world/mass", rr.Points2D.from_fields(radii=MASS_RADIUS, colors=[(20, 20, 20)]), static=True)
-        rec.log("/world/force/human", rr.Arrows2D.from_fields(colors=[_HUMAN], radii=0.0006), static=True)
-        rec.log("/world/force/robot", rr.Arrows2D.from_fields(colors=[_ROBOT], radii=0.0006), static=True)
-        for path in self.signal_paths():
-            names = SIGNALS[path][0]
-            rec.log(path, rr.SeriesLines(names=list(names), colors=[_COLORS[n] for n in names]), static=True)
+            chunks = chunks + _reference_chunks(self._rr, reference, track)
+        chunks = chunks + _style_chunks(self._rr, tuple(self.signal_paths()))
+        self._rec.send_chunks(chunks)
 
     def signal_paths(self) -> list[str]:
         """The ``/signals/...`` entities this trial records (known after :meth:`begin`)."""
@@ -441,6 +428,66 @@ class Recorder:
         if self._var is not None:
             paths += ["/signals/var/pos", "/signals/var/vel", "/signals/var/force"]
         return paths
+
+
+# -- static chunks, cached: a study records many trials of one track and a few references --
+
+_CACHE: dict = {}
+_CACHE_SIZE = 16
+
+
+def _cached(key, build):
+    if key not in _CACHE:
+        if len(_CACHE) >= _CACHE_SIZE:
+            _CACHE.pop(next(iter(_CACHE)))
+        _CACHE[key] = build()
+    return _CACHE[key][-1]
+
+
+def _static(rr, path: str, archetype, instances: int, **fields):
+    """One static row of ``archetype`` at ``path`` holding ``instances`` instances."""
+    return rr.chunk.Chunk.from_columns(path, [], archetype.columns(**fields).partition([instances]))
+
+
+def _scene_chunks(rr, track) -> list:
+    def build():
+        left, right = track.corridor()
+        return (track, [
+            # the 2D view draws y downwards; mirror the world so that the 'p' stands upright
+            _static(rr, "/world", rr.Transform3D, 1, scale=[[1.0, -1.0, 1.0]]),
+            _static(rr, "/world/track", rr.LineStrips2D, 1, strips=[track.polyline()],
+                    colors=[(120, 120, 120)], radii=[0.0004]),
+            _static(rr, "/world/corridor", rr.LineStrips2D, 2, strips=[left, right],
+                    colors=[(60, 60, 60)] * 2, radii=[0.0003] * 2),
+            _static(rr, "/world/mass", rr.Points2D, 1, radii=[MASS_RADIUS], colors=[(20, 20, 20)]),
+            _static(rr, "/world/force/human", rr.Arrows2D, 1, colors=[_HUMAN], radii=[0.0006]),
+            _static(rr, "/world/force/robot", rr.Arrows2D, 1, colors=[_ROBOT], radii=[0.0006]),
+        ])
+    return _cached(("scene", track), build)
+
+
+def _reference_chunks(rr, reference, track) -> list:
+    def build():
+        mean, tube = reference_tube(reference, track)
+        # the cache holds the reference itself, so that its id is not reused while cached
+        return (reference, track, [
+            _static(rr, "/world/reference/mean", rr.LineStrips2D, 1, strips=[mean],
+                    colors=[(148, 103, 189)], radii=[0.0003]),
+            _static(rr, "/world/reference/tube", rr.LineStrips2D, 2, strips=tube,
+                    colors=[(197, 176, 213)] * 2, radii=[0.0002] * 2),
+        ])
+    return _cached(("reference", id(reference), track), build)
+
+
+def _style_chunks(rr, paths: tuple) -> list:
+    def build():
+        out = []
+        for path in paths:
+            names = SIGNALS[path][0]
+            out.append(_static(rr, path, rr.SeriesLines, len(names), names=list(names),
+                               colors=[_COLORS[n] for n in names]))
+        return (out,)
+    return _cached(("styles", paths), build)
 
 
 def reference_tube(reference, track, every: int = 10) -> tuple[np.ndarray, list[np.ndarray]]:
