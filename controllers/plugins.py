@@ -15,22 +15,29 @@ Choice of beta
 --------------
 In SI units the risk term enters through ``W = B (R^-1 + theta Sigma_eps) B'``
 (with ``Sigma_u = B Sigma_eps B'``): what matters is the dimensionless
-``theta * Sigma_eps * R`` (R in N^-2).  It acts like an effective input weight
-``R_eff = (R^-1 + theta Sigma_eps)^-1``, so near steady state the gains scale
+``theta * Sigma_eps * R`` (R in N^-2), and near steady state the gains scale
 roughly by ``(1 + theta sigma_F^2 R)^-1/2``.  The paper's ``beta = 2e-7`` in SI
 units would give ``theta sigma_F^2 R = 2e-5`` at a 10 N force spread: a
 0.001 % change, invisible; it must be in the paper's own (unstated) scaling.
 
-We use ``beta = 1e-3`` N^-2 (:data:`DEFAULT_BETA`): an absolute number, so that,
-as in the paper, a reference with little force variance gives nearly equal
-(b), (c), (d), and the spread grows with the expected disagreement.  At a force
-std of 5 / 10 / 20 N, ``theta sigma_F^2 = 0.025 / 0.1 / 0.4`` and the
-position gains of (c) and (d) differ from (b) by about +-1 % / +-5 % / +30 %
-and -15 %.  No horizon breaks down while every force std stays below
-``1 / sqrt(beta R) = 31.6`` N (then ``R^-1 + theta Sigma_eps > 0``); above it a
-long enough segment does, and :meth:`RiccatiController.plan` names the step and
-the admissible bound.  ``beta="auto"`` instead takes
-:data:`AUTO_FRACTION` of that closed-form bound for the given reference.
+The force variance of a learned model depends on the people and on how many
+demonstrations disagree: our scripted pipeline gives force std of 0.2-3 N,
+real disagreements 10-20 N.  A fixed beta that shows on the first (0.05 N^-2)
+breaks down on the second, and one that suits the second (1e-3) changes the
+first by 0.06 %.  So the default is ``beta="auto"``:
+
+    beta = AUTO_FRACTION / max_k lambda_max(R^1/2 Sigma_eps[k] R^1/2),   AUTO_FRACTION = 0.5,
+
+half of the closed-form admissible bound of the reference planned
+(:func:`controllers.riccati.guaranteed_theta`).  Then ``R^-1 + theta Sigma_eps``
+stays positive definite, so no horizon can break down, and where the force
+variance peaks ``theta sigma_F^2 R`` is -0.5 for (c) and +0.5 for (d): steady-state gains of (c) about
+sqrt(2) = 1.41 times those of (b), of (d) about 0.82 times; where the force
+variance is a tenth of its peak, within about +-2.5 %.  (The spread follows the
+force variance relative to its peak, as in the paper's Fig. 10.)  A fixed SI
+beta can be passed instead, e.g. ``beta=1e-3`` N^-2 for force spreads of
+10-20 N (+5 % / -5 % at 10 N, +29 % / -15 % at 20 N, admissible at every horizon
+below 31.6 N); an explicit ``theta`` overrides both.
 """
 
 from __future__ import annotations
@@ -45,8 +52,8 @@ from controllers.registry import get as _registry_get, register
 from models.errors import InputError
 from models.reference import Reference
 
-#: default |theta| of (c) and (d), N^-2 (R in N^-2): see the module docstring
-DEFAULT_BETA = 1e-3
+#: default |theta| of (c) and (d): "auto", see the module docstring
+DEFAULT_BETA = "auto"
 #: with ``beta="auto"``: beta = AUTO_FRACTION / max_k lambda_max(R Sigma_eps[k])
 AUTO_FRACTION = 0.5
 
@@ -82,10 +89,11 @@ class RiccatiController(Controller):
     theta : float, optional
         Risk sensitivity of eq. (10)-(13), N^-2 (negative: risk-averse).  The
         plugin's default when omitted: 0, -beta or +beta.
-    beta : float or "auto"
+    beta : "auto" or float
         |theta| default for (c), (d), N^-2; see the module docstring.  "auto"
-        takes AUTO_FRACTION of the closed-form bound of the reference planned
-        (DEFAULT_BETA if it has no force variance, where theta has no effect).
+        (default) takes AUTO_FRACTION of the closed-form admissible bound of the
+        reference planned (theta = 0 if it has no force variance at all, where
+        theta has no effect).
     full_covariance : bool
         Use the full 4x4 state covariance (symmetric inverse square root) and
         the full force covariance instead of their diagonals (Mahalanobis only).
@@ -126,7 +134,7 @@ class RiccatiController(Controller):
         self.wp = self.default_wp if wp is None else _positive("wp", wp)
         self.wv = self.default_wv if wv is None else _positive("wv", wv)
         self.R = _weight_matrix(R)
-        if beta != "auto":
+        if not (isinstance(beta, str) and beta == "auto"):
             beta = _positive("beta", beta)
         self.beta = beta
         if theta is not None:
@@ -166,10 +174,10 @@ class RiccatiController(Controller):
         if self.risk == 0:
             return 0.0
         beta = self.beta
-        if beta == "auto":
+        if isinstance(beta, str):
             bound = riccati.guaranteed_theta(self.R, weights.force_covariance(reference, self.full_covariance))
-            beta = AUTO_FRACTION * abs(bound) if np.isfinite(bound) else DEFAULT_BETA
-        return self.risk * beta
+            beta = AUTO_FRACTION * abs(bound) if np.isfinite(bound) else 0.0
+        return self.risk * beta if beta else 0.0
 
     @staticmethod
     def _check_plant(A, B, dt, reference):

@@ -71,19 +71,25 @@ def test_paper_defaults():
     for ctrl in (a, b, c, d):
         np.testing.assert_array_equal(ctrl.R, np.eye(2))
         assert not ctrl.full_covariance and not ctrl.feedforward
-    assert (a.theta_, b.theta_, c.theta_, d.theta_) == (0.0, 0.0, -DEFAULT_BETA, DEFAULT_BETA)
+    beta = 0.5 / np.einsum("tii->ti", ref.force_cov).max()     # "auto": half the closed-form bound
+    assert DEFAULT_BETA == "auto"
+    assert (a.theta_, b.theta_) == (0.0, 0.0)
+    assert c.theta_ == pytest.approx(-beta, rel=1e-12) and d.theta_ == pytest.approx(beta, rel=1e-12)
     assert a.K_.shape == (299, 2, 4) and a.mean_.shape == (300, 4) and a.ff_.shape == (299, 2)
     np.testing.assert_array_equal(a.mean_, ref.mean)
     np.testing.assert_array_equal(a.ff_, 0.0)
 
 
 def test_beta_auto_is_a_fraction_of_the_closed_form_bound():
-    ref = refs.random_reference(300, seed=2, force_peak=20.0)
-    c = controllers.get("c", beta="auto").plan(A, B, refs.DT, ref)
-    s_max = np.einsum("tii->ti", ref.force_cov).max()
-    assert c.theta_ == pytest.approx(-0.5 / s_max, rel=1e-12)
+    ref = refs.random_reference(300, seed=2, force_peak=20.0, force_correlation=0.5)
+    R = np.array([[2.0, 0.3], [0.3, 1.0]])
+    c = controllers.get("c", R=R, full_covariance=True).plan(A, B, refs.DT, ref)
+    lam = max(np.linalg.eigvals(R @ s).real.max() for s in ref.force_cov)
+    assert c.theta_ == pytest.approx(-0.5 / lam, rel=1e-12)
     d = controllers.get("d", beta=2e-3).plan(A, B, refs.DT, ref)
     assert d.theta_ == 2e-3
+    none = controllers.get("c").plan(A, B, refs.DT, refs.reference(100, 3e-3, 0.0))
+    assert none.theta_ == 0.0
 
 
 @pytest.mark.parametrize("name, params, match", [
@@ -246,18 +252,19 @@ def test_spread_largest_where_force_variance_high_and_small_where_low(claims):
     low &= std[:n] <= 2.5
     assert low.sum() > 3000
     assert at_bump.min() > 0.04 and at_bump.max() > 0.1
-    assert spread[low].max() < 0.015
+    assert spread[low].max() < 0.03
     assert at_bump.max() > 10 * spread[low].max()
     assert t[np.argmax(spread)] == pytest.approx(9.0, abs=1.0)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_default_beta_plans_realistic_references(seed):
-    """Force std 2 N up to 25 N in disagreement segments, 20 s: the default never breaks down."""
+    """Force std 2 N up to 25 N in disagreement segments, 20 s: the defaults never break down."""
     ref = refs.random_reference(20000, seed=seed, force_peak=25.0)
     c = controllers.get("risk-averse").plan(A, B, refs.DT, ref)
-    assert c.theta_ == -DEFAULT_BETA
-    assert controllers.admissible_theta(A, B, refs.DT, ref) < -DEFAULT_BETA
+    assert controllers.admissible_theta(A, B, refs.DT, ref) < 2 * c.theta_ < 0
+    fixed = controllers.get("risk-averse", beta=1e-3).plan(A, B, refs.DT, ref)   # the SI alternative
+    assert fixed.theta_ == -1e-3
 
 
 def test_controllers_import_no_app_libraries():

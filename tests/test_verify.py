@@ -76,11 +76,12 @@ def test_gains_writes_the_documented_file(ref_path, tmp_path, capsys):
     assert main(["gains", "--reference", str(ref_path), "--controller", "c", "--out", str(out)]) == 0
     data = load_npz(out)
     assert data["K"].shape == (2999, 2, 4)
-    assert float(data["theta"]) == -controllers.DEFAULT_BETA
+    s_max = np.einsum("tii->ti", Reference.load(ref_path).force_cov).max()
+    assert float(data["theta"]) == pytest.approx(-0.5 / s_max, rel=1e-12)
     assert str(data["controller"]) == "risk-averse"
     assert data["mean"].shape == (3000, 4) and data["t"].shape == (3000,)
     assert data["ff"].shape == (2999, 2) and data["Pi"].shape == (3000, 4, 4)
-    assert float(data["admissible_theta"]) < -controllers.DEFAULT_BETA
+    assert float(data["admissible_theta"]) < 2 * float(data["theta"])
     planned = controllers.get("c").plan(A, B, refs.DT, Reference.load(ref_path))
     np.testing.assert_array_equal(data["K"], planned.K_)
     assert "risk-averse" in capsys.readouterr().out
@@ -113,6 +114,7 @@ def test_gains_breakdown_exits_2_with_one_line_and_writes_nothing(ref_path, tmp_
     (["--controller", "a", "--full-covariance"], "Euclidean"),
     (["--controller", "b", "--theta", "0.1"], "theta = 0"),
     (["--controller", "zz"], "unknown controller"),
+    (["--controller", "c", "--relative"], "--relative needs --plot"),
 ])
 def test_gains_bad_input_exits_2(ref_path, tmp_path, capsys, argv, match):
     out = tmp_path / "g.npz"
@@ -135,3 +137,8 @@ def test_fig7_layout(ref_path):
     styles = [line.get_linestyle() for line in axes[0].get_lines()]
     assert styles == [":", "-.", "--", "-"]
     assert fig7.png_bytes(f)[:4] == b"\x89PNG"
+    f = fig7.draw(ref, planned, relative=True)
+    axes = f.get_axes()
+    assert len(axes) == 12 and axes[10].get_ylabel() == "position gain / (b)"
+    ratios = [line.get_ydata() for line in axes[10].get_lines()[:2]]          # (c), (d)
+    assert np.nanmin(ratios[0]) >= 1 - 1e-12 and np.nanmax(ratios[1]) <= 1 + 1e-12

@@ -46,6 +46,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="also plan the feed-forward of the time-varying reference (beyond the paper)")
     p.add_argument("--out", type=Path, required=True, help="GAINS.npz to write")
     p.add_argument("--plot", type=Path, help="also draw the paper's Fig. 7 layout, (a)-(d) overlaid, as PNG")
+    p.add_argument("--relative", action="store_true",
+                   help="with --plot: add a row of position gains relative to (b) (beyond the paper)")
 
 
 def _params(args) -> dict:
@@ -63,6 +65,8 @@ def run(args) -> int:
     name = controllers.canonical(args.controller)
     if name == "none":
         raise InputError("controller 'none' applies no force and has no gains; choose one of a-d")
+    if args.relative and args.plot is None:
+        raise InputError("--relative needs --plot FIG.png")
     if args.out.suffix != ".npz":
         raise InputError(f"{args.out}: the gains file must end in .npz")
     reference = Reference.load(args.reference)
@@ -84,7 +88,8 @@ def run(args) -> int:
         per["lqr"].pop("full_covariance", None)
         planned = controllers.plan_paper_set(A, B, reference.dt, reference, per)
         planned[name] = ctrl
-        png = fig7.png_bytes(fig7.draw(reference, planned, title=f"{reference.source}: gains and variances"))
+        png = fig7.png_bytes(fig7.draw(reference, planned, title=f"{reference.source}: gains and variances",
+                                       relative=args.relative))
     record = {k: getattr(ctrl, k) for k in ("wp", "wv", "beta", "full_covariance", "feedforward", "solver")
               if hasattr(ctrl, k)}
     if hasattr(ctrl, "R"):

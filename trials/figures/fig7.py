@@ -1,7 +1,8 @@
 """The layout of the paper's Fig. 7: gain schedules of (a)-(d) beside the variances they follow.
 
 Rows (as in the paper): position gain, position variance, velocity gain,
-velocity variance, force variance; columns: x and y.  Controllers are
+velocity variance, force variance; columns: x and y.  ``relative=True`` adds
+a row of position gains relative to (b).  Controllers are
 overlaid with the paper's line styles ((a) dotted cyan, (b) dash-dotted red,
 (c) dashed green, (d) solid blue); variances are black.
 """
@@ -38,7 +39,8 @@ def _label(name: str, ctrl) -> str:
     return f"{head}, θ={theta:.3g}" if theta else head
 
 
-def draw(reference, planned: Mapping[str, object], *, title: str | None = None, max_points: int = 4000) -> Figure:
+def draw(reference, planned: Mapping[str, object], *, title: str | None = None, max_points: int = 4000,
+         relative: bool = False) -> Figure:
     """Build the figure (not saved).
 
     Parameters
@@ -51,16 +53,34 @@ def draw(reference, planned: Mapping[str, object], *, title: str | None = None, 
     title : str, optional
     max_points : int
         Curves are decimated to about this many points (plots only).
+    relative : bool
+        Beyond the paper: add a sixth row, each controller's position gain
+        divided by that of (b) risk-neutral, where the risk-sensitive spread
+        shows even when (a)'s larger gains set the scale of row 1.
     """
-    fig = Figure(figsize=(11, 11), layout="constrained")
-    axes = fig.subplots(len(ROWS), 2, sharex=True, squeeze=False)
+    rows = list(ROWS)
+    base = planned.get("risk-neutral") if relative else None
+    if base is not None:
+        rows.append(("position gain / (b)", "ratio", ((0, 0), (1, 1))))
+    fig = Figure(figsize=(11, 11 + 2 * (len(rows) - len(ROWS))), layout="constrained")
+    axes = fig.subplots(len(rows), 2, sharex=True, squeeze=False)
     t = reference.t
     step = max(1, reference.T // max_points)
-    for r, (label, kind, idx) in enumerate(ROWS):
+    for r, (label, kind, idx) in enumerate(rows):
         for col in range(2):
             ax = axes[r, col]
             i, j = idx[col]
-            if kind == "gain":
+            if kind == "ratio":
+                Kb = np.asarray(base.K_)[:, i, j]
+                ok = np.abs(Kb) > 1e-9 * np.abs(Kb).max()
+                for name, ctrl in planned.items():
+                    if name in ("lqr", "risk-neutral") or np.asarray(ctrl.K_).shape[0] != Kb.shape[0]:
+                        continue
+                    ratio = np.where(ok, np.asarray(ctrl.K_)[:, i, j] / np.where(ok, Kb, 1.0), np.nan)
+                    ax.plot(t[:Kb.shape[0]:step], ratio[::step], CONTROLLER_STYLES.get(name, "-"),
+                            color=CONTROLLER_COLORS.get(name), lw=1.4)
+                ax.axhline(1.0, color=CONTROLLER_COLORS["risk-neutral"], ls="-.", lw=1.0)
+            elif kind == "gain":
                 for name, ctrl in planned.items():
                     K = np.asarray(ctrl.K_)
                     if K.shape[0] == 0:
@@ -110,6 +130,7 @@ def write_png(data: bytes, path) -> Path:
     return path
 
 
-def save(reference, planned: Mapping[str, object], path, *, title: str | None = None) -> Path:
+def save(reference, planned: Mapping[str, object], path, *, title: str | None = None,
+         relative: bool = False) -> Path:
     """Draw and write the figure as PNG, atomically."""
-    return write_png(png_bytes(draw(reference, planned, title=title)), path)
+    return write_png(png_bytes(draw(reference, planned, title=title, relative=relative)), path)
