@@ -258,3 +258,12 @@ def test_non_recording_is_one_line_error(tmp_path):
     with pytest.raises(InputError, match="junk.rrd: not a readable Rerun recording") as info:
         read_recording(junk)
     assert "\n" not in str(info.value)
+
+
+def test_rerun_verifies_every_entity(assisted):
+    """The rerun CLI (headless) loads and interprets every chunk: archetypes and components are known."""
+    path, _, _ = assisted
+    proc = subprocess.run([sys.executable, "-m", "rerun_cli", "rrd", "verify", str(path)],
+                          capture_output=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr.decode()[-2000:]
+    assert b"verified without error" in proc.stdout + proc.stderr
