@@ -15,8 +15,12 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from app.world import discrete_model
+from controllers.plugins import plan_paper_set
 from models.errors import InputError
 from models.fileio import atomic_write_text
+from models.reference import Reference
+from trials.figures import fig7
 from trials.results_csv import read_rows
 from trials.table import grid
 
@@ -134,14 +138,14 @@ def boxplots(rows: list[dict], path: Path) -> Path:
 
 
 def participant_fig7(out: Path, pid: str, path: Path) -> Path | None:
-    """The paper's Fig. 7 layout of the four controllers on participant ``pid``'s reference."""
-    from trials.figures import fig7
-
+    """The paper's Fig. 7 layout of the four controllers planned on participant ``pid``'s reference."""
     ref_path = out / "participants" / pid / "reference.npz"
     if not ref_path.exists():
-        return None
-    from models.reference import Reference
-    return fig7.save_for_reference(Reference.load(ref_path), path, title=f"participant {pid}")
+        return None     # an operator participant without acquisition, or acquisition unfinished
+    reference = Reference.load(ref_path)
+    A, B = discrete_model(dt=reference.dt)
+    planned = plan_paper_set(A, B, reference.dt, reference)
+    return fig7.save(reference, planned, path, title=f"participant {pid}: gains of (a)-(d) on the final task model")
 
 
 def report(out, *, figures: bool = True, echo=print) -> dict:
