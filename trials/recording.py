@@ -114,17 +114,24 @@ def display_available() -> bool:
     return True
 
 
-def default_blueprint():
-    """The world view beside Fig. 7-style time series (gains, variances, forces, error)."""
+def default_blueprint(window: bool = False):
+    """The world view beside Fig. 7-style time series (gains, variances, forces, error).
+
+    ``window=True`` adds a tab with ``/window/frame``, the operator's window as drawn.
+    """
     import rerun.blueprint as rrb
 
     def series(origin, name):
         return rrb.TimeSeriesView(origin=origin, name=name)
 
+    # y is mirrored by the Transform3D on /world, hence the negative y range
+    world = rrb.Spatial2DView(origin="/", contents="/world/**", name="world",
+                              visual_bounds=rrb.VisualBounds2D(x_range=[-0.06, 0.16], y_range=[-0.23, 0.03]))
+    if window:
+        world = rrb.Tabs(world, rrb.Spatial2DView(origin="/window", name="window"))
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial2DView(origin="/", contents="/world/**", name="world",
-                              visual_bounds=rrb.VisualBounds2D(x_range=[-0.06, 0.16], y_range=[-0.23, 0.03])),
+            world,
             rrb.Vertical(
                 series("/signals/gain/pos", "position gain"),
                 series("/signals/var/pos", "position variance"),
@@ -175,6 +182,9 @@ class Recorder:
         ``"new"``, ``"running"``, ``"complete"`` or ``"interrupted"``.
     """
 
+    #: add the operator window's tab (``/window/frame``) to the blueprint
+    window_view = False
+
     def __init__(self, path, *, app_id: str = APP_ID, recording_id: str | None = None, live: bool = False,
                  chunk_steps: int = CHUNK_STEPS, batch_steps: int = BATCH_STEPS, max_wait: float = MAX_WAIT,
                  properties: dict | None = None):
@@ -222,7 +232,7 @@ class Recorder:
         if self.live:
             rr.spawn(connect=False, recording=rec)
             sinks.append(rr.GrpcSink())
-        rec.set_sinks(*sinks, default_blueprint=default_blueprint())
+        rec.set_sinks(*sinks, default_blueprint=default_blueprint(window=self.window_view))
         self._rec = rec
         self._last_send = time.monotonic()
         self.status = "running"
