@@ -247,3 +247,14 @@ def test_play_out_saves_finished_runs_only(tmp_path, capsys):
     with np.load(out / "run-001" / "trial.npz") as z:
         log = {k: z[k] for k in ("t", "pos", "vel", "force_human", "force_robot")}
     assert replay_error(log) < 1e-12
+
+
+def test_hud_effort_is_the_mean_force_norm_of_the_applied_rows(window):
+    loop = autopilot_loop(window)
+    run = TrialRun(plan_controller("none", None), window.track, loop.input, time_limit=30.0)
+    for _ in range(200):
+        loop.frame(run, "trial", t0=0.0)
+        he, re = run.effort()
+    log = run.result().log
+    assert he == pytest.approx(np.linalg.norm(log["force_human"], axis=1).mean(), rel=1e-12)
+    assert re == 0.0

@@ -135,3 +135,22 @@ def test_jpeg_and_png_of_the_frame(window, tmp_path):
     out = window.save(tmp_path / "shot.png")
     again = pg.surfarray.array3d(pg.image.load(str(out))).transpose(1, 0, 2)
     np.testing.assert_array_equal(again, window.pixels())
+
+
+def test_human_mode_window_follows_resize_events():
+    # a "human" window on the dummy driver: flips each frame and takes VIDEORESIZE events
+    w = Window(Track(), render_mode="human", size=(800, 600))
+    try:
+        pg = w.pg
+        w.draw(SceneState(pos=(0.0, 0.0)))
+        pg.event.post(pg.event.Event(pg.VIDEORESIZE, size=(1200, 700), w=1200, h=700))
+        w.events()
+        assert w.size == (1200, 700)
+        w.draw(SceneState(pos=(0.0, 0.0)))
+        inside = w.track.point(np.array([0.1])) + 0.25 * w.track.width * w.track.normal(np.array([0.1]))
+        assert tuple(px_of(w, inside[0])) == COLORS["corridor"]
+        pg.event.post(pg.event.Event(pg.QUIT))
+        w.events()
+        assert w.closed
+    finally:
+        w.close()

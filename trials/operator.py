@@ -232,6 +232,8 @@ class TrialRun:
                          human="operator", input=input_device.name, dt=DT)
         self.worker = None
         self.pending: list[tuple] = []
+        self._effort_sum = [0.0, 0.0]
+        self._effort_rows = 0
         #: frames, overruns, p99 frame time and lag of this trial (set by OperatorLoop.run_trial)
         self.realtime: dict | None = None
         if record is not None:
@@ -315,12 +317,20 @@ class TrialRun:
         return (r[5], r[6]), (r[7], r[8])
 
     def effort(self) -> tuple[float, float]:
-        """Mean human and robot force norms so far, N."""
+        """Mean human and robot force norms so far (rows whose forces were applied), N.
+
+        Summed incrementally, over the rows added since the last call: a
+        frame's cost must not grow with the trial's length.
+        """
         n = max(0, self.k - (1 if self.done else 0))
+        if n > self._effort_rows:
+            b = self.buf[self._effort_rows:n]
+            self._effort_sum[0] += float(np.hypot(b[:, 5], b[:, 6]).sum())
+            self._effort_sum[1] += float(np.hypot(b[:, 7], b[:, 8]).sum())
+            self._effort_rows = n
         if n == 0:
             return 0.0, 0.0
-        b = self.buf[:n]
-        return float(np.hypot(b[:, 5], b[:, 6]).mean()), float(np.hypot(b[:, 7], b[:, 8]).mean())
+        return self._effort_sum[0] / n, self._effort_sum[1] / n
 
     def trail(self, seconds: float = TRAIL_SECONDS, points: int = 120) -> np.ndarray:
         lo = max(0, self.k - int(seconds / DT))

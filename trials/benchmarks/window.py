@@ -6,7 +6,8 @@ autopilot dragging the object through posted events and the virtual coupling,
 the LQR controller (a) on a reference along the track, and the Rerun
 recording with the window frames at 10 Hz, all in the 60 Hz frame loop.
 The full run lasts 60 s (the trial does not stop at the goal); ``quick`` lasts
-3 s.  Presenting frames on a real display (vsync, compositor) is not measured.
+3 s.  A second, shorter session without the recording (20 s; quick 2 s) shows
+what the recording's background thread adds.  Presenting frames on a real display (vsync, compositor) is not measured.
 
 Frame time is the work of a frame (events, physics sub-steps, drawing, JPEG,
 recording); physics lag is wall time since the trial started minus simulated
@@ -97,6 +98,8 @@ def run(quick: bool = False) -> list[Row]:
         except ImportError:
             folder = None
         s = session(seconds, folder)
+    # the same without the recording: what the recording thread adds to the frames
+    bare = session(2.0 if quick else 20.0, None)
     what = f"{seconds:g} s session, {'recording + frames' if folder else 'no recording'}"
     return [
         Row(f"frame time p50 ({what})", s["frame_ms_p50"], "ms"),
@@ -112,4 +115,6 @@ def run(quick: bool = False) -> list[Row]:
         Row("frames", float(s["frames"]), "frames"),
         Row("window frames recorded", float(s["frames_recorded"]), "frames"),
         Row("simulated time / wall time", s["sim_seconds"] / s["wall_seconds"], "x"),
+        Row(f"frame time p99 without recording ({bare['sim_seconds']:.0f} s session)", bare["frame_ms_p99"], "ms"),
+        Row("physics lag p99 without recording", bare["lag_ms_p99"], "ms"),
     ]
