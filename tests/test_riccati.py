@@ -175,3 +175,24 @@ def test_guaranteed_theta_with_full_R_and_correlated_force():
     sig = np.array([[[100.0, 30.0], [30.0, 50.0]], [[10.0, 0.0], [0.0, 10.0]]])
     lam = max(np.linalg.eigvals(R @ s).real.max() for s in sig)   # eig(R S) = eig(R^1/2 S R^1/2)
     assert guaranteed_theta(R, sig) == pytest.approx(-1 / lam, rel=1e-12)
+
+
+def test_general_per_axis_plant_uses_the_general_axis_loop():
+    """A plant with b1 != 0 and a21 != 0 (a spring, zero-order hold) still decouples x and y."""
+    dt, M, D, k = refs.DT, 40.0, 90.0, 200.0
+    Ac = np.array([[0.0, 1.0], [-k / M, -D / M]])
+    Bc = np.array([[0.0], [1.0 / M]])
+    E = scipy.linalg.expm(np.block([[Ac, Bc], [np.zeros((1, 3))]]) * dt)
+    Ad, bd = E[:2, :2], E[:2, 2]
+    A4 = np.zeros((4, 4))
+    B4 = np.zeros((4, 2))
+    for ax, (ip, iv) in enumerate(((0, 2), (1, 3))):
+        A4[np.ix_([ip, iv], [ip, iv])] = Ad
+        B4[[ip, iv], ax] = bd
+    assert bd[0] != 0 and Ad[1, 0] != 0
+    ref = refs.random_reference(1500, seed=9)
+    fast = controllers.get("c").plan(A4, B4, dt, ref)
+    direct = controllers.get("c", solver="direct").plan(A4, B4, dt, ref)
+    assert fast.solver_ == "axes"
+    assert rel_steps(fast.K_, direct.K_) < 1e-9
+    assert rel_steps(fast.Pi_, direct.Pi_) < 1e-9
