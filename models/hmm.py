@@ -28,9 +28,32 @@ from __future__ import annotations
 import logging
 
 import numpy as np
+from hmmlearn import _hmmc
 from hmmlearn.hmm import GaussianHMM
 
 from models.errors import InputError
+
+
+class _ShiftedScalingGaussianHMM(GaussianHMM):
+    """GaussianHMM whose "scaling" forward-backward cannot underflow.
+
+    hmmlearn's scaling pass takes ``exp`` of the frame log-likelihoods as they are:
+    a frame that every state finds less likely than about e^-745 (an outlier, or
+    1 kHz data with sharply peaked states) becomes all zeros and the fit fails with
+    NaN.  We subtract each frame's largest log-likelihood before ``exp`` (which
+    scales the frame's emission by one constant: posteriors and expected
+    transitions are unchanged) and add the shifts back to the log-likelihood.
+    The "log" implementation is exact too, but about 4x slower here.
+    """
+
+    def _fit_scaling(self, X):
+        log_frameprob = self._compute_log_likelihood(X)
+        shift = log_frameprob.max(axis=1, keepdims=True)
+        frameprob = np.exp(log_frameprob - shift)
+        log_prob, fwdlattice, scaling = _hmmc.forward_scaling(self.startprob_, self.transmat_, frameprob)
+        bwdlattice = _hmmc.backward_scaling(self.startprob_, self.transmat_, frameprob, scaling)
+        posteriors = self._compute_posteriors_scaling(fwdlattice, bwdlattice)
+        return frameprob, log_prob + float(shift.sum()), posteriors, fwdlattice, bwdlattice
 
 
 class LeftRightHMM:
@@ -54,9 +77,9 @@ class LeftRightHMM:
         Passed to hmmlearn as ``random_state``.  With our initialisation EM itself is
         deterministic; the seed is kept so that every random choice has one.
     implementation : {"scaling", "log"}
-        hmmlearn's forward-backward: "scaling" is about 4x faster than "log" here and
-        agrees with it to rounding (the left-to-right chain never underflows a
-        scaled frame).
+        hmmlearn's forward-backward: "scaling" (with a per-frame shift against
+        underflow, :class:`_ShiftedScalingGaussianHMM`) is about 4x faster than
+        "log" here and agrees with it to rounding.
 
     Attributes
     ----------
@@ -150,7 +173,7 @@ class LeftRightHMM:
         floor = np.broadcast_to(np.asarray(self.min_covar, dtype=float), (D,))
         prior = np.diag(floor) * (len(X) / K)
         means, covars, transmat, startprob = self._initial_parameters(sequences, prior)
-        hmm = GaussianHMM(
+        hmm = _ShiftedScalingGaussianHMM(
             n_components=K, covariance_type="full", min_covar=float(np.min(floor)),
             covars_prior=np.broadcast_to(prior, (K, D, D)).copy(), covars_weight=0.0,
             n_iter=self.n_iter, tol=tol,
@@ -170,6 +193,7 @@ class LeftRightHMM:
         if not (np.all(np.isfinite(hmm.means_)) and np.all(np.isfinite(hmm.covars_))):
             empty = np.flatnonzero(~np.all(np.isfinite(hmm.means_), axis=1))
             raise InputError(f"HMM state(s) {empty.tolist()} explain no data with {K} states; try fewer states")
+        hmm.implementation = "log"  # hmmlearn's scoring path has no shift: use the exact log pass
         posteriors = hmm.predict_proba(X, lengths)
         self.means_ = hmm.means_.copy()
         self.covars_ = 0.5 * (hmm.covars_ + np.swapaxes(hmm.covars_, 1, 2))
