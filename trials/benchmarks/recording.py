@@ -67,14 +67,37 @@ def overhead(controller: str, reference, repeats: int, folder: Path) -> dict:
             "cpu_ratio": (rc - pc) / pc, "bytes": size}
 
 
+def fixed_cost(reference, repeats: int, folder: Path) -> float:
+    """Best time of a recording without rows: open, properties, scene, blueprint, close (s)."""
+    import controllers
+    from app.world import World
+
+    ctrl = controllers.get("risk-averse" if reference is not None else "none")
+    A, B = World().model()
+    ctrl.plan(A, B, DT, reference)
+    info = {"controller": ctrl.name, "theta": ctrl.theta_, "seed": 0, "dt": DT}
+    empty = {"t": np.zeros(0)}
+    best = np.inf
+    for i in range(repeats + 1):
+        rec = Recorder(folder / f"empty-{i}.rrd")
+        t0 = time.perf_counter()
+        rec.begin(info, Track(), reference, ctrl)
+        rec.end(empty, None, complete=True)
+        if i:  # the first one warms up
+            best = min(best, time.perf_counter() - t0)
+    return best
+
+
 def run(quick: bool = False) -> list[Row]:
-    repeats = 1 if quick else 7
+    repeats = 1 if quick else 10
     rows = []
     with tempfile.TemporaryDirectory(prefix="assistlab-bench-rrd-") as tmp:
         cases = (("none", None, "unassisted, no reference"),
                  ("risk-averse", track_reference(), "risk-averse with reference (every signal)"))
         for controller, reference, label in cases:
             m = overhead(controller, reference, repeats, Path(tmp))
+            fixed = fixed_cost(reference, repeats, Path(tmp))
+            per_step = (m["recorded"] - m["plain"] - fixed) / m["steps"]
             ok = m["wall_ratio"] <= TARGET
             rows += [
                 Row(f"{label}: trial without recording ({m['steps']} steps)", m["plain"] * 1e3, "ms"),
@@ -82,6 +105,8 @@ def run(quick: bool = False) -> list[Row]:
                 Row(f"{label}: recording overhead (wall)", m["wall_ratio"] * 100, "%",
                     f"<= {TARGET * 100:g}", ok),
                 Row(f"{label}: recording overhead (CPU, all threads)", m["cpu_ratio"] * 100, "%"),
+                Row(f"{label}: of which per file (open, scene, properties, blueprint, close)", fixed * 1e3, "ms"),
+                Row(f"{label}: of which per 1 kHz step (signals and world)", per_step * 1e6, "us"),
                 Row(f"{label}: file size", m["bytes"] / 1e6, "MB"),
             ]
     return rows
