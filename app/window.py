@@ -446,14 +446,23 @@ class Window:
         title_font = self.font(u * (6 if ov.big else 2))
         lab = title_font.render(ov.title, True, COLORS["hud"])
         blocks = [lab] + [self.font(u * 1.1).render(t, True, COLORS["hud"]) for t in ov.lines]
-        total = sum(b.get_height() + 8 for b in blocks)
+        hint = self.font(u).render(ov.hint, True, COLORS["goal"]) if ov.hint else None
+        total = sum(b.get_height() + 8 for b in blocks) + (u + hint.get_height() if hint else 0)
+        if not ov.big:
+            # a card behind the text, so that it reads over the scene
+            width = max([b.get_width() for b in blocks] + ([hint.get_width()] if hint else []))
+            card = pg.Rect(0, 0, min(w - 20, width + 3 * u), total + 2 * u)
+            card.center = (w // 2, h // 2)
+            bg = pg.Surface(card.size, pg.SRCALPHA)
+            bg.fill((*COLORS["hud_panel"], 235))
+            s.blit(bg, card.topleft)
+            pg.draw.rect(s, COLORS["workspace"], card, 1, border_radius=6)
         y = (h - total) // 2
         for b in blocks:
             s.blit(b, ((w - b.get_width()) // 2, y))
             y += b.get_height() + 8
-        if ov.hint:
-            lab = self.font(u).render(ov.hint, True, COLORS["goal"])
-            s.blit(lab, ((w - lab.get_width()) // 2, y + u))
+        if hint is not None:
+            s.blit(hint, ((w - hint.get_width()) // 2, y + u))
 
     # -- output -----------------------------------------------------------------
     def pixels(self) -> np.ndarray:
