@@ -31,9 +31,10 @@ first by 0.06 %.  So the default is ``beta="auto"``:
 half of the closed-form admissible bound of the reference planned
 (:func:`controllers.riccati.guaranteed_theta`).  Then ``R^-1 + theta Sigma_eps``
 stays positive definite, so no horizon can break down, and where the force
-variance peaks ``theta sigma_F^2 R`` is -0.5 for (c) and +0.5 for (d): steady-state gains of (c) about
-sqrt(2) = 1.41 times those of (b), of (d) about 0.82 times; where the force
-variance is a tenth of its peak, within about +-2.5 %.  (The spread follows the
+variance peaks ``theta sigma_F^2 R`` is -0.5 for (c) and +0.5 for (d):
+steady-state gains of (c) about sqrt(2) = 1.41 times those of (b), of (d)
+about 0.82 times; where the force variance is a tenth of its peak, within
+about +-2.5 %.  (The spread follows the
 force variance relative to its peak, as in the paper's Fig. 10.)  A fixed SI
 beta can be passed instead, e.g. ``beta=1e-3`` N^-2 for force spreads of
 10-20 N (+5 % / -5 % at 10 N, +29 % / -15 % at 20 N, admissible at every horizon
