@@ -184,6 +184,12 @@ def test_recording_holds_the_signals_and_the_window_frames(window, tmp_path):
     assert abs(frames - 10 * duration) <= 2             # ~10 Hz of simulated time
     assert media == {"image/jpeg"}
     assert all(b[:2] == b"\xff\xd8" for b in blobs)
+    # a frame decodes to the scene the person saw: 640 px wide, the corridor's blue in it
+    import io
+    img = window.pg.image.load(io.BytesIO(blobs[len(blobs) // 2]), "frame.jpg")
+    assert img.get_size() == (640, 480)
+    px = window.pg.surfarray.array3d(img).reshape(-1, 3).astype(int)
+    assert np.count_nonzero(np.all(np.abs(px - COLORS["corridor"]) < 12, axis=1)) > 2000
 
 
 def test_free_play_keys_need_a_reference_for_a_to_d(window):
