@@ -100,6 +100,8 @@ class LeftRightHMM:
     converged_ : bool
         Whether EM stopped because an iteration gained less than ``tol`` per frame
         (rather than running out of iterations).
+    implementation_ : str
+        The forward-backward pass the fit used ("log" when "scaling" lost range).
     last_gain_ : float
         Log-likelihood change of the last iteration, per frame (may be slightly
         negative: with the covariance prior EM maximises the penalised likelihood).
@@ -143,6 +145,31 @@ class LeftRightHMM:
         startprob[0] = 1.0
         return means, covars, transmat, startprob
 
+    def _fit_hmmlearn(self, X, lengths, tol, prior, means, covars, transmat, startprob, implementation):
+        """One hmmlearn EM run from our initial parameters; None if it broke down numerically."""
+        K, D = means.shape
+        hmm = _ShiftedScalingGaussianHMM(
+            n_components=K, covariance_type="full", min_covar=float(np.min(np.diag(prior))) * K / len(X),
+            covars_prior=np.broadcast_to(prior, (K, D, D)).copy(), covars_weight=0.0,
+            n_iter=self.n_iter, tol=tol, random_state=self.seed, init_params="", params="tmc",
+            implementation=implementation)
+        hmm.startprob_, hmm.transmat_, hmm.means_, hmm.covars_ = startprob, transmat, means, covars
+        # hmmlearn logs a warning whenever the likelihood falls; we report the last gain instead
+        log = logging.getLogger("hmmlearn.base")
+        level = log.level
+        log.setLevel(logging.ERROR)
+        try:
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                hmm.fit(X, lengths)
+        except (ValueError, np.linalg.LinAlgError):
+            return None
+        finally:
+            log.setLevel(level)
+        finite = all(np.all(np.isfinite(a)) for a in (hmm.means_, hmm.covars_, hmm.transmat_))
+        if not (finite and np.all(np.isfinite(hmm.monitor_.history))):
+            return None
+        return hmm
+
     def fit(self, sequences) -> "LeftRightHMM":
         """Fit to several sequences (demonstrations) of feature rows.
 
@@ -173,26 +200,19 @@ class LeftRightHMM:
         floor = np.broadcast_to(np.asarray(self.min_covar, dtype=float), (D,))
         prior = np.diag(floor) * (len(X) / K)
         means, covars, transmat, startprob = self._initial_parameters(sequences, prior)
-        hmm = _ShiftedScalingGaussianHMM(
-            n_components=K, covariance_type="full", min_covar=float(np.min(floor)),
-            covars_prior=np.broadcast_to(prior, (K, D, D)).copy(), covars_weight=0.0,
-            n_iter=self.n_iter, tol=tol,
-            random_state=self.seed, init_params="", params="tmc", implementation=self.implementation)
-        hmm.startprob_, hmm.transmat_, hmm.means_, hmm.covars_ = startprob, transmat, means, covars
-        # hmmlearn logs a warning whenever the likelihood falls; we report the last gain instead
-        log = logging.getLogger("hmmlearn.base")
-        level = log.level
-        log.setLevel(logging.ERROR)
-        try:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                hmm.fit(X, lengths)
-        except (ValueError, np.linalg.LinAlgError) as exc:
-            raise InputError(f"HMM fit failed with {K} states ({exc}); try fewer states") from None
-        finally:
-            log.setLevel(level)
-        if not (np.all(np.isfinite(hmm.means_)) and np.all(np.isfinite(hmm.covars_))):
-            empty = np.flatnonzero(~np.all(np.isfinite(hmm.means_), axis=1))
-            raise InputError(f"HMM state(s) {empty.tolist()} explain no data with {K} states; try fewer states")
+        # The scaling pass has the dynamic range of a float: when the states that a
+        # frame can reach are all e^-745 less likely than the best one (sharply
+        # peaked states, typically from fitting 1 kHz data), it yields NaN.  The log
+        # pass computes the same EM exactly: we then refit with it, and say so in
+        # ``implementation_``.
+        passes = [self.implementation] + (["log"] if self.implementation == "scaling" else [])
+        for implementation in passes:
+            hmm = self._fit_hmmlearn(X, lengths, tol, prior, means, covars, transmat, startprob, implementation)
+            if hmm is not None:
+                break
+        if hmm is None:
+            raise InputError(f"HMM fit failed with {K} states (a state lost all its data); try fewer states")
+        self.implementation_ = implementation
         hmm.implementation = "log"  # hmmlearn's scoring path has no shift: use the exact log pass
         posteriors = hmm.predict_proba(X, lengths)
         self.means_ = hmm.means_.copy()

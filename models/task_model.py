@@ -9,15 +9,20 @@ occupancies as weights retrieves the mean and covariance of ``xi`` and of ``u``
 at every control step.
 
 Downsampling.  Demonstrations are resampled (linear interpolation) to
-``fit_rate`` Hz before fitting, 100 Hz by default: 1 kHz rows 1 ms apart are
-nearly identical, so they add EM time (linear in the frames) but no information
-about a trajectory whose features change over tens of milliseconds.  What it does:
-the state means and covariances are weighted moments of the frames, which a
-100 Hz subsample estimates to well within the spread between demonstrations;
-the log-likelihood scales with the number of frames (compare models by the
-per-frame value); the covariance prior is scaled by the frames per state, so
-the regularisation does not depend on the rate.  A demonstration that would keep fewer than ``2 * states`` frames keeps
-``min(N, 2 * states)`` instead; ``fit_rate=None`` fits every sample.
+``fit_rate`` Hz before fitting, 50 Hz by default.  Rows 1 ms apart are nearly
+identical: they add EM time (linear in the frames) but no information about a
+trajectory whose features change over tens of milliseconds, and they let EM carve
+states of one or two frames (at 1 kHz it did so on the benchmark data after about
+35 iterations).  What downsampling does to the result: the state means and
+covariances are weighted moments of the frames, which a 50 Hz subsample estimates
+well within the spread between demonstrations (on the benchmark's two 15 s
+demonstrations, 50 Hz against 100 Hz: half the time, GMR mean within 0.2 mm,
+position standard deviation within -12%/+11% over 98% of the steps); the
+log-likelihood scales with the number of frames (compare models by the per-frame
+value); the covariance prior is scaled by the frames per state, so the
+regularisation does not depend on the rate.  A demonstration that would keep
+fewer than ``2 * states`` frames keeps ``min(N, 2 * states)`` instead;
+``fit_rate=None`` fits every sample.
 
 Outside the demonstrated time span, ``[0, longest duration]``, the regression
 holds the value at the nearest end (time is clipped) instead of extrapolating
@@ -61,6 +66,7 @@ class FitSummary:
     n_iter: int
     converged: bool
     last_gain: float
+    implementation: str
     seconds: float
 
     def lines(self) -> list[str]:
@@ -70,6 +76,7 @@ class FitSummary:
                 "standardised features)",
                 f"EM iterations     {self.n_iter} (last change {self.last_gain:+.2g} per frame)",
                 f"converged         {'yes' if self.converged else 'no (iteration limit)'}",
+                f"forward-backward  {self.implementation}",
                 f"seconds           {self.seconds:.2f}"]
 
 
@@ -127,7 +134,7 @@ class TaskModel:
         Where the demonstrations came from.
     """
 
-    def __init__(self, states: int = 40, *, fit_rate: float | None = 100.0, min_covar: float = 1e-4,
+    def __init__(self, states: int = 40, *, fit_rate: float | None = 50.0, min_covar: float = 1e-4,
                  n_iter: int = 200, tol: float = 1e-4, seed: int = 0):
         self.states = states
         self.fit_rate = fit_rate
@@ -173,6 +180,7 @@ class TaskModel:
         self.durations_ = np.array([d.duration for d in demos])
         self.log_likelihood_, self.n_iter_, self.converged_ = hmm.log_likelihood_, hmm.n_iter_, hmm.converged_
         self.last_gain_ = hmm.last_gain_
+        self.implementation_ = hmm.implementation_
         self.sources_ = [d.source for d in demos]
         self.fit_seconds_ = time.perf_counter() - start
         return self
@@ -181,7 +189,7 @@ class TaskModel:
         return FitSummary(states=int(self.states), demonstrations=len(self.durations_),
                           frames=int(np.sum(self.lengths_)), log_likelihood=float(self.log_likelihood_),
                           n_iter=int(self.n_iter_), converged=bool(self.converged_),
-                          last_gain=float(self.last_gain_),
+                          last_gain=float(self.last_gain_), implementation=self.implementation_,
                           seconds=float(self.fit_seconds_))
 
     # -- regression -------------------------------------------------------------------------
@@ -239,7 +247,8 @@ class TaskModel:
             fit_rate=np.float64(np.nan if self.fit_rate is None else self.fit_rate),
             min_covar=np.float64(self.min_covar), tol=np.float64(self.tol), n_iter_max=np.int64(self.n_iter),
             log_likelihood=np.float64(self.log_likelihood_), n_iter=np.int64(self.n_iter_),
-            converged=np.bool_(self.converged_), last_gain=np.float64(self.last_gain_), seed=np.int64(self.seed),
+            converged=np.bool_(self.converged_), last_gain=np.float64(self.last_gain_),
+            implementation=np.array(self.implementation_), seed=np.int64(self.seed),
             fit_seconds=np.float64(self.fit_seconds_), sources=np.array(self.sources_, dtype=str))
 
     @classmethod
@@ -254,6 +263,7 @@ class TaskModel:
             model = cls(K, fit_rate=None if np.isnan(fit_rate) else fit_rate,
                         min_covar=float(data["min_covar"]), seed=int(data["seed"]))
             model.last_gain_ = float(data.get("last_gain", np.nan))
+            model.implementation_ = str(data.get("implementation", "unknown"))
             for key in ("log_likelihood", "fit_seconds"):
                 setattr(model, key + "_", float(data[key]))
             model.n_iter_, model.converged_ = int(data["n_iter"]), bool(data["converged"])

@@ -3,9 +3,9 @@
 The demonstrations follow the app's 'p' track with the minimum-jerk timing; the
 second one strays 1 cm sideways and pushes 5 N harder over the bowl, so that
 the model has a disagreement to encode.  Target (issue 3): fit plus reference
-in at most 10 s on the 2-core machine.  The full run also fits every 1 kHz
-sample (``fit_rate=None``) and reports how far that reference is from the 100 Hz
-one: the cost and the effect of downsampling.
+in at most 10 s on the 2-core machine.  The full run also fits at 100 Hz instead
+of the default 50 Hz and reports how far that reference is from the default one:
+the cost and the effect of downsampling.
 """
 
 from __future__ import annotations
@@ -51,25 +51,27 @@ def run(quick: bool) -> list[Row]:
     done = time.perf_counter()
     total = done - start
     rows = [
-        Row(f"fit, 2 x {duration:g} s demos, 40 states (100 Hz)", fitted - start, "s"),
+        Row(f"fit, 2 x {duration:g} s demos, 40 states (50 Hz)", fitted - start, "s"),
         Row("EM iterations (converged)" if model.converged_ else "EM iterations (NOT converged)",
             float(model.n_iter_), ""),
         Row(f"GMR reference, {ref.T} steps at 1 kHz", done - fitted, "s"),
         Row("fit + reference", total, "s", f"<= {TARGET_SECONDS:g} s", total <= TARGET_SECONDS),
     ]
     if not quick:
-        # what downsampling costs in accuracy: the same fit on every 1 kHz sample
+        # what downsampling costs in accuracy: the same fit on twice the frames
         start = time.perf_counter()
-        full = TaskModel(40, seed=0, fit_rate=None).fit(demos)
-        full_ref = full.reference(dt=1e-3)
+        dense = TaskModel(40, seed=0, fit_rate=100.0).fit(demos)
+        dense_ref = dense.reference(dt=1e-3)
         seconds = time.perf_counter() - start
         sd = np.sqrt(ref.cov[:, 0, 0] + ref.cov[:, 1, 1])
-        sd_full = np.sqrt(full_ref.cov[:, 0, 0] + full_ref.cov[:, 1, 1])
+        sd_dense = np.sqrt(dense_ref.cov[:, 0, 0] + dense_ref.cov[:, 1, 1])
+        lo, hi = np.percentile(sd / sd_dense, [1, 99])
         rows += [
-            Row("fit + reference on every 1 kHz sample", seconds, "s"),
-            Row("  max |mean(100 Hz) - mean(1 kHz)|", 1e3 * float(np.abs(ref.mean[:, :2] - full_ref.mean[:, :2]).max()),
+            Row("same fit at 100 Hz, + reference", seconds, "s"),
+            Row("  max |mean(50 Hz) - mean(100 Hz)|", 1e3 * float(np.abs(ref.mean[:, :2] - dense_ref.mean[:, :2]).max()),
                 "mm"),
-            Row("  position sd ratio 100 Hz / 1 kHz, median", float(np.median(sd / sd_full)), ""),
-            Row("  max |force mean(100 Hz) - (1 kHz)|", float(np.abs(ref.force_mean - full_ref.force_mean).max()), "N"),
+            Row("  position sd ratio 50/100 Hz, 1st percentile", float(lo), ""),
+            Row("  position sd ratio 50/100 Hz, 99th percentile", float(hi), ""),
+            Row("  max |force mean(50 Hz) - (100 Hz)|", float(np.abs(ref.force_mean - dense_ref.force_mean).max()), "N"),
         ]
     return rows

@@ -35,8 +35,8 @@ def add_arguments(p):
     fit.add_argument("--reference", type=Path, metavar="REF.npz", help="also write the reference")
     fit.add_argument("--plot", type=Path, metavar="FIG.png", help="also write a figure of the fit")
     fit.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    fit.add_argument("--fit-rate", type=float, default=100.0, metavar="HZ",
-                     help="resample demonstrations to this rate for fitting (default 100; 0 = every sample)")
+    fit.add_argument("--fit-rate", type=float, default=50.0, metavar="HZ",
+                     help="resample demonstrations to this rate for fitting (default 50; 0 = every sample)")
     fit.add_argument("--dt", type=float, default=1e-3, help="control period of the reference, s (default 0.001)")
     fit.add_argument("--steps", type=int, metavar="T",
                      help="reference length in control steps (default: mean demonstration duration)")
