@@ -8,10 +8,11 @@ Tolerances, and why:
   at every step and within [0.8, 1.25] on geometric average.  The pointwise band
   is wide because 40 Gaussians approximate a curved mean: inside each state the
   regression on time is linear, and where EM re-times states the residual of the
-  trend shows up as variance (we measured 0.7-1.8 on this data); the average
-  shows that there is no bias.
+  trend shows up as variance (we measured 0.95-1.25 with the defaults, where EM
+  stops after 2 iterations, and 0.7-1.8 when forcing 150 iterations); the
+  average shows that there is no bias.
 * Disagreement: where two demonstrations diverge by 3 cm the position variance
-  is at least 5x (the issue's criterion; we measured about 70x) the largest variance
+  is at least 5x (the issue's criterion; we measured about 60x) the largest variance
   where they coincide.  Same for the force variance with a 20 N force difference
   (measured about 3000x).  With two demonstrations 3 cm apart the GMR standard
   deviation must be about 1.5 cm (population spread), which we check too.
