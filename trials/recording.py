@@ -246,9 +246,15 @@ class Recorder:
         self._vec2_type = rr.components.Position2DBatch([[0.0, 0.0]]).as_arrow_array().type
         self._offsets = {}
 
-        self._plan_arrays(reference, controller)
-        self._send_properties()
-        self._send_static(track, reference)
+        try:
+            self._plan_arrays(reference, controller)
+            self._send_properties()
+            self._send_static(track, reference)
+        except BaseException:
+            # the loop calls end() only once the trial runs: close the file here
+            self._rec = None
+            rec.disconnect()
+            raise
 
     def chunk(self, log: dict, k0: int, k1: int) -> None:
         """New rows ``k0:k1``: send every row not yet sent, unless they are few and recent.
