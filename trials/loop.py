@@ -150,17 +150,17 @@ def run_trial(controller="none", *, human="leader", reference: Reference | None 
         record.begin(info, track, reference, ctrl)
     try:
         n = _simulate(buf, device, person.force, ctrl.force, track.goal, dt, record, log_view)
+        reached = _at_goal(buf[n - 1], track.goal)
+        log = log_view.arrays(n)
+        log["track"] = track.polyline()
+        if ctrl.K_.shape[0]:
+            log["ref_mean"] = ctrl.mean_[np.minimum(np.arange(n), ctrl.mean_.shape[0] - 1)]
+            log["gains"] = ctrl.K_[np.minimum(np.arange(n), ctrl.K_.shape[0] - 1)]
+        metrics = trial_metrics(log, track, dt, reached, device.limits)
     except BaseException:  # Ctrl-C included: the recording keeps what was logged
         if record is not None:
             record.end(log_view.arrays(log_view.rows), None, complete=False)
         raise
-    reached = _at_goal(buf[n - 1], track.goal)
-    log = log_view.arrays(n)
-    log["track"] = track.polyline()
-    if ctrl.K_.shape[0]:
-        log["ref_mean"] = ctrl.mean_[np.minimum(np.arange(n), ctrl.mean_.shape[0] - 1)]
-        log["gains"] = ctrl.K_[np.minimum(np.arange(n), ctrl.K_.shape[0] - 1)]
-    metrics = trial_metrics(log, track, dt, reached, device.limits)
     if record is not None:
         record.end(log, metrics, complete=True)
     return TrialResult(log=log, metrics=metrics, info=info)
