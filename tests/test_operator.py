@@ -264,3 +264,12 @@ def test_hud_effort_is_the_mean_force_norm_of_the_applied_rows(window):
     log = run.result().log
     assert he == pytest.approx(np.linalg.norm(log["force_human"], axis=1).mean(), rel=1e-12)
     assert re == 0.0
+
+
+@pytest.mark.slow
+def test_window_benchmark_quick_runs_on_the_wall_clock():
+    from trials.benchmarks import window as bench
+    rows = {r.name.split(" (")[0]: r for r in bench.run(quick=True)}
+    assert rows["frame time p99"].value > 0 and rows["frame time p99"].ok is None
+    assert rows["window frames recorded"].value >= 20          # ~10 Hz over 3 s
+    assert 0.5 < rows["simulated time / wall time"].value <= 1.0

@@ -101,14 +101,16 @@ def run(quick: bool = False) -> list[Row]:
     # the same without the recording: what the recording thread adds to the frames
     bare = session(2.0 if quick else 20.0, None)
     what = f"{seconds:g} s session, {'recording + frames' if folder else 'no recording'}"
+    # a 3 s run holds ~180 frames: its p99 is its second-worst frame, one stall decides it
+    note = " (checked in the 60 s run)" if quick else ""
     return [
         Row(f"frame time p50 ({what})", s["frame_ms_p50"], "ms"),
-        Row("frame time p99", s["frame_ms_p99"], "ms", f"<= {FRAME_P99_TARGET_MS:g} ms",
-            s["frame_ms_p99"] <= FRAME_P99_TARGET_MS),
+        Row("frame time p99", s["frame_ms_p99"], "ms", f"<= {FRAME_P99_TARGET_MS:g} ms{note}",
+            None if quick else s["frame_ms_p99"] <= FRAME_P99_TARGET_MS),
         Row("frame time max", s["frame_ms_max"], "ms"),
         Row("physics lag p50", s["lag_ms_p50"], "ms"),
-        Row("physics lag p99", s["lag_ms_p99"], "ms", f"<= {LAG_P99_TARGET_MS:g} ms",
-            s["lag_ms_p99"] <= LAG_P99_TARGET_MS),
+        Row("physics lag p99", s["lag_ms_p99"], "ms", f"<= {LAG_P99_TARGET_MS:g} ms{note}",
+            None if quick else s["lag_ms_p99"] <= LAG_P99_TARGET_MS),
         Row("physics lag max", s["lag_ms_max"], "ms"),
         Row("frames over the 16.7 ms period", float(s["overruns"]), "frames"),
         Row("steps dropped by the catch-up cap", float(s["dropped_steps"]), "steps"),
