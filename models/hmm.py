@@ -30,6 +30,7 @@ import logging
 import numpy as np
 from hmmlearn import _hmmc
 from hmmlearn.hmm import GaussianHMM
+from threadpoolctl import threadpool_limits  # installed with scikit-learn, hmmlearn's dependency
 
 from models.errors import InputError
 
@@ -159,7 +160,10 @@ class LeftRightHMM:
         level = log.level
         log.setLevel(logging.ERROR)
         try:
-            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            # the E-step solves thousands of 7x7 triangular systems: BLAS threads only
+            # add overhead there (measured 1.6x slower with 2 threads on 2 cores)
+            with threadpool_limits(limits=1, user_api="blas"), \
+                    np.errstate(divide="ignore", invalid="ignore", over="ignore"):
                 hmm.fit(X, lengths)
         except (ValueError, np.linalg.LinAlgError):
             return None
