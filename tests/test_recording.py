@@ -267,3 +267,14 @@ def test_rerun_verifies_every_entity(assisted):
                           capture_output=True, timeout=120)
     assert proc.returncode == 0, proc.stderr.decode()[-2000:]
     assert b"verified without error" in proc.stdout + proc.stderr
+
+
+def test_study_app_id_survives_rerun(tmp_path):
+    """Rerun rewrites '/' and '.' in application ids: ours avoid them."""
+    from trials.recording import app_id_for
+
+    assert app_id_for(None) == "assistlab"
+    assert app_id_for("pilot v1.2/a") == "assistlab-pilot_v1_2_a"
+    path = tmp_path / "t.rrd"
+    run_trial("none", seed=1, record=Recorder(path, app_id=app_id_for("pilot.2")))
+    assert read_recording(path).application_id == "assistlab-pilot_2"

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import sys
 import time
 import uuid
@@ -103,8 +104,15 @@ PROPERTY_KEYS = ("participant", "condition", "controller", "theta", "seed", "tri
 
 
 def app_id_for(study: str | None) -> str:
-    """Application id of the recordings of one study (all trials of a study share it)."""
-    return APP_ID if not study else f"{APP_ID}/{study}"
+    """Application id of the recordings of one study (all trials of a study share it).
+
+    ``assistlab-<study>``, with characters other than letters, digits, ``_`` and
+    ``-`` replaced by ``_`` (Rerun rewrites ``/`` and ``.`` in application ids into
+    ``-`` plus a hash).
+    """
+    if not study:
+        return APP_ID
+    return f"{APP_ID}-{re.sub(r'[^A-Za-z0-9_-]', '_', str(study))}"
 
 
 def display_available() -> bool:
