@@ -273,3 +273,35 @@ def test_window_benchmark_quick_runs_on_the_wall_clock():
     assert rows["frame time p99"].value > 0 and rows["frame time p99"].ok is None
     assert rows["window frames recorded"].value >= 20          # ~10 Hz over 3 s
     assert 0.5 < rows["simulated time / wall time"].value <= 1.0
+
+
+class StallClock(SimulatedClock):
+    """60 Hz frames, with one stall of ``stall`` s before frame ``at``; counts as a wall clock."""
+
+    simulated = False
+
+    def __init__(self, at, stall):
+        super().__init__()
+        self.at, self.stall = at, stall
+
+    def wait_frame(self):
+        super().wait_frame()
+        if self._frames >= self.at:
+            self.t += self.stall
+
+
+def test_a_stall_drops_the_time_beyond_the_catch_up_cap(window):
+    loop = OperatorLoop(window, KeyboardInput(), StallClock(at=10, stall=0.5))
+    run = TrialRun(plan_controller("none", None), window.track, loop.input, time_limit=30.0)
+    ks = []
+    for _ in range(20):
+        loop.frame(run, "trial", t0=0.0)
+        ks.append(run.k)
+    steps = np.diff(ks)
+    # frame 10 comes 0.5 s + 1/60 s late: it catches up 100 steps (0.1 s), the rest is dropped
+    assert steps[9] == 100
+    expected_drop = (1000 * 10 // 60 + 500) - ks[9] - 100
+    assert loop.stats.dropped_steps == expected_drop
+    assert set(steps[10:]) <= {16, 17}
+    # the trial's clock moved on: the lag stays within a step, even at the stall
+    assert max(loop.stats.lag_s) < 1e-3 + 1e-9

@@ -232,6 +232,8 @@ class TrialRun:
                          human="operator", input=input_device.name, dt=DT)
         self.worker = None
         self.pending: list[tuple] = []
+        #: clock time of step 0 (set by the frame loop; moved on by time dropped after stalls)
+        self.t0: float | None = None
         self._effort_sum = [0.0, 0.0]
         self._effort_rows = 0
         #: frames, overruns, p99 frame time and lag of this trial (set by OperatorLoop.run_trial)
@@ -526,8 +528,10 @@ class OperatorLoop:
               t0: float | None = None, k_target: int | None = None) -> list:
         """One frame; returns its events (after the input device has seen them).
 
-        ``run`` and ``t0`` (the clock time at which the trial's step 0 started)
-        advance the physics to the clock; ``k_target`` overrides the clock.
+        In the ``"trial"`` phase the physics of ``run`` is advanced to the clock:
+        ``t0`` is the clock time at which the trial's step 0 started (taken
+        on the first frame, kept in ``run.t0``, and moved forward by the time
+        dropped after a stall); ``k_target`` overrides the clock.
         """
         start = time.perf_counter()
         w = self.window
@@ -539,20 +543,24 @@ class OperatorLoop:
         if run is not None and phase == "trial":
             for ev in events:
                 self.input.handle(ev, w.view)
+            if run.t0 is None:
+                run.t0 = self.clock.now() if t0 is None else t0
             if k_target is None:
                 # floor, with a nanosecond of slack so that 3/60 s is 50 steps, not 49
-                k_target = math.floor((self.clock.now() - t0) / DT + 1e-6)
+                k_target = math.floor((self.clock.now() - run.t0) / DT + 1e-6)
                 behind = k_target - run.k
                 cap = int(MAX_CATCHUP / DT)
                 if behind > cap:
+                    # after a stall: drop the time beyond the cap (the trial's clock moves on)
                     self.stats.dropped_steps += behind - cap
+                    run.t0 += (behind - cap) * DT
                     k_target = run.k + cap
             self.input.update(run.device, w.view, max(0, k_target - run.k) * DT)
             k0 = run.k
             run.advance(k_target)
             self.stats.steps += run.k - k0
-            if not self.clock.simulated and t0 is not None:
-                lag = (self.clock.now() - t0) - run.k * DT
+            if not self.clock.simulated:
+                lag = (self.clock.now() - run.t0) - run.k * DT
                 self._last_lag = lag
         w.draw(self.scene(run, overlay))
         if run is not None and phase == "trial":
@@ -630,9 +638,9 @@ class OperatorLoop:
                 "lag_ms_p99": float(np.percentile(lag, 99)) if lag.size else float("nan")}
 
     def _run_frames(self, run: TrialRun, on_event) -> str:
-        t0 = self.clock.now()
+        run.t0 = self.clock.now()
         while not run.done:
-            for ev in self.frame(run, "trial", t0=t0):
+            for ev in self.frame(run, "trial"):
                 if ev.type == pg.KEYDOWN and ev.key == pg.K_ESCAPE:
                     return "aborted"
                 if on_event is not None:
