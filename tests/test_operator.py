@@ -303,5 +303,7 @@ def test_a_stall_drops_the_time_beyond_the_catch_up_cap(window):
     expected_drop = (1000 * 10 // 60 + 500) - ks[9] - 100
     assert loop.stats.dropped_steps == expected_drop
     assert set(steps[10:]) <= {16, 17}
-    # the trial's clock moved on: the lag stays within a step, even at the stall
-    assert max(loop.stats.lag_s) < 1e-3 + 1e-9
+    # the stall frame's lag holds the dropped time; then the trial's clock has moved on
+    lag = np.array(loop.stats.lag_s)
+    assert lag[10] == pytest.approx(expected_drop * 1e-3, abs=1e-3)
+    assert np.delete(lag, 10).max() < 1e-3 + 1e-9

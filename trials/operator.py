@@ -16,8 +16,9 @@ Measured every frame (:class:`LoopStats`):
   time, at the end of the frame's physics: how stale the drawn state is
   (wall clock only; up to one ``dt`` of it is the step quantisation);
 * overruns: frames whose work exceeded the frame period; catch-ups longer than
-  ``MAX_CATCHUP`` s are cut (the clock is shifted, the steps counted as dropped)
-  so that a stall does not spiral.
+  ``MAX_CATCHUP`` s are cut (the trial's clock is moved on, the steps counted as
+  dropped, and the dropped time counted in that frame's lag) so that a stall
+  does not spiral.
 
 The trial's data have the headless layout (``trials.loop``): row k holds the
 state at k and the forces applied from k to k+1, with the human force the one
@@ -545,6 +546,7 @@ class OperatorLoop:
                 self.input.handle(ev, w.view)
             if run.t0 is None:
                 run.t0 = self.clock.now() if t0 is None else t0
+            dropped = 0
             if k_target is None:
                 # floor, with a nanosecond of slack so that 3/60 s is 50 steps, not 49
                 k_target = math.floor((self.clock.now() - run.t0) / DT + 1e-6)
@@ -552,15 +554,17 @@ class OperatorLoop:
                 cap = int(MAX_CATCHUP / DT)
                 if behind > cap:
                     # after a stall: drop the time beyond the cap (the trial's clock moves on)
-                    self.stats.dropped_steps += behind - cap
-                    run.t0 += (behind - cap) * DT
+                    dropped = behind - cap
+                    self.stats.dropped_steps += dropped
+                    run.t0 += dropped * DT
                     k_target = run.k + cap
             self.input.update(run.device, w.view, max(0, k_target - run.k) * DT)
             k0 = run.k
             run.advance(k_target)
             self.stats.steps += run.k - k0
             if not self.clock.simulated:
-                lag = (self.clock.now() - run.t0) - run.k * DT
+                # the dropped time counts in this frame's lag: the drawn state is that stale
+                lag = (self.clock.now() - run.t0) - run.k * DT + dropped * DT
                 self._last_lag = lag
         w.draw(self.scene(run, overlay))
         if run is not None and phase == "trial":
