@@ -278,3 +278,15 @@ def test_study_app_id_survives_rerun(tmp_path):
     path = tmp_path / "t.rrd"
     run_trial("none", seed=1, record=Recorder(path, app_id=app_id_for("pilot.2")))
     assert read_recording(path).application_id == "assistlab-pilot_2"
+
+
+def test_default_blueprint_has_world_and_fig7_views(assisted):
+    path, _, _ = assisted
+    reader = rr.chunk.RrdReader(path)
+    origins = set()
+    for chunk in reader.stream(store=reader.blueprints()[0]):
+        batch = chunk.to_record_batch()
+        if "ViewBlueprint:space_origin" in batch.schema.names:
+            origins.update(o for row in batch.column("ViewBlueprint:space_origin").to_pylist() for o in row)
+    assert {"/", "/signals/gain/pos", "/signals/var/pos", "/signals/gain/vel", "/signals/var/vel",
+            "/signals/var/force", "/signals/force", "/signals/error"} <= origins
