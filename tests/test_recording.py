@@ -5,7 +5,6 @@ and compared bit for bit with the arrays the trial loop returned.
 """
 
 import json
-import os
 import signal
 import subprocess
 import sys
