@@ -15,8 +15,9 @@ EM does the fitting; this module only sets it up so that
   ``covars_prior = min_covar * n_bar * I`` (``n_bar`` the mean frames per state) a
   state of average occupancy gets ``min_covar`` on its diagonal, and a state that
   explains fewer frames, whose scatter is least trustworthy, gets more.  Being a
-  MAP step, this keeps EM monotone, which adding a floor after each M-step does
-  not.  (hmmlearn's ``min_covar`` itself only regularises its own initial
+  MAP step, EM stays monotone in the penalised likelihood, which adding a floor
+  after each M-step does not guarantee; the likelihood itself, which hmmlearn
+  monitors, may dip slightly (``last_gain_``).  (hmmlearn's ``min_covar`` itself only regularises its own initial
   covariance, which we do not use; its default ``covars_prior=1e-2`` adds the same
   constant to every entry, so we replace it.)
 
@@ -150,6 +151,7 @@ class LeftRightHMM:
         """One hmmlearn EM run from our initial parameters; None if it broke down numerically."""
         K, D = means.shape
         hmm = _ShiftedScalingGaussianHMM(
+            # hmmlearn's own min_covar only enters its k-means initialisation, unused here
             n_components=K, covariance_type="full", min_covar=float(np.min(np.diag(prior))) * K / len(X),
             covars_prior=np.broadcast_to(prior, (K, D, D)).copy(), covars_weight=0.0,
             n_iter=self.n_iter, tol=tol, random_state=self.seed, init_params="", params="tmc",
