@@ -94,3 +94,14 @@ def test_bench_recording_quick():
     rows = recording.run(quick=True)
     assert any(r.target for r in rows)
     assert all(np.isfinite(r.value) for r in rows)
+
+
+def test_review_notes_mixed_application_ids(tmp_path, capsys):
+    from trials.loop import run_trial
+    from trials.recording import Recorder, app_id_for
+
+    for name in ("a", "b"):
+        (tmp_path / name).mkdir()
+        run_trial("none", seed=1, record=Recorder(tmp_path / name / "trial.rrd", app_id=app_id_for(name)))
+    assert main(["review", str(tmp_path), "--print-command"]) == 0
+    assert "2 application ids (assistlab-a, assistlab-b)" in capsys.readouterr().err
