@@ -243,6 +243,7 @@ class Recorder:
         rec.set_sinks(*sinks, default_blueprint=default_blueprint(window=self.window_view))
         self._rec = rec
         self._last_send = time.monotonic()
+        self.rows_sent = 0
         self.status = "running"
         import pyarrow as pa
 
