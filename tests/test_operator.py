@@ -307,3 +307,26 @@ def test_a_stall_drops_the_time_beyond_the_catch_up_cap(window):
     lag = np.array(loop.stats.lag_s)
     assert lag[10] == pytest.approx(expected_drop * 1e-3, abs=1e-3)
     assert np.delete(lag, 10).max() < 1e-3 + 1e-9
+
+
+def test_free_play_feedback_screen_switches_controller(window):
+    from trials.commands.play import FreePlay
+    pg = window.pg
+
+    class PressAtFeedback:
+        """Presses 3 on the feedback screen (a person would, between runs)."""
+
+        def reset(self):
+            pass
+
+        def post(self, phase, k, view):
+            if phase == "feedback":
+                pg.event.post(pg.event.Event(pg.KEYDOWN, key=pg.K_3, mod=0, unicode="3"))
+
+    loop = OperatorLoop(window, KeyboardInput(), SimulatedClock(), autopilot=PressAtFeedback())
+    loop.max_frames = 100
+    args = argparse.Namespace(theta=None, out=None, time_limit=0.5, autopilot=None)
+    play = FreePlay(loop, window.track, track_reference(window.track), "none", args)
+    play.play()
+    # runs end at their 0.5 s limit (~31 frames); "3" on the feedback screen switched to (c)
+    assert play.finished >= 2 and play.name == "risk-averse"

@@ -238,8 +238,8 @@ class FreePlay:
                 index += 1
                 m = result.metrics
                 head = f"Goal in {m['completion_time']:.1f} s" if m["reached_goal"] else "Time is up"
-                if loop.autopilot is not None or isinstance(loop.input, _scripted_type()):
-                    continue     # the autopilot plays on
+                if getattr(self.args, "autopilot", None) is not None:
+                    continue     # the autopilot plays on, without the feedback screen
                 answer = loop.wait_key("feedback", Overlay(head, [
                     f"RMS distance from the centre line {m['rms_lateral_error'] * 1e3:.1f} mm",
                     f"your mean force {m['human_effort_mean']:.1f} N, robot {m['robot_effort_mean']:.1f} N"],
@@ -269,10 +269,3 @@ def pg_key(name: str) -> int:
     import pygame
 
     return pygame.key.key_code(name)
-
-
-def _scripted_type():
-    from app.input_devices import ScriptedInput
-
-    return ScriptedInput
-
