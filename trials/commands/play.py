@@ -226,7 +226,13 @@ class FreePlay:
             run = TrialRun(ctrl, self.track, loop.input, time_limit=self.args.time_limit, record=record,
                            info={"trial_index": index, "mode": "play"}, reference=self.reference)
             loop.capture = record.frame if record is not None and loop.frames else None
-            status = loop.run_trial(run, on_event=self.on_event)
+            try:
+                status = loop.run_trial(run, on_event=self.on_event)
+            except BaseException:      # Ctrl-C included: no partial recording is left behind
+                run.abort()
+                if partial is not None and partial.exists():
+                    partial.unlink()
+                raise
             if status == "done":
                 result = run.result()
                 self.finished += 1
