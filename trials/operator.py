@@ -514,6 +514,17 @@ class OperatorLoop:
         self.message = ""
         self._message_until = 0.0
         self._last_lag = float("nan")
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Draw one frame outside the statistics: the static layer and the fonts are built
+        on first use (~20-30 ms), which should not fall in a trial's first frame."""
+        track = self.window.track
+        hud = [("controller", "none"), ("theta", "0"), ("time", "0.00 s"), ("effort", "-"),
+               ("lag", "-"), ("input", self.input.status())]
+        self.window.draw(SceneState(pos=tuple(track.start), hud=hud, hints="-", message="-",
+                                    overlay=Overlay("assistlab", ["-"], hint="-")))
+        self.window.draw(SceneState(pos=tuple(track.start), overlay=Overlay("3", big=True)))
 
     @property
     def out_of_frames(self) -> bool:

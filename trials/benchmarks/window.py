@@ -72,9 +72,6 @@ def session(seconds: float, record_dir: Path | None, controller: str = "lqr") ->
                        reference=reference)
         if record is not None:
             loop.capture = record.frame
-        # one frame before the clock starts: fonts and the static layer are built once per window
-        loop.frame(run, "countdown")
-        loop.stats = type(loop.stats)(clock="wall")
         t0 = time.perf_counter()
         status = loop.run_trial(run)
         wall = time.perf_counter() - t0
