@@ -23,6 +23,7 @@ import platform
 import shutil
 import signal
 import sys
+import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict
@@ -258,6 +259,52 @@ class _Pool:
             self.client.close()
 
 
+class _StopRequest:
+    """Ctrl-C during a study: finish the trials in flight, keep them, then stop.
+
+    The first SIGINT only sets ``requested`` (a KeyboardInterrupt raised inside
+    pymunk's or cffi's callbacks would be swallowed there); the study checks it
+    between trials.  A second SIGINT stops at once.
+    """
+
+    def __enter__(self):
+        self.requested = False
+        self._old = None
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        print("\nCtrl-C: stopping after the trials in flight (Ctrl-C again to stop at once)", file=sys.stderr)
+
+    def checkpoint(self) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+
+    def __exit__(self, *exc):
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+        return False
+
+
+def _drain(pool: _Pool, futures: list, handle, stop: _StopRequest) -> None:
+    """Hand each result to ``handle`` as it finishes; on a stop request keep those in flight, drop the rest."""
+    taken = set()
+    for fut in pool.as_completed(futures):
+        handle(fut.result())
+        taken.add(fut)
+        if stop.requested:
+            for f in futures:
+                f.cancel()
+            for f in futures:
+                if f not in taken and not f.cancelled():
+                    handle(f.result())
+            raise KeyboardInterrupt
+
+
 def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = None, restart: bool = False,
               record: bool = True, progress: bool = True) -> dict:
     """Run (or resume) ``study`` into the folder ``out``.
@@ -289,45 +336,35 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
         ran += 1
         bar.update(skipped + ran)
 
+    def take_rows(rows):
+        for row in rows:
+            take(row)
+
     pool = _Pool(workers, scheduler)
-    interrupted = False
     try:
-        todo = [i for i in indices if not _acquired(out, study, i, finished)]
-        if pool.parallel:
-            futures = [pool.submit(acquire, study, i, str(out), finished, record) for i in todo]
-            for fut in pool.as_completed(futures):
-                for row in fut.result():
-                    take(row)
-        else:
-            for i in todo:
-                acquire(study, i, str(out), finished, record, on_row=take)
-        refs = {i: str(participant_dir(out, study.participants[i].id) / "reference.npz") for i in indices}
-        pending = [s for s in ev if s.path not in finished]
-        if pool.parallel:
-            futures = [pool.submit(execute_trial, study, s, str(out), refs[s.participant_index], record)
-                       for s in pending]
-            taken = set()
-            try:
-                for fut in pool.as_completed(futures):
-                    take(fut.result())
-                    taken.add(fut)
-            except KeyboardInterrupt:
-                interrupted = True
-                for fut in futures:
-                    fut.cancel()
-                for fut in futures:       # finished or in flight: wait for them and keep their rows
-                    if fut not in taken and not fut.cancelled():
-                        take(fut.result())
-                raise
-        else:
-            for s in pending:
-                take(execute_trial(study, s, str(out), refs[s.participant_index], record))
+        with _StopRequest() as stop:
+            todo = [i for i in indices if not _acquired(out, study, i, finished)]
+            if pool.parallel:
+                _drain(pool, [pool.submit(acquire, study, i, str(out), finished, record) for i in todo],
+                       take_rows, stop)
+            else:
+                for i in todo:
+                    acquire(study, i, str(out), finished, record, on_row=lambda row: (take(row), stop.checkpoint()))
+            refs = {i: str(participant_dir(out, study.participants[i].id) / "reference.npz") for i in indices}
+            pending = [s for s in ev if s.path not in finished]
+            if pool.parallel:
+                _drain(pool, [pool.submit(execute_trial, study, s, str(out), refs[s.participant_index], record)
+                              for s in pending], take, stop)
+            else:
+                for s in pending:
+                    take(execute_trial(study, s, str(out), refs[s.participant_index], record))
+                    stop.checkpoint()
     except KeyboardInterrupt:
+        pool.close(cancel=True)
         print(f"\ninterrupted: {skipped + ran} of {total} trials finished and kept; "
               "run the same command again to resume", file=sys.stderr)
         raise
-    finally:
-        pool.close(cancel=interrupted)
+    pool.close()
     return {"ran": ran, "skipped": skipped, "total": total}
 
 
