@@ -46,12 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
         "trials, task models, controllers, studies and their review."))
     sub = parser.add_subparsers(dest="verb", metavar="VERB", parser_class=_Parser)
     for verb, module_name in VERBS.items():
-        try:
-            module = importlib.import_module(f"trials.commands.{module_name}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"trials.commands.{module_name}":
-                raise
-            continue  # verb not built yet: it is simply not listed
+        module = importlib.import_module(f"trials.commands.{module_name}")
         p = sub.add_parser(verb, help=module.HELP, description=module.HELP)
         module.add_arguments(p)
         p.set_defaults(_run=module.run)

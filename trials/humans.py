@@ -25,7 +25,6 @@ import math
 from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
-from scipy.signal import lfilter
 
 from app.track import Track
 from app.world import DAMPING, DT, MASS
@@ -211,6 +210,7 @@ class ScriptedHuman:
         y_before = rng.standard_normal((1, 2))     # a stationary draw of y[-1]
         white = rng.standard_normal((n_steps, 2))
         # unit-variance AR(1): y[k] = a y[k-1] + sqrt(1 - a^2) w[k]
+        from scipy.signal import lfilter  # here, not at the top: scipy.signal takes 0.4 s to import
         noise = lfilter([math.sqrt(1.0 - a * a)], [1.0, -a], white, axis=0, zi=a * y_before)[0]
         self.intended_pos = pos
         self.intended_vel = vel

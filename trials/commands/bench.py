@@ -18,13 +18,7 @@ def add_arguments(p):
 def run(args) -> int:
     rows = []
     for area in args.only or AREAS:
-        try:
-            module = importlib.import_module(f"trials.benchmarks.{area}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"trials.benchmarks.{area}":
-                raise
-            print(f"[{area}] not built yet")
-            continue
+        module = importlib.import_module(f"trials.benchmarks.{area}")
         print(f"[{area}] {module.TITLE} ...", flush=True)
         for row in module.run(quick=args.quick):
             status = "" if row.ok is None else ("ok" if row.ok else "MISSED")

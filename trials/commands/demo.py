@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 
 from trials.commands.trial import seed_type
-from trials.demo import run_demo
 
 HELP = ("the paper end to end: a scripted participant's acquisition (2 runs, 40-state HMM), "
         "then one trial with each controller (a)-(d); tables, fig7.png and recordings")
@@ -18,6 +17,8 @@ def add_arguments(p):
 
 
 def run(args) -> int:
+    from trials.demo import run_demo  # heavy (matplotlib, scipy.stats, hmmlearn): only when run
+
     summary = run_demo(args.out, args.seed, record=not args.no_record)
     print(f"\ndemo: {summary['ran']} trials run ({summary['skipped']} already there) in "
           f"{summary['seconds']:.1f} s -> {args.out}/ (trials.csv, report.md, fig7.png, "

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from trials.report import report
 
 HELP = "summarise a study folder: controller x profile table with 95 percent CIs, box plots, Fig. 7 per participant"
 
@@ -15,6 +14,8 @@ def add_arguments(p):
 
 
 def run(args) -> int:
+    from trials.report import report  # heavy (matplotlib, scipy.stats): only when run
+
     result = report(args.dir, figures=not args.no_figures)
     print("wrote " + ", ".join(str(p) for p in result["written"]))
     return 0

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from trials.study import run_study
 from trials.study_spec import load_study
 
 HELP = "run (or resume) a study: acquisition, practice and evaluation trials, into an output folder"
@@ -34,6 +33,8 @@ def add_arguments(p):
 
 
 def run(args) -> int:
+    from trials.study import run_study  # heavy (matplotlib, scipy.stats, hmmlearn): only when run
+
     study = load_study(args.study)
     summary = run_study(study, args.out, workers=args.workers, scheduler=args.scheduler,
                         restart=args.restart, record=not args.no_record)
