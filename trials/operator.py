@@ -58,8 +58,8 @@ CAPTURE_RATE = 10.0        #: Hz, window frames into the recording
 MAX_CATCHUP = 0.1          #: s of physics one frame may catch up; beyond, time is dropped
 TRAIL_SECONDS = 3.0        #: s of trail behind the object
 OPERATOR_TIME_LIMIT = 60.0 #: s, default length limit of an operator trial
-#: rows per recording chunk in operator sessions: ~1.7 ms every 15 frames rather than
-#: ~3 ms (and up to 7 ms) every 60; the cost is mostly per chunk, not per row
+#: rows handed to the recorder at a time in operator sessions (every ~15 frames); the
+#: recorder batches them further (at most ``max_wait`` s apart), in the worker thread
 OPERATOR_CHUNK_STEPS = 250
 COUNTDOWN = 3              #: s of countdown before a trial
 RATING_QUESTION = "How helpful was the assistance?  1 = not at all ... 7 = very"
@@ -372,17 +372,18 @@ class TrialRun:
 
 
 # -- recording the window -----------------------------------------------------------
-def operator_recorder(path, **kwargs):
+def operator_recorder(path, *, frames: bool = True, **kwargs):
     """A :class:`trials.recording.Recorder` for ``path`` that also takes the rendered window.
 
     Its ``frame(k, jpeg)`` logs one JPEG under ``/window/frame``
     (``rr.EncodedImage``, ``image/jpeg``) at ``sim_time = k dt`` and ``tick = k``,
     beside the signals, so a reviewer sees what the person saw.
-    ``kwargs`` go to the Recorder (``app_id``, ``properties``, ...); ``chunk_steps``
-    defaults to ``OPERATOR_CHUNK_STEPS``.
+    ``frames`` adds the window's tab to the recording's blueprint (the loop
+    sends frames only when its own ``frames`` is on too).  ``kwargs`` go to the
+    Recorder (``app_id``, ``properties``, ...); ``chunk_steps`` defaults to
+    ``OPERATOR_CHUNK_STEPS``.
     """
     from trials.recording import Recorder
-    import pyarrow  # noqa: F401  (imported by the first chunk otherwise: a 15 ms hitch mid-trial)
 
     kwargs.setdefault("chunk_steps", OPERATOR_CHUNK_STEPS)
 
@@ -401,7 +402,9 @@ def operator_recorder(path, **kwargs):
                                    rr.EncodedImage.columns(blob=[jpeg], media_type=["image/jpeg"]))
             self.frames_sent += 1
 
-    return OperatorRecorder(path, **kwargs)
+    rec = OperatorRecorder(path, **kwargs)
+    rec.window_view = bool(frames)
+    return rec
 
 
 # -- the mouse autopilot: a scripted human moving the cursor ----------------------

@@ -212,7 +212,7 @@ class FreePlay:
         from trials.operator import operator_recorder
 
         partial = self.args.out / f".run-{index:03d}.partial.rrd"
-        return operator_recorder(partial, properties={"trial_index": index}), partial
+        return operator_recorder(partial, frames=self.loop.frames, properties={"trial_index": index}), partial
 
     def play(self) -> None:
         from trials.operator import TrialRun
