@@ -300,8 +300,9 @@ def _load_mat(path: Path, options: MatImport) -> list[Demonstration]:
 
 
 def _load_rrd(path: Path, _options: MatImport) -> list[Demonstration]:
-    raise InputError(f"{path}: reading demonstrations from Rerun recordings is not supported yet; "
-                     "use the trial's .npz log")
+    # models never import rerun: trials.rrd replaces this loader when it is imported
+    raise InputError(f"{path}: reading a Rerun recording needs its reader: import trials.rrd first "
+                     "(assistlab model fit does)")
 
 
 #: file suffix (lower case, with the dot) -> loader(path, options) -> list of Demonstration
