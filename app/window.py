@@ -27,6 +27,7 @@ import numpy as np
 
 from app.track import Track
 from app.world import WORKSPACE
+from models.errors import InputError
 
 RENDER_MODES = ("human", "rgb_array")
 
@@ -148,7 +149,11 @@ def _init_pygame(render_mode: str):
         os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
     os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
     import pygame
-    pygame.display.init()
+    try:
+        pygame.display.init()
+    except pygame.error as exc:
+        raise InputError(f"cannot start the video driver ({exc}); on a machine without a display "
+                         "use --headless (SDL_VIDEODRIVER=dummy)") from None
     pygame.font.init()
     return pygame
 
@@ -179,7 +184,11 @@ class Window:
         flags = pg.RESIZABLE if render_mode == "human" else 0
         self._flags = flags
         pg.display.set_caption(title)
-        self.surface = pg.display.set_mode(size, flags)
+        try:
+            self.surface = pg.display.set_mode(size, flags)
+        except pg.error as exc:
+            raise InputError(f"cannot open the window ({exc}); on a machine without a display "
+                             "use --headless (SDL_VIDEODRIVER=dummy)") from None
         self._fonts: dict[int, object] = {}
         self._static = None
         self._layout()

@@ -330,3 +330,10 @@ def test_free_play_feedback_screen_switches_controller(window):
     play.play()
     # runs end at their 0.5 s limit (~31 frames); "3" on the feedback screen switched to (c)
     assert play.finished >= 2 and play.name == "risk-averse"
+
+
+def test_play_without_a_video_driver_exits_2(monkeypatch, capsys):
+    monkeypatch.setenv("SDL_VIDEODRIVER", "nonexistent")
+    assert main(["play", "--frames", "3"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--headless" in err
