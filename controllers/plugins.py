@@ -252,7 +252,7 @@ class RiccatiController(Controller):
             raise AttributeError("Pi_ is set by plan()") from None
 
     def _bound(self, A, B, problem) -> float:
-        Q, sigma_eps = problem[0], problem[1]
+        sigma_eps = problem[1]
 
         def breaks(theta):
             try:

@@ -44,6 +44,29 @@ def atomic_savez(path, **arrays) -> None:
     _atomic_replace(Path(path), lambda fh: np.savez(fh, **arrays))
 
 
+def atomic_write_bytes(path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically."""
+    _atomic_replace(Path(path), lambda fh: fh.write(data))
+
+
+def ensure_writable_dir(path) -> Path:
+    """Create the folder ``path`` if needed and check that we may write in it.
+
+    Raises
+    ------
+    InputError
+        It cannot be created, or is not writable.
+    """
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot create output folder ({exc.strerror or exc})") from None
+    if not os.access(path, os.W_OK):
+        raise InputError(f"{path}: output folder is not writable")
+    return path
+
+
 def atomic_write_text(path, text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     _atomic_replace(Path(path), lambda fh: fh.write(text.encode("utf-8")))

@@ -10,6 +10,7 @@ from controllers import checks
 from models.fileio import load_npz
 from models.reference import Reference
 from trials.cli import main
+from trials.figures.output import png_bytes
 import refs
 
 A, B = refs.plant()
@@ -136,7 +137,7 @@ def test_fig7_layout(ref_path):
     assert len(axes[2].get_lines()) == 1                                        # variance: black
     styles = [line.get_linestyle() for line in axes[0].get_lines()]
     assert styles == [":", "-.", "--", "-"]
-    assert fig7.png_bytes(f)[:4] == b"\x89PNG"
+    assert png_bytes(f)[:4] == b"\x89PNG"
     f = fig7.draw(ref, planned, relative=True)
     axes = f.get_axes()
     assert len(axes) == 12 and axes[10].get_ylabel() == "position gain / (b)"

@@ -21,6 +21,7 @@ from models.errors import InputError
 from models.fileio import atomic_write_text
 from models.reference import Reference
 from trials.figures import fig7
+from trials.figures.output import save_png
 from trials.results_csv import read_rows
 from trials.table import grid
 
@@ -132,7 +133,7 @@ def boxplots(rows: list[dict], path: Path) -> Path:
         ax.grid(axis="y", alpha=0.3)
     fig.suptitle("evaluation trials by condition")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_png(fig, path, dpi=110)
     plt.close(fig)
     return path
 

@@ -18,7 +18,6 @@ uninterrupted run.
 from __future__ import annotations
 
 import json
-import os
 import platform
 import shutil
 import signal
@@ -32,7 +31,7 @@ from pathlib import Path
 
 from models.demonstrations import Demonstration
 from models.errors import InputError
-from models.fileio import atomic_write_text, load_npz
+from models.fileio import atomic_write_text, ensure_writable_dir, load_npz
 from models.reference import Reference
 from models.task_model import TaskModel, fit_task_model
 from trials.humans import DISAGREEMENT
@@ -193,12 +192,7 @@ def prepare_output(study: Study, out: Path, restart: bool) -> None:
             shutil.rmtree(out / "participants", ignore_errors=True)
     elif out.exists() and (out / RESULTS).exists():
         raise InputError(f"{out}: holds a trials.csv but no manifest; use another --out")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"{out}: cannot create output folder ({exc.strerror})") from None
-    if not os.access(out, os.W_OK):
-        raise InputError(f"{out}: output folder is not writable")
+    ensure_writable_dir(out)
     if not manifest.exists():
         atomic_write_text(manifest, json.dumps({
             "study": study.name, "study_file": study.source, "study_sha256": study.sha256,

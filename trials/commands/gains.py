@@ -29,7 +29,7 @@ import numpy as np
 import controllers
 from app.world import DAMPING, MASS, discrete_model
 from models.errors import InputError
-from models.fileio import atomic_savez
+from models.fileio import atomic_savez, atomic_write_bytes
 from models.reference import Reference
 
 HELP = "plan a controller's gain schedule on a reference and write GAINS.npz (and the Fig. 7 plot)"
@@ -82,13 +82,14 @@ def run(args) -> int:
     png = None
     if args.plot is not None:
         from trials.figures import fig7
+        from trials.figures.output import png_bytes
 
         shared = {k: v for k, v in params.items() if k != "theta"}
         per = {n: dict(shared) for n in controllers.PAPER_SET}
         per["lqr"].pop("full_covariance", None)
         planned = controllers.plan_paper_set(A, B, reference.dt, reference, per)
         planned[name] = ctrl
-        png = fig7.png_bytes(fig7.draw(reference, planned, title=f"{reference.source}: gains and variances",
+        png = png_bytes(fig7.draw(reference, planned, title=f"{reference.source}: gains and variances",
                                        relative=args.relative))
     record = {k: getattr(ctrl, k) for k in ("wp", "wv", "beta", "full_covariance", "feedforward", "solver")
               if hasattr(ctrl, k)}
@@ -101,6 +102,6 @@ def run(args) -> int:
     print(f"{args.out}: {name}, theta={ctrl.theta_:.6g}, {ctrl.K_.shape[0]} steps, "
           f"admissible theta > {controllers.riccati.format_bound(bound) if np.isfinite(bound) else bound}")
     if png is not None:
-        fig7.write_png(png, args.plot)
+        atomic_write_bytes(args.plot, png)
         print(f"{args.plot}: Fig. 7 layout")
     return 0

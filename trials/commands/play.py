@@ -93,8 +93,8 @@ def _check(args):
     # plan the first controller now: a bad reference or theta exits 2 before any window opens
     planned = plan_controller(name, reference, _params(name, args.theta))
     if args.out is not None:
-        from trials.commands.trial import writable_dir
-        writable_dir(args.out)
+        from models.fileio import ensure_writable_dir
+        ensure_writable_dir(args.out)
     return name, reference, planned
 
 

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import os
 from pathlib import Path
 
-from models.errors import InputError
-from models.reference import Reference
 import controllers
+from models.errors import InputError
+from models.fileio import ensure_writable_dir
+from models.reference import Reference
 from trials.humans import PROFILES, profile_params
 from trials.loop import run_trial
 from trials.table import metrics_table
@@ -25,17 +25,6 @@ def seed_type(text: str) -> int:
     if value < 0:
         raise argparse.ArgumentTypeError(f"seed must be a non-negative integer, got '{text}'")
     return value
-
-
-def writable_dir(path: Path) -> Path:
-    """Create ``path`` if needed and check that we may write in it."""
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"{path}: cannot create output folder ({exc.strerror})") from None
-    if not os.access(path, os.W_OK):
-        raise InputError(f"{path}: output folder is not writable")
-    return path
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -64,7 +53,7 @@ def run(args) -> int:
 
         if not display_available():
             raise InputError("--live needs a display for the viewer (DISPLAY and WAYLAND_DISPLAY are unset)")
-    out = writable_dir(args.out)
+    out = ensure_writable_dir(args.out)
     params = {} if args.theta is None else {"theta": args.theta}
     recorder = None
     if not args.no_record:

@@ -9,16 +9,13 @@ overlaid with the paper's line styles ((a) dotted cyan, (b) dash-dotted red,
 
 from __future__ import annotations
 
-import io
-import os
 from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from models.errors import InputError
+from trials.figures.output import save_png
 from trials.figures.style import CONTROLLER_COLORS, CONTROLLER_STYLES
 
 _LETTER = {"lqr": "a", "risk-neutral": "b", "risk-averse": "c", "risk-seeking": "d"}
@@ -105,32 +102,7 @@ def draw(reference, planned: Mapping[str, object], *, title: str | None = None, 
     return fig
 
 
-def png_bytes(fig: Figure, dpi: int = 100) -> bytes:
-    """The figure rendered as PNG."""
-    FigureCanvasAgg(fig)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
-    return buf.getvalue()
-
-
-def write_png(data: bytes, path) -> Path:
-    """Write PNG bytes atomically (a temporary file renamed over ``path``)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp.write_bytes(data)
-        os.replace(tmp, path)
-    except OSError as exc:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
-        raise InputError(f"{path}: cannot write ({exc.strerror or exc})") from None
-    return path
-
-
 def save(reference, planned: Mapping[str, object], path, *, title: str | None = None,
          relative: bool = False) -> Path:
     """Draw and write the figure as PNG, atomically."""
-    return write_png(png_bytes(draw(reference, planned, title=title, relative=relative)), path)
+    return save_png(draw(reference, planned, title=title, relative=relative), path)

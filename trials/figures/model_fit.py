@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import PolyCollection
 from matplotlib.figure import Figure
 
-from models.errors import InputError
+from trials.figures.output import save_png
 
 _TUBE_SIGMAS = 2.0
 
@@ -72,19 +70,5 @@ def draw(demos, reference, *, title: str = "task model") -> Figure:
 
 
 def save(demos, reference, path, *, title: str = "task model") -> Path:
-    """Draw and write the figure as PNG, atomically (a temporary file renamed over ``path``)."""
-    path = Path(path)
-    fig = draw(demos, reference, title=title)
-    FigureCanvasAgg(fig)
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(tmp, format="png", dpi=110)
-        os.replace(tmp, path)
-    except OSError as exc:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
-        raise InputError(f"{path}: cannot write ({exc.strerror or exc})") from None
-    return path
+    """Draw and write the figure as PNG, atomically."""
+    return save_png(draw(demos, reference, title=title), path, dpi=110)
