@@ -189,6 +189,8 @@ class Window:
         except pg.error as exc:
             raise InputError(f"cannot open the window ({exc}); on a machine without a display "
                              "use --headless (SDL_VIDEODRIVER=dummy)") from None
+        import pygame.gfxdraw
+        self._gfx = pygame.gfxdraw
         self._fonts: dict[int, object] = {}
         self._static = None
         self._layout()
@@ -347,9 +349,10 @@ class Window:
             pg.draw.line(s, COLORS["spring"], (c[0], c[1] - arm), (c[0], c[1] + arm), 1)
 
         r = max(8, int(v.scale * OBJECT_RADIUS))
-        pg.draw.circle(s, COLORS["outline"], p, r + 2)
-        pg.draw.circle(s, COLORS["object_out"] if scene.outside else COLORS["object"], p, r)
-        pg.draw.circle(s, COLORS["outline"], p, max(2, r // 4))
+        body = COLORS["object_out"] if scene.outside else COLORS["object"]
+        self._disc(s, p, r + 2, COLORS["outline"])
+        self._disc(s, p, r, body)
+        self._disc(s, p, max(2, r // 4), COLORS["outline"])
 
         self._arrow(s, (x, y), scene.force_robot, COLORS["robot"], r + 2)
         self._arrow(s, (x, y), scene.force_human, COLORS["human"], r + 2)
@@ -359,6 +362,12 @@ class Window:
             self._overlay(s, scene.overlay)
         if self.render_mode == "human":
             pg.display.flip()
+
+    def _disc(self, s, p, r: int, color) -> None:
+        """A filled disc with an anti-aliased rim."""
+        gfx = self._gfx
+        gfx.filled_circle(s, p[0], p[1], r, color)
+        gfx.aacircle(s, p[0], p[1], r, color)
 
     def _spring(self, s, p, c) -> None:
         """A zig-zag from the object to the cursor: the virtual coupling."""
