@@ -10,8 +10,10 @@ the machine goes).
 
 Measured every frame (:class:`LoopStats`):
 
-* frame time: the work of one frame (events, physics sub-steps, drawing,
-  JPEG capture, recording), s, from ``time.perf_counter``;
+* frame time: the work of one frame (events, physics sub-steps, drawing, the
+  copy of the frame to capture and the hand-over of recording jobs to the
+  :class:`RecordWorker` thread, which encodes and writes while the loop sleeps),
+  s, from ``time.perf_counter``;
 * physics lag: wall-clock time since the trial started minus the simulated
   time, at the end of the frame's physics: how stale the drawn state is
   (wall clock only; up to one ``dt`` of it is the step quantisation);
