@@ -699,6 +699,11 @@ def _encode_and(capture, k: int, surface, window: Window, width: int) -> None:
 
 
 # -- a study's operator trial -----------------------------------------------------------
+#: the instructions screen of a trial
+INSTRUCTIONS = ("Move the disc from START to the GOAL, inside the corridor.",
+                "The object is heavy; the robot may assist you.")
+
+
 @dataclass
 class OperatorOutcome:
     """What one operator trial gave the study manager.
@@ -730,7 +735,8 @@ def operator_trial(loop: OperatorLoop, controller, *, reference: Reference | Non
                    track: Track | None = None, time_limit: float = OPERATOR_TIME_LIMIT,
                    record=None, info: dict | None = None, title: str = "Trial",
                    ask_rating: bool = True, countdown: int = COUNTDOWN,
-                   controller_params: dict | None = None) -> OperatorOutcome:
+                   controller_params: dict | None = None,
+                   instructions: list[str] | None = None) -> OperatorOutcome:
     """One trial for a person at the window: instructions, countdown, trial, feedback, rating.
 
     Parameters
@@ -751,6 +757,8 @@ def operator_trial(loop: OperatorLoop, controller, *, reference: Reference | Non
     ask_rating : bool
     countdown : int
         Seconds of countdown.
+    instructions : list of str, optional
+        Lines of the instructions screen (default: :data:`INSTRUCTIONS`).
 
     Returns
     -------
@@ -763,10 +771,9 @@ def operator_trial(loop: OperatorLoop, controller, *, reference: Reference | Non
         else controller
     loop.window.set_reference(reference)
     hint = loop.input.hint
-    answer = loop.wait_key("instructions", Overlay(title, [
-        "Move the disc from START to the GOAL, inside the corridor.",
-        "The object is heavy; the robot may assist you.",
-        f"Input: {loop.input.name} - {hint}."], hint="press Space to start  -  Esc to stop the session"),
+    lines = list(INSTRUCTIONS if instructions is None else instructions)
+    answer = loop.wait_key("instructions", Overlay(title, [*lines, f"Input: {loop.input.name} - {hint}."],
+                                                   hint="press Space to start  -  Esc to stop the session"),
         None, {pg.K_SPACE: "go", pg.K_RETURN: "go"})
     if answer != "go":
         return OperatorOutcome(answer or "aborted")

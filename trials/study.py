@@ -90,11 +90,35 @@ def _human_params(study: Study, spec: TrialSpec) -> dict:
     return params
 
 
-def _controller_params(study: Study, spec: TrialSpec) -> dict:
+def controller_params(study: Study, spec: TrialSpec) -> dict:
+    """The plugin parameters of the trial's condition (none in acquisition)."""
     for c in study.conditions:
         if c.name == spec.condition and spec.phase != "acquisition":
             return c.controller_params()
     return {}
+
+
+def fresh_folder(out, spec: TrialSpec) -> Path:
+    """The trial's folder, emptied: an unfinished earlier attempt starts afresh."""
+    folder = Path(out) / spec.path
+    if folder.exists():
+        shutil.rmtree(folder)
+    folder.mkdir(parents=True)
+    return folder
+
+
+def trial_info(study: Study, spec: TrialSpec) -> dict:
+    """The trial properties stored with its log and recording."""
+    return {"study": study.name, "participant": spec.participant, "condition": spec.condition,
+            "phase": spec.phase, "repetition": spec.repetition, "trial_index": spec.order}
+
+
+def trial_row(spec: TrialSpec, result) -> dict:
+    """The ``trials.csv`` row of a finished trial."""
+    row = {k: v for k, v in asdict(spec).items() if k != "participant_index"}
+    row["theta"] = result.info["theta"]
+    row.update(result.metrics)
+    return row
 
 
 def execute_trial(study: Study, spec: TrialSpec, out: str, reference_path: str | None, record: bool) -> dict:
@@ -103,26 +127,19 @@ def execute_trial(study: Study, spec: TrialSpec, out: str, reference_path: str |
     A top-level function of plain arguments, so that worker processes and Dask
     workers can run it; the folder is written before the row is returned.
     """
-    folder = Path(out) / spec.path
-    if folder.exists():
-        shutil.rmtree(folder)      # an unfinished earlier attempt: start it afresh
-    folder.mkdir(parents=True)
+    folder = fresh_folder(out, spec)
     reference = Reference.load(reference_path) if reference_path else None
-    info = {"study": study.name, "participant": spec.participant, "condition": spec.condition,
-            "phase": spec.phase, "repetition": spec.repetition, "trial_index": spec.order}
+    info = trial_info(study, spec)
     recorder = None
     if record:
         from trials.recording import Recorder, app_id_for
         recorder = Recorder(folder / "trial.rrd", app_id=app_id_for(study.name),
                             recording_id=f"{study.name}/{spec.path}", properties=info)
     result = run_trial(spec.controller, human=spec.human, reference=reference, seed=spec.seed,
-                       record=recorder, controller_params=_controller_params(study, spec),
+                       record=recorder, controller_params=controller_params(study, spec),
                        human_params=_human_params(study, spec), time_limit=study.time_limit, info=info)
     result.save(folder)
-    row = {k: v for k, v in asdict(spec).items() if k != "participant_index"}
-    row["theta"] = result.info["theta"]
-    row.update(result.metrics)
-    return row
+    return trial_row(spec, result)
 
 
 def _fit(study: Study, trial_dirs: list[Path], seed: int) -> TaskModel:
@@ -131,11 +148,14 @@ def _fit(study: Study, trial_dirs: list[Path], seed: int) -> TaskModel:
     return fit_task_model(demos, states=study.states, seed=seed)
 
 
-def acquire(study: Study, index: int, out: str, finished: set[str], record: bool, on_row=None) -> list[dict]:
+def acquire(study: Study, index: int, out: str, finished: set[str], record: bool, on_row=None,
+            runner=None) -> list[dict]:
     """Acquisition of participant ``index``: two runs and the final model (paper Sec. IV).
 
     Trials already in ``finished`` are not rerun; their files are read back.
     Returns the rows of the trials it ran (``on_row`` gets each one at once).
+    ``runner(spec, reference_path) -> row`` runs a trial: by default a scripted
+    one (:func:`execute_trial`); operator participants pass the window's.
     """
     out_p = Path(out)
     pdir = participant_dir(out_p, study.participants[index].id)
@@ -145,7 +165,7 @@ def acquire(study: Study, index: int, out: str, finished: set[str], record: bool
     def run(spec, ref_path):
         if spec.path in finished:
             return
-        row = execute_trial(study, spec, out, ref_path, record)
+        row = runner(spec, ref_path) if runner else execute_trial(study, spec, out, ref_path, record)
         rows.append(row)
         if on_row:
             on_row(row)
@@ -300,8 +320,13 @@ def _drain(pool: _Pool, futures: list, handle, stop: _StopRequest) -> None:
 
 
 def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = None, restart: bool = False,
-              record: bool = True, progress: bool = True) -> dict:
+              record: bool = True, progress: bool = True, operator: dict | None = None) -> dict:
     """Run (or resume) ``study`` into the folder ``out``.
+
+    Scripted participants run first (in ``workers`` processes or on the Dask
+    ``scheduler``), then operator participants, one trial after another at one
+    window opened with ``operator`` (the keyword arguments of
+    :func:`trials.operator.open_session`).
 
     Returns
     -------
@@ -309,9 +334,6 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
         ``ran`` (trials run now), ``skipped`` (already finished), ``total``.
     """
     out = Path(out)
-    if any(not p.scripted for p in study.participants):
-        raise InputError("operator participants need the window: run this study with `assistlab study` "
-                         "on a machine with a display (scripted participants only here)")
     prepare_output(study, out, restart)
     results = ResultsFile(out / RESULTS)
     finished = results.finished_paths()
@@ -334,18 +356,20 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
         for row in rows:
             take(row)
 
+    scripted = [i for i in indices if study.participants[i].scripted]
+    operators = [i for i in indices if not study.participants[i].scripted]
     pool = _Pool(workers, scheduler)
     try:
         with _StopRequest() as stop:
-            todo = [i for i in indices if not _acquired(out, study, i, finished)]
+            todo = [i for i in scripted if not _acquired(out, study, i, finished)]
             if pool.parallel:
                 _drain(pool, [pool.submit(acquire, study, i, str(out), finished, record) for i in todo],
                        take_rows, stop)
             else:
                 for i in todo:
                     acquire(study, i, str(out), finished, record, on_row=lambda row: (take(row), stop.checkpoint()))
-            refs = {i: str(participant_dir(out, study.participants[i].id) / "reference.npz") for i in indices}
-            pending = [s for s in ev if s.path not in finished]
+            refs = {i: str(participant_dir(out, study.participants[i].id) / "reference.npz") for i in scripted}
+            pending = [s for s in ev if s.path not in finished and s.participant_index in refs]
             if pool.parallel:
                 _drain(pool, [pool.submit(execute_trial, study, s, str(out), refs[s.participant_index], record)
                               for s in pending], take, stop)
@@ -353,6 +377,12 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
                 for s in pending:
                     take(execute_trial(study, s, str(out), refs[s.participant_index], record))
                     stop.checkpoint()
+            if operators:
+                from trials.operator_study import OperatorSession, run_operator_participant
+                left = total - skipped - ran
+                with OperatorSession(study, out, record, operator) as session:
+                    for i in operators:
+                        run_operator_participant(session, i, finished, take, left)
     except KeyboardInterrupt:
         pool.close(cancel=True)
         print(f"\ninterrupted: {skipped + ran} of {total} trials finished and kept; "

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from models.errors import InputError
+from trials.humans import profile_params
 from trials.study_spec import load_study
 
 HELP = "run (or resume) a study: acquisition, practice and evaluation trials, into an output folder"
@@ -30,14 +32,27 @@ def add_arguments(p):
     p.add_argument("--restart", action="store_true",
                    help="start over: delete this folder's earlier results (needed when the study file changed)")
     p.add_argument("--no-record", action="store_true", help="skip the Rerun recordings (trial.rrd)")
+    op = p.add_argument_group("operator participants (human = \"operator\")")
+    op.add_argument("--input", choices=("mouse", "gamepad", "keyboard"), default="mouse",
+                    help="how the person pushes (default: mouse)")
+    op.add_argument("--no-frames", action="store_true", help="leave the window's frames out of the recordings")
+    op.add_argument("--headless", action="store_true",
+                    help="no screen (SDL's dummy driver): needs --autopilot; for tests and CI")
+    op.add_argument("--autopilot", metavar="PROFILE", help="a scripted profile drives the window's input")
 
 
 def run(args) -> int:
     from trials.study import run_study  # heavy (matplotlib, scipy.stats, hmmlearn): only when run
 
     study = load_study(args.study)
+    if args.headless and not args.autopilot:
+        raise InputError("--headless needs --autopilot PROFILE: nobody can move the object without a screen")
+    if args.autopilot:
+        profile_params(args.autopilot)
+    operator = {"input_name": args.input, "headless": args.headless, "autopilot": args.autopilot,
+                "frames": not args.no_frames}
     summary = run_study(study, args.out, workers=args.workers, scheduler=args.scheduler,
-                        restart=args.restart, record=not args.no_record)
+                        restart=args.restart, record=not args.no_record, operator=operator)
     print(f"study {study.name}: {summary['ran']} trials run, {summary['skipped']} already finished, "
           f"{summary['total']} in all -> {args.out / 'trials.csv'}")
     return 0

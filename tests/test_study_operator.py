@@ -1,0 +1,72 @@
+"""Operator participants in a study: the window's flow, driven headless by an autopilot."""
+
+import csv
+import os
+
+import pytest
+
+from trials.cli import main
+from trials.rrd import read_recording
+
+STUDY = """
+[study]
+name = "op"
+seed = 2
+
+[[participants]]
+id = "P"
+human = "operator"
+
+[acquisition]
+states = 8
+
+[[conditions]]
+name = "c"
+controller = "risk-averse"
+
+[evaluation]
+repetitions = 1
+"""
+
+
+@pytest.fixture(scope="module")
+def operator_study(tmp_path_factory):
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    tmp = tmp_path_factory.mktemp("op")
+    (tmp / "study.toml").write_text(STUDY)
+    out = tmp / "out"
+    assert main(["study", str(tmp / "study.toml"), "--out", str(out), "--headless", "--autopilot", "leader"]) == 0
+    with open(out / "trials.csv", newline="") as fh:
+        return tmp, out, list(csv.DictReader(fh))
+
+
+def test_operator_goes_through_acquisition_and_evaluation(operator_study):
+    _, out, rows = operator_study
+    assert [(r["phase"], r["condition"], r["controller"]) for r in rows] == [
+        ("acquisition", "run1", "none"), ("acquisition", "run2", "risk-neutral"),
+        ("evaluation", "c", "risk-averse")]
+    assert all(r["human"] == "operator" and float(r["reached_goal"]) == 1.0 for r in rows)
+    # the unassisted run asks no rating; assisted ones get the autopilot's answer
+    assert rows[0]["rating"] == "" and rows[1]["rating"] == "5" and rows[2]["rating"] == "5"
+    assert all(r["frame_overruns"] != "" for r in rows)
+    assert (out / "participants" / "P" / "reference.npz").is_file()
+
+
+def test_operator_recording_holds_the_window_frames(operator_study):
+    _, out, rows = operator_study
+    rec = read_recording(out / rows[2]["path"] / "trial.rrd")
+    assert rec.complete
+    assert "/window/frame" in rec.entities
+
+
+def test_operator_study_resumes_without_rerunning(operator_study):
+    tmp, out, rows = operator_study
+    before = (out / "trials.csv").read_bytes()
+    assert main(["study", str(tmp / "study.toml"), "--out", str(out), "--headless", "--autopilot", "leader"]) == 0
+    assert (out / "trials.csv").read_bytes() == before
+
+
+def test_headless_needs_an_autopilot(operator_study, capsys):
+    tmp, out, _ = operator_study
+    assert main(["study", str(tmp / "study.toml"), "--out", str(tmp / "other"), "--headless"]) == 2
+    assert "--headless needs --autopilot" in capsys.readouterr().err
