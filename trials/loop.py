@@ -36,7 +36,7 @@ GOAL_SPEED = 0.01     #: m/s
 EXTRA_TIME = 15.0     #: s allowed past the human's intended duration
 
 #: columns of the log buffer; one row per step
-_COLUMNS = ("t", "x", "y", "vx", "vy", "hx", "hy", "rx", "ry")
+LOG_COLUMNS = ("t", "x", "y", "vx", "vy", "hx", "hy", "rx", "ry")
 
 
 class Recorder(Protocol):
@@ -144,8 +144,8 @@ def run_trial(controller="none", *, human="leader", reference: Reference | None 
 
     info = dict(info or {}, controller=ctrl.name, theta=getattr(ctrl, "theta_", 0.0), human=profile,
                 human_params=_jsonable(person.params), seed=seed, dt=dt)
-    buf = np.empty((n_max, len(_COLUMNS)))
-    log_view = _LogView(buf)
+    buf = np.empty((n_max, len(LOG_COLUMNS)))
+    log_view = LogView(buf)
     if record is not None:
         record.begin(info, track, reference, ctrl)
     try:
@@ -197,7 +197,7 @@ def _simulate(buf, device, human_force, robot_force, goal, dt, record, log_view)
     return n
 
 
-class _LogView:
+class LogView:
     """The trial-file arrays as views of the first ``rows`` rows of the buffer."""
 
     def __init__(self, buf):

@@ -20,6 +20,7 @@ entity                                rate       content
 ``/signals/gain/pos``, ``gain/vel``   1 kHz      K[k] entries [x, y, xy, yx] (assisted trials), N/m, Ns/m
 ``/signals/var/pos``, ``var/vel``     1 kHz      diagonal of the predicted state covariance (with a reference)
 ``/signals/var/force``                1 kHz      diagonal of the predicted force covariance Sigma_eps, N^2
+``/window/frame``                     10 Hz      the operator's window as drawn (JPEG; :mod:`trials.operator_recording`)
 ====================================  =========  =====================================================
 
 ``gain/pos`` holds ``[K[0,0], K[1,1], K[0,1], K[1,0]]`` and ``gain/vel``
@@ -367,6 +368,22 @@ class Recorder:
             self._rec = None
             rec.flush()
             rec.disconnect()
+
+    def send_jpeg(self, entity: str, k: int, jpeg: bytes) -> bool:
+        """Log one JPEG image (``rr.EncodedImage``) under ``entity`` at step ``k``.
+
+        At ``sim_time = k dt`` and ``tick = k``, beside the signals.  Sends nothing
+        and returns False while the file is not open (before :meth:`begin`, after
+        :meth:`end`); returns True once sent.
+        """
+        if self._rec is None:
+            return False
+        rr = self._rr
+        ticks = np.array([k], dtype=np.int64)
+        index = [rr.TimeColumn("sim_time", duration=(ticks * self._dt_ns).astype("timedelta64[ns]")),
+                 rr.TimeColumn("tick", sequence=ticks)]
+        self._rec.send_columns(entity, index, rr.EncodedImage.columns(blob=[jpeg], media_type=["image/jpeg"]))
+        return True
 
     # -- helpers ----------------------------------------------------------------
     def _plan_arrays(self, reference, controller) -> None:

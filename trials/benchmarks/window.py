@@ -11,7 +11,7 @@ what the recording's background thread adds.  Presenting frames on a real displa
 
 Frame time is the work of a frame (events, physics sub-steps, drawing, JPEG,
 recording); physics lag is wall time since the trial started minus simulated
-time at the end of each frame's physics (see :mod:`trials.operator`).
+time at the end of each frame's physics (see :mod:`trials.realtime`).
 """
 
 from __future__ import annotations
@@ -56,8 +56,11 @@ def session(seconds: float, record_dir: Path | None, controller: str = "lqr") ->
     from app.input_devices import MouseInput
     from app.track import Track
     from app.window import Window
-    from trials.operator import (MouseAutopilot, OperatorLoop, TrialRun, WallClock, operator_recorder,
-                                 plan_controller)
+    from trials.autopilot import MouseAutopilot
+    from trials.operator_loop import OperatorLoop
+    from trials.operator_recording import operator_recorder
+    from trials.operator_run import TrialRun, plan_controller
+    from trials.realtime import WallClock
 
     track = Track()
     reference = track_reference(track, track.duration + 2.0)

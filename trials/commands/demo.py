@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from trials.commands.trial import seed_type
+from trials.commands.argtypes import seed_type
 
 HELP = ("the paper end to end: a scripted participant's acquisition (2 runs, 40-state HMM), "
         "then one trial with each controller (a)-(d); tables, fig7.png and recordings")

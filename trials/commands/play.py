@@ -17,22 +17,13 @@ import os
 from pathlib import Path
 
 from models.errors import InputError
+from trials.commands.argtypes import positive_int
 
 HELP = "free play at the operator window (keys 1-4 switch controllers a-d, R restarts, Esc quits)"
 
 #: keys 1-4 -> controller aliases a-d; 0 -> none
 SLOTS = {1: "a", 2: "b", 3: "c", 4: "d", 0: "none"}
 PLAY_TIME_LIMIT = 120.0   #: s per run of free play
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got '{text}'") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got '{text}'")
-    return value
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -54,7 +45,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--headless", action="store_true", help="no window: SDL's dummy video driver (needs --frames)")
     p.add_argument("--autopilot", metavar="PROFILE",
                    help="a scripted human drives the input (leader, disagreeing, delayed)")
-    p.add_argument("--frames", type=_positive_int, metavar="N", help="stop after N frames")
+    p.add_argument("--frames", type=positive_int, metavar="N", help="stop after N frames")
     p.add_argument("--screenshot", type=Path, metavar="FILE.png", help="save the last frame as an image")
     p.add_argument("--realtime", action="store_true",
                    help="headless: lock the frames to the wall clock (default: a simulated 60 Hz clock)")
@@ -89,7 +80,7 @@ def _check(args):
     reference = Reference.load(args.reference) if args.reference else None
     if reference is None and controllers.get(name).needs_reference:
         raise InputError(f"--controller {args.controller}: it needs a reference (--reference REF.npz)")
-    from trials.operator import plan_controller
+    from trials.operator_run import plan_controller
     # plan the first controller now: a bad reference or theta exits 2 before any window opens
     planned = plan_controller(name, reference, _params(name, args.theta))
     if args.out is not None:
@@ -114,7 +105,9 @@ def run(args) -> int:
     from app.input_devices import make_input
     from app.track import Track
     from app.window import Window
-    from trials.operator import (MouseAutopilot, OperatorLoop, SimulatedClock, WallClock, scripted_input)
+    from trials.autopilot import MouseAutopilot, scripted_input
+    from trials.operator_loop import OperatorLoop
+    from trials.realtime import SimulatedClock, WallClock
 
     track = Track()
     n_steps = int(round(args.time_limit / 1e-3)) + 1
@@ -169,7 +162,7 @@ class FreePlay:
 
     def controller(self, name: str):
         """The planned controller ``name`` (planned once, then reused)."""
-        from trials.operator import plan_controller
+        from trials.operator_run import plan_controller
 
         if name not in self._planned:
             self._planned[name] = plan_controller(name, self.reference, _params(name, self.args.theta))
@@ -209,13 +202,13 @@ class FreePlay:
     def _recorder(self, index: int):
         if self.args.out is None:
             return None, None
-        from trials.operator import operator_recorder
+        from trials.operator_recording import operator_recorder
 
         partial = self.args.out / f".run-{index:03d}.partial.rrd"
         return operator_recorder(partial, frames=self.loop.frames, properties={"trial_index": index}), partial
 
     def play(self) -> None:
-        from trials.operator import TrialRun
+        from trials.operator_run import TrialRun
         from app.window import Overlay
 
         loop = self.loop

@@ -2,24 +2,14 @@
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 from models.errors import InputError
+from trials.commands.argtypes import positive_int
 from trials.humans import profile_params
 from trials.study_spec import load_study
 
 HELP = "run (or resume) a study: acquisition, practice and evaluation trials, into an output folder"
-
-
-def positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got '{text}'") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got '{text}'")
-    return value
 
 
 def add_arguments(p):

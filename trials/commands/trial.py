@@ -9,22 +9,12 @@ import controllers
 from models.errors import InputError
 from models.fileio import ensure_writable_dir
 from models.reference import Reference
+from trials.commands.argtypes import seed_type
 from trials.humans import PROFILES, profile_params
 from trials.loop import run_trial
 from trials.table import metrics_table
 
 HELP = "run one headless trial with a scripted human and write trial.npz, metrics.json (and trial.rrd)"
-
-
-def seed_type(text: str) -> int:
-    """argparse type: a non-negative integer seed."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"seed must be a non-negative integer, got '{text}'") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"seed must be a non-negative integer, got '{text}'")
-    return value
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -1,0 +1,26 @@
+"""argparse ``type=`` converters shared by the verbs (a bad value exits 2 with argparse's message)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def _int_at_least(text: str, minimum: int, expected: str) -> int:
+    """``int(text)`` if it is >= ``minimum``; else argparse's error "<expected>, got '<text>'"."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{expected}, got '{text}'") from None
+    if value < minimum:
+        raise argparse.ArgumentTypeError(f"{expected}, got '{text}'")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    return _int_at_least(text, 1, "must be a positive integer")
+
+
+def seed_type(text: str) -> int:
+    """argparse type: a non-negative integer seed."""
+    return _int_at_least(text, 0, "seed must be a non-negative integer")
