@@ -80,11 +80,37 @@ def finished(tmp_path_factory):
     (('states = 8', 'stats = 8'), "study.toml: acquisition.stats: unknown key (did you mean 'states'?)"),
     (('stiffness = 450.0', 'stifness = 450.0'), "study.toml: participants[1]: human 'delayed': unknown parameter"),
     (('[evaluation]', '[evaluation'), "study.toml: not valid TOML"),
+    (('params = { stiffness = 450.0 }', 'params = { stiffness = 450.0 }\ndisagreement = "x"'),
+     "study.toml: participants[1].disagreement: must be a list of segment tables"),
+    (('params = { stiffness = 450.0 }', 'params = { stiffness = "x" }'),
+     "study.toml: participants[1]: human 'delayed': stiffness must be a finite number"),
+    (('states = 8', 'states = 8\nseed = 4'), "study.toml: acquisition.seed: unknown key"),
 ])
 def test_bad_study_file_exits_2_before_anything_runs(tmp_path, capsys, edit, message):
     path = write(tmp_path, STUDY.replace(*edit))
     out = tmp_path / "out"
     assert main(["study", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("text, message", [
+    # top-level keys must come before the first [table] header in TOML
+    ('participants = [1, 2]\n[study]\nname = "t"\nseed = 1\n[[conditions]]\nname = "b"\ncontroller = "b"\n',
+     "study.toml: participants[0]: must be a table, got int 1"),
+    ('conditions = [1]\n[study]\nname = "t"\nseed = 1\n[[participants]]\nid = "S"\nhuman = "leader"\n',
+     "study.toml: conditions[0]: must be a table, got int 1"),
+    ('acquisition = 5\n' + STUDY.replace("[acquisition]\nstates = 8\n", ""),
+     "study.toml: acquisition: must be a table, got int 5"),
+    ('evaluation = 3\n' + STUDY.split("[evaluation]")[0], "study.toml: evaluation: must be a table"),
+    ('[study]\nname = "t"\nseed = 1\n[[participants]]\nid = "S"\nhuman = "operator"\nparams = { stiffness = 1.0 }\n'
+     '[[conditions]]\nname = "b"\ncontroller = "b"\n',
+     "study.toml: participants[0]: an operator participant takes no params"),
+])
+def test_sections_of_the_wrong_type_exit_2(tmp_path, capsys, text, message):
+    out = tmp_path / "out"
+    assert main(["study", str(write(tmp_path, text)), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
     assert not out.exists()
@@ -200,3 +226,27 @@ def test_report_tables_and_figures(finished, capsys):
     half = stats.t.ppf(0.975, len(r) - 1) * np.std(r, ddof=1) / np.sqrt(len(r))
     assert float(cell["human_effort_mean_ci95"]) == pytest.approx(half)
     assert (finished / "boxplots.png").stat().st_size > 10_000
+
+
+def test_theta_past_breakdown_is_named_and_fixing_it_keeps_the_acquisition(tmp_path, capsys):
+    bad = write(tmp_path, STUDY.replace("theta = -0.001", "theta = -1e9"))
+    out = tmp_path / "out"
+    assert main(["study", str(bad), "--out", str(out), "--no-record"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "study.toml: conditions[1] (c) on participant S01's model: theta=-1e+09 breaks down" in err
+    acquired = rows(out)
+    assert {r["phase"] for r in acquired} == {"acquisition"} and len(acquired) == 4
+    run1 = (out / acquired[0]["path"] / "trial.npz").read_bytes()
+    # the fixed file is accepted without --restart: only a condition changed, no evaluation ran yet
+    assert main(["study", str(write(tmp_path, STUDY)), "--out", str(out), "--no-record"]) == 0
+    assert "keeping the acquisition" in capsys.readouterr().err
+    after = rows(out)
+    assert after[:4] == acquired and len(after) == 14
+    assert (out / acquired[0]["path"] / "trial.npz").read_bytes() == run1
+
+
+def test_bad_scheduler_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["study", str(write(tmp_path, STUDY)), "--out", str(out), "--scheduler", "tcp://127.0.0.1:1"]) == 2
+    assert "cannot connect" in capsys.readouterr().err
+    assert not out.exists()

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from models.reference import Reference
 from trials.schedule import TrialSpec
-from trials.study import (acquire, controller_params, fresh_folder, plan_evaluation, participant_dir,
+from trials.study import (acquire, check_conditions, controller_params, fresh_folder, plan_evaluation, participant_dir,
                           trial_info, trial_row)
 from trials.study_spec import Study
 
@@ -105,6 +105,7 @@ def run_operator_participant(session: OperatorSession, index: int, finished: set
     study, out = session.study, session.out
     acquire(study, index, str(out), finished, session.record, on_row=take,
             runner=lambda spec, ref: session.run(spec, ref, total))
+    check_conditions(study, index, out)
     ref = str(participant_dir(out, study.participants[index].id) / "reference.npz")
     for spec in plan_evaluation(study, index):
         if spec.path not in finished:

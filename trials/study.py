@@ -17,6 +17,7 @@ uninterrupted run.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import platform
 import shutil
@@ -29,6 +30,8 @@ from dataclasses import asdict
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
+import controllers
+from app.world import discrete_model
 from models.demonstrations import Demonstration
 from models.errors import InputError
 from models.fileio import atomic_write_text, ensure_writable_dir, load_npz
@@ -195,33 +198,77 @@ def _versions() -> dict:
     return out
 
 
+def acquisition_sha256(study: Study) -> str:
+    """A hash of what the acquisition depends on: the seed, the participants, the states."""
+    doc = {"seed": study.seed, "states": study.states,
+           "participants": [[p.id, p.human, p.params, p.disagreement] for p in study.participants]}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True, default=list).encode()).hexdigest()
+
+
+def _has_evaluation_rows(out: Path) -> bool:
+    results = out / RESULTS
+    return results.exists() and any(r["phase"] != "acquisition" for r in ResultsFile(results).rows())
+
+
 def prepare_output(study: Study, out: Path, restart: bool) -> None:
-    """Create ``out`` and its manifest; refuse a folder made from another study file."""
+    """Create ``out`` and its manifest; refuse a folder made from another study file.
+
+    One change is let through without ``--restart``: a study file whose
+    acquisition (seed, participants, states) is unchanged, when no practice or
+    evaluation trial has run yet, so that fixing a condition (say a theta past
+    breakdown, found once the task model exists) keeps the acquisition.
+    """
     manifest = out / MANIFEST
     if manifest.exists():
         try:
             old = json.loads(manifest.read_text())
         except (OSError, ValueError):
             raise InputError(f"{manifest}: unreadable manifest; use --restart to start over") from None
-        if old.get("study_sha256") != study.sha256 and not restart:
-            raise InputError(f"{out}: made from a different study file (sha256 {old.get('study_sha256', '?')[:12]} "
-                             f"!= {study.sha256[:12]}); use --restart to start over")
         if restart:
             for name in (RESULTS, MANIFEST):
                 (out / name).unlink(missing_ok=True)
             shutil.rmtree(out / "participants", ignore_errors=True)
+        elif old.get("study_sha256") != study.sha256:
+            if old.get("acquisition_sha256") != acquisition_sha256(study) or _has_evaluation_rows(out):
+                raise InputError(f"{out}: made from a different study file (sha256 "
+                                 f"{str(old.get('study_sha256', '?'))[:12]} != {study.sha256[:12]}); "
+                                 "use --restart to start over")
+            print(f"{out}: the study file changed after acquisition only; keeping the acquisition",
+                  file=sys.stderr)
+            old["study_sha256"] = study.sha256
+            old.setdefault("amended", []).append(time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+            atomic_write_text(manifest, json.dumps(old, indent=2) + "\n")
     elif out.exists() and (out / RESULTS).exists():
         raise InputError(f"{out}: holds a trials.csv but no manifest; use another --out")
     ensure_writable_dir(out)
     if not manifest.exists():
         atomic_write_text(manifest, json.dumps({
             "study": study.name, "study_file": study.source, "study_sha256": study.sha256,
+            "acquisition_sha256": acquisition_sha256(study),
             "seed": study.seed, "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "command": sys.argv, "versions": _versions(),
             "participants": [{"id": p.id, "human": p.human, "index": i,
                               "acquisition_seeds": [s.seed for s in plan_acquisition(study, i)]}
                              for i, p in enumerate(study.participants)],
         }, indent=2) + "\n")
+
+
+def check_conditions(study: Study, index: int, out: Path) -> None:
+    """Plan every condition on participant ``index``'s final model, before any evaluation trial.
+
+    A theta past breakdown can only be found once the model exists: say which
+    condition and participant, so that the study file can be fixed (the
+    acquisition is kept, see :func:`prepare_output`).
+    """
+    pid = study.participants[index].id
+    reference = Reference.load(participant_dir(out, pid) / "reference.npz")
+    A, B = discrete_model(dt=reference.dt)
+    for i, c in enumerate(study.conditions):
+        try:
+            controllers.get(c.controller, **c.controller_params()).plan(A, B, reference.dt, reference)
+        except InputError as exc:
+            raise InputError(f"{study.source}: conditions[{i}] ({c.name}) on participant {pid}'s model: {exc}; "
+                             "fix the study file and run the same command (the acquisition is kept)") from None
 
 
 def _ignore_sigint():
@@ -240,7 +287,7 @@ class _Pool:
             except ImportError:
                 raise InputError("--scheduler needs dask.distributed: pip install 'assistlab[dask]'") from None
             try:
-                self.client = Client(scheduler, timeout="10s")
+                self.client = Client(scheduler, timeout="5s")
             except (OSError, TimeoutError, ValueError) as exc:
                 raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
         elif workers > 1:
@@ -334,7 +381,12 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
         ``ran`` (trials run now), ``skipped`` (already finished), ``total``.
     """
     out = Path(out)
-    prepare_output(study, out, restart)
+    pool = _Pool(workers, scheduler)     # connect first: a bad address writes nothing
+    try:
+        prepare_output(study, out, restart)
+    except BaseException:
+        pool.close()
+        raise
     results = ResultsFile(out / RESULTS)
     finished = results.finished_paths()
     indices = range(len(study.participants))
@@ -358,7 +410,7 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
 
     scripted = [i for i in indices if study.participants[i].scripted]
     operators = [i for i in indices if not study.participants[i].scripted]
-    pool = _Pool(workers, scheduler)
+    interrupted = False
     try:
         with _StopRequest() as stop:
             todo = [i for i in scripted if not _acquired(out, study, i, finished)]
@@ -368,6 +420,8 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
             else:
                 for i in todo:
                     acquire(study, i, str(out), finished, record, on_row=lambda row: (take(row), stop.checkpoint()))
+            for i in scripted:
+                check_conditions(study, i, out)
             refs = {i: str(participant_dir(out, study.participants[i].id) / "reference.npz") for i in scripted}
             pending = [s for s in ev if s.path not in finished and s.participant_index in refs]
             if pool.parallel:
@@ -384,11 +438,12 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
                     for i in operators:
                         run_operator_participant(session, i, finished, take, left)
     except KeyboardInterrupt:
-        pool.close(cancel=True)
+        interrupted = True
         print(f"\ninterrupted: {skipped + ran} of {total} trials finished and kept; "
               "run the same command again to resume", file=sys.stderr)
         raise
-    pool.close()
+    finally:
+        pool.close(cancel=interrupted)
     return {"ran": ran, "skipped": skipped, "total": total}
 
 

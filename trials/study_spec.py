@@ -25,7 +25,7 @@ OPERATOR = "operator"
 _SECTIONS = {
     "study": {"name", "seed", "description"},
     "participants": {"id", "human", "params", "disagreement"},
-    "acquisition": {"states", "disagreement", "seed"},
+    "acquisition": {"states"},
     "conditions": {"name", "controller", "theta", "params"},
     "evaluation": {"repetitions", "order", "practice", "time_limit"},
 }
@@ -92,6 +92,26 @@ def _unknown_keys(src, where, table, allowed):
             _fail(src, f"{where}.{key}" if where else key, f"unknown key{hint}")
 
 
+def _table(src, key, value):
+    if not isinstance(value, dict):
+        _fail(src, key, f"must be a table, got {type(value).__name__} {value!r}")
+    return value
+
+
+def _tables(src, key, value, header):
+    if not isinstance(value, list) or not value:
+        _fail(src, key, f"must be one or more {header} tables")
+    for i, entry in enumerate(value):
+        _table(src, f"{key}[{i}]", entry)
+    return value
+
+
+def _segments(src, key, value):
+    if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+        _fail(src, key, "must be a list of segment tables, e.g. [{ kind = \"pause\", t = 2.0, duration = 0.4 }]")
+    return value
+
+
 def _int(src, key, value, minimum):
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         _fail(src, key, f"must be an integer >= {minimum}, got {value!r}")
@@ -139,9 +159,7 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "") -> Study:
     for section in ("study", "participants", "conditions"):
         if section not in doc:
             _fail(src, section, "missing section")
-    study = doc["study"]
-    if not isinstance(study, dict):
-        _fail(src, "study", "must be a table [study]")
+    study = _table(src, "study", doc["study"])
     _unknown_keys(src, "study", study, _SECTIONS["study"])
     name = _str(src, "study.name", study.get("name"))
     if "seed" not in study:
@@ -149,9 +167,7 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "") -> Study:
     seed = _int(src, "study.seed", study["seed"], 0)
 
     participants = []
-    plist = doc["participants"]
-    if not isinstance(plist, list) or not plist:
-        _fail(src, "participants", "must be one or more [[participants]] tables")
+    plist = _tables(src, "participants", doc["participants"], "[[participants]]")
     for i, p in enumerate(plist):
         where = f"participants[{i}]"
         _unknown_keys(src, where, p, _SECTIONS["participants"])
@@ -163,10 +179,12 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "") -> Study:
             close = difflib.get_close_matches(human, [*PROFILES, OPERATOR], n=1)
             hint = f" (did you mean '{close[0]}'?)" if close else ""
             _fail(src, f"{where}.human", f"unknown profile '{human}'{hint}")
-        params = p.get("params", {})
-        if not isinstance(params, dict):
-            _fail(src, f"{where}.params", "must be a table of human parameters")
+        params = _table(src, f"{where}.params", p.get("params", {}))
         disagreement = p.get("disagreement")
+        if disagreement is not None:
+            _segments(src, f"{where}.disagreement", disagreement)
+        if human == OPERATOR and (params or disagreement is not None):
+            _fail(src, where, "an operator participant takes no params or disagreement: a person is not scripted")
         if human != OPERATOR:
             try:
                 profile_params(human, **params)
@@ -179,14 +197,12 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "") -> Study:
         participants.append(Participant(pid, human, dict(params),
                                         None if disagreement is None else tuple(dict(s) for s in disagreement)))
 
-    acq = doc.get("acquisition", {})
+    acq = _table(src, "acquisition", doc.get("acquisition", {}))
     _unknown_keys(src, "acquisition", acq, _SECTIONS["acquisition"])
     states = _int(src, "acquisition.states", acq.get("states", 40), 2)
 
     conditions = []
-    clist = doc["conditions"]
-    if not isinstance(clist, list) or not clist:
-        _fail(src, "conditions", "must be one or more [[conditions]] tables")
+    clist = _tables(src, "conditions", doc["conditions"], "[[conditions]]")
     for i, c in enumerate(clist):
         where = f"conditions[{i}]"
         _unknown_keys(src, where, c, _SECTIONS["conditions"])
@@ -210,7 +226,7 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "") -> Study:
             _fail(src, f"{where}.name", f"duplicate condition name '{cname}'")
         conditions.append(cond)
 
-    ev = doc.get("evaluation", {})
+    ev = _table(src, "evaluation", doc.get("evaluation", {}))
     _unknown_keys(src, "evaluation", ev, _SECTIONS["evaluation"])
     repetitions = _int(src, "evaluation.repetitions", ev.get("repetitions", 1), 1)
     order = ev.get("order", "sequential")
