@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Protocol
@@ -67,6 +68,9 @@ class TrialResult:
     log: dict
     metrics: dict
     info: dict = field(default_factory=dict)
+    #: wall time of the parts of the run, s: ``setup`` (plan, human tables), ``loop``
+    #: (the 1 kHz steps), ``after`` (log assembly, metrics); not saved (files stay bit-identical)
+    seconds: dict = field(default_factory=dict, compare=False)
 
     def save(self, out_dir) -> Path:
         """Write ``trial.npz`` and ``metrics.json`` into ``out_dir`` (atomically)."""
@@ -113,6 +117,7 @@ def run_trial(controller="none", *, human="leader", reference: Reference | None 
     -------
     TrialResult
     """
+    t_start = time.perf_counter()
     seed = _check_seed(seed)
     track = track or Track()
     dt = DT
@@ -149,7 +154,9 @@ def run_trial(controller="none", *, human="leader", reference: Reference | None 
     if record is not None:
         record.begin(info, track, reference, ctrl)
     try:
+        t_loop = time.perf_counter()
         n = _simulate(buf, device, person.force, ctrl.force, track.goal, dt, record, log_view)
+        t_after = time.perf_counter()
         reached = _at_goal(buf[n - 1], track.goal)
         log = log_view.arrays(n)
         log["track"] = track.polyline()
@@ -163,7 +170,9 @@ def run_trial(controller="none", *, human="leader", reference: Reference | None 
         raise
     if record is not None:
         record.end(log, metrics, complete=True)
-    return TrialResult(log=log, metrics=metrics, info=info)
+    t_end = time.perf_counter()
+    seconds = {"setup": t_loop - t_start, "loop": t_after - t_loop, "after": t_end - t_after, "steps": n}
+    return TrialResult(log=log, metrics=metrics, info=info, seconds=seconds)
 
 
 def _at_goal(row, goal) -> bool:
