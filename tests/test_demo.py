@@ -79,7 +79,7 @@ def test_risk_ordering_and_spread_where_force_variance_is_high(demo):
     high = fvar > np.quantile(fvar, 0.9)
     low = fvar < np.quantile(fvar, 0.5)
     assert spread[high].mean() > 3 * spread[low].mean()
-    assert spread.max() > 0.01            # visible: more than 1 % of (b)'s gain
+    assert spread.max() > 0.05            # visible: (c) and (d) more than 5 % of (b)'s gain apart
 
 
 def test_feedforward_assistance_needs_less_human_effort_than_unassisted(demo):

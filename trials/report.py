@@ -146,7 +146,9 @@ def participant_fig7(out: Path, pid: str, path: Path) -> Path | None:
     reference = Reference.load(ref_path)
     A, B = discrete_model(dt=reference.dt)
     planned = plan_paper_set(A, B, reference.dt, reference)
-    return fig7.save(reference, planned, path, title=f"participant {pid}: gains of (a)-(d) on the final task model")
+    # the sixth row (gains relative to (b)) shows the spread of (c) and (d) that (a)'s scale hides
+    return fig7.save(reference, planned, path, relative=True,
+                     title=f"participant {pid}: gains of (a)-(d) on the final task model")
 
 
 def report(out, *, figures: bool = True, echo=print) -> dict:
