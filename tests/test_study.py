@@ -250,3 +250,19 @@ def test_bad_scheduler_writes_nothing(tmp_path, capsys):
     assert main(["study", str(write(tmp_path, STUDY)), "--out", str(out), "--scheduler", "tcp://127.0.0.1:1"]) == 2
     assert "cannot connect" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_resume_after_sigkill_equals_uninterrupted(finished, tmp_path):
+    """SIGKILL loses at most the trial in flight; resuming gives the uninterrupted results."""
+    study = Path(finished).parent / "study.toml"
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "trials.cli", "study", str(study), "--out", str(out),
+                             "--no-record"], stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+    deadline = time.time() + 60
+    while time.time() < deadline and not ((out / "trials.csv").exists() and len(rows(out)) >= 5):
+        time.sleep(0.02)
+    proc.kill()
+    proc.wait(timeout=30)
+    assert 5 <= len(rows(out)) < 14
+    assert main(["study", str(study), "--out", str(out), "--no-record"]) == 0
+    _same_results(finished, out)
