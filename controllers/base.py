@@ -49,23 +49,17 @@ class Controller:
     # -- used by the trial loop -------------------------------------------------
     def _set_schedule(self, K: np.ndarray, mean: np.ndarray, theta: float,
                       feedforward: np.ndarray | None = None) -> None:
-        """Store the plan, and flat Python lists of it for the 1 kHz loop.
-
-        Python floats are several times faster to index than NumPy scalars,
-        and the loop does eight multiply-adds per step.
+        """Store the plan; the 1 kHz loop's flat lists are built at the first :meth:`force`.
 
         ``feedforward`` (shape (T-1, 2), N), when given, is subtracted from the
         eq. (7) force: ``u_r[k] = -K[k] (xi[k] - mean[k]) - feedforward[k]``
-        (zero past the horizon).  The instance's ``force`` is then rebound to
-        :meth:`_force_ff`, so that the default eq. (7) path pays nothing for it.
-        ``ff_`` holds the feed-forward (zeros when there is none).
+        (zero past the horizon).  ``ff_`` holds the feed-forward (zeros when
+        there is none).
 
-        When every K[k] is axis-diagonal (x error drives only the x force, as
-        with diagonal covariances) and there is no feed-forward, ``force`` is
-        rebound to :meth:`_force_diag`, which reads four flat lists: half the
-        multiply-adds per step, and storing a 20 000-step plan costs ~2 ms
-        instead of the ~10 ms of 20 000 row lists.  All three paths return the
-        same force.
+        Nothing is converted here: :meth:`plan` also serves ``gains``, the
+        figures and the report, which never call :meth:`force`, and turning a
+        20 000-step plan into Python lists costs about 2-3 ms (some 15 % of a
+        plan).  :meth:`loop_force` (called by the first :meth:`force`) does it.
         """
         K = np.ascontiguousarray(K, dtype=float)
         mean = np.ascontiguousarray(mean, dtype=float)
@@ -73,33 +67,82 @@ class Controller:
             raise ValueError(f"bad schedule shapes K {K.shape}, mean {mean.shape}")
         if not (np.all(np.isfinite(K)) and np.all(np.isfinite(mean))):
             raise InputError(f"{self.name}: the gain schedule contains NaN or inf")
+        if feedforward is None:
+            ff = np.zeros((K.shape[0], 2))
+        else:
+            ff = np.ascontiguousarray(feedforward, dtype=float)
+            if ff.shape != (K.shape[0], 2) or not np.all(np.isfinite(ff)):
+                raise ValueError(f"bad feed-forward shape {ff.shape} or values")
         self.K_ = K
         self.mean_ = mean
         self.theta_ = float(theta)
+        self.ff_ = ff
+        self._has_ff = feedforward is not None
+        # never serve the previous plan's lists: drop the rebinding and every list (a
+        # fast path held from before fails loudly until loop_force builds the new ones)
         self.__dict__.pop("force", None)
-        diagonal = not np.any(K[:, 0, 1]) and not np.any(K[:, 0, 3]) and not np.any(K[:, 1, 0]) \
-            and not np.any(K[:, 1, 2])
-        if feedforward is None and diagonal and K.shape[0] > 0:
+        self._fast_force = None
+        self._K_rows = self._mean_rows = self._ff_rows = None
+        self._kx = self._ky = self._kvx = self._kvy = None
+        self._mx = self._my = self._mvx = self._mvy = None
+
+    #: the fast force path of the current plan, once :meth:`loop_force` has built it
+    _fast_force = None
+    #: whether the stored schedule has a feed-forward; None until :meth:`_set_schedule`
+    _has_ff = None
+
+    def loop_force(self):
+        """The force callable for the 1 kHz loop: builds its flat lists now if not yet built.
+
+        Python floats are several times faster to index than NumPy scalars,
+        and the loop does eight multiply-adds per step.  Three paths, which
+        return the same force:
+
+        * axis-diagonal gains (x error drives only the x force, as with
+          diagonal covariances) and no feed-forward: :meth:`_force_diag`, four
+          flat lists, half the multiply-adds;
+        * otherwise :meth:`_force_rows`, one 8-float row per step, or
+          :meth:`_force_ff` with the feed-forward.
+
+        Unless a subclass overrides :meth:`force`, the instance's ``force`` is
+        rebound to the path, so that the loop calls it directly.  A loop that
+        fetched ``ctrl.force`` before its first call keeps the lazy
+        :meth:`force`, which costs one extra call per step: fetch
+        ``ctrl.loop_force()`` instead.
+
+        Returns
+        -------
+        callable
+            ``(k, x, y, vx, vy) -> (fx, fy)``, N.
+        """
+        fast = self._fast_force
+        if fast is not None:
+            return fast
+        if self._has_ff is None:            # no schedule stored by _set_schedule
+            if type(self).force is not Controller.force:
+                return self.force           # a plugin with its own force law (e.g. NoAssist)
+            raise RuntimeError(f"{self.name}: force() needs the gain schedule set by plan()")
+        K, mean, ff = self.K_, self.mean_, self.ff_
+        diagonal = not (np.any(K[:, 0, 1]) or np.any(K[:, 0, 3]) or np.any(K[:, 1, 0]) or np.any(K[:, 1, 2]))
+        if not self._has_ff and diagonal and K.shape[0] > 0:
             self._kx, self._ky, self._kvx, self._kvy = (K[:, 0, 0].tolist(), K[:, 1, 1].tolist(),
                                                         K[:, 0, 2].tolist(), K[:, 1, 3].tolist())
             self._mx, self._my, self._mvx, self._mvy = mean.T.tolist()
             self._nK = K.shape[0]
             self._nM = mean.shape[0]
-            self.force = self._force_diag
-            self._K_rows = self._mean_rows = None  # a stale bound Controller.force fails loudly
+            fast = self._force_diag
         else:
             self._K_rows = K.reshape(K.shape[0], 8).tolist()
             self._mean_rows = mean.tolist()
-            self._kx = self._ky = self._kvx = self._kvy = None
-        if feedforward is None:
-            self.ff_ = np.zeros((K.shape[0], 2))
-        else:
-            ff = np.ascontiguousarray(feedforward, dtype=float)
-            if ff.shape != (K.shape[0], 2) or not np.all(np.isfinite(ff)):
-                raise ValueError(f"bad feed-forward shape {ff.shape} or values")
-            self.ff_ = ff
-            self._ff_rows = ff.tolist()
-            self.force = self._force_ff
+            if self._has_ff:
+                self._ff_rows = ff.tolist()
+                fast = self._force_ff
+            else:
+                fast = self._force_rows
+        self._fast_force = fast
+        if type(self).force is Controller.force:
+            self.force = fast
+        return fast
 
     def gain_at(self, k: int) -> np.ndarray:
         """Gain applied at step ``k``, shape (2, 4)."""
@@ -110,7 +153,16 @@ class Controller:
         return self.mean_[min(k, self.mean_.shape[0] - 1)]
 
     def force(self, k: int, x: float, y: float, vx: float, vy: float) -> tuple[float, float]:
-        """Robot force ``u_r[k] = -K[k] (xi[k] - mean[k])`` in N (eq. 7)."""
+        """Robot force ``u_r[k] = -K[k] (xi[k] - mean[k])`` in N (eq. 7), minus ``ff_[k]`` if planned.
+
+        ``xi = (x, y, vx, vy)`` in m and m/s.  The first call after :meth:`plan`
+        builds the loop's lists (:meth:`loop_force`) and rebinds ``force`` on
+        the instance to the fast path; every call returns the same values.
+        """
+        return (self._fast_force or self.loop_force())(k, x, y, vx, vy)
+
+    def _force_rows(self, k: int, x: float, y: float, vx: float, vy: float) -> tuple[float, float]:
+        """:meth:`force` for any gains, from one 8-float row of K per step."""
         rows = self._K_rows
         g = rows[k] if k < len(rows) else rows[-1]
         means = self._mean_rows
@@ -121,7 +173,6 @@ class Controller:
         evy = vy - m[3]
         return (-(g[0] * ex + g[1] * ey + g[2] * evx + g[3] * evy),
                 -(g[4] * ex + g[5] * ey + g[6] * evx + g[7] * evy))
-
 
     def _force_diag(self, k: int, x: float, y: float, vx: float, vy: float) -> tuple[float, float]:
         """:meth:`force` for axis-diagonal gains (same result, fewer operations)."""

@@ -61,21 +61,48 @@ AUTO_FRACTION = 0.5
 _SOLVERS = ("auto", "axes", "direct")
 
 
+def _show(value, limit: int = 60) -> str:
+    """``repr(value)`` on one line, shortened: error messages are one line."""
+    text = " ".join(repr(value).split())
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 def _positive(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (float(value) > 0 and np.isfinite(value)):
-        raise InputError(f"{name} must be a positive number, got {value!r}")
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real) \
+            or not (float(value) > 0 and np.isfinite(value)):
+        raise InputError(f"{name} must be a positive number, got {_show(value)}")
     return float(value)
 
 
+def _flag(name: str, value) -> bool:
+    # bool("false") is True: a flag read from a text file must not switch an option on
+    if not isinstance(value, (bool, np.bool_)):
+        raise InputError(f"{name} must be true or false, got {_show(value)}")
+    return bool(value)
+
+
 def _weight_matrix(R) -> np.ndarray:
-    R = np.asarray(R, dtype=float)
-    if R.ndim == 0:
-        R = float(_positive("R", float(R))) * np.eye(2)
-    if R.shape != (2, 2) or not np.all(np.isfinite(R)):
-        raise InputError(f"R must be a positive number or a 2x2 matrix, got shape {R.shape}")
-    if not np.allclose(R, R.T, rtol=1e-12, atol=0) or np.linalg.eigvalsh(R)[0] <= 0:
-        raise InputError("R must be symmetric positive definite")
-    return 0.5 * (R + R.T)
+    """R as a 2x2 SPD matrix (a positive number means ``R * I``); InputError otherwise."""
+    if isinstance(R, (bool, np.bool_, str, bytes)):
+        raise InputError(f"R must be a positive number or a 2x2 matrix, got {_show(R)}")
+    if isinstance(R, numbers.Real):
+        return _positive("R", R) * np.eye(2)
+    try:
+        arr = np.asarray(R)
+    except (TypeError, ValueError):  # ragged nested lists
+        raise InputError(f"R must be a positive number or a 2x2 matrix of numbers, got {_show(R)}") from None
+    if arr.dtype.kind not in "iuf":
+        raise InputError(f"R must be a positive number or a 2x2 matrix of numbers, got {_show(R)}")
+    arr = arr.astype(float)
+    if arr.ndim == 0:
+        return _positive("R", float(arr)) * np.eye(2)
+    if arr.shape != (2, 2):
+        raise InputError(f"R must be a positive number or a 2x2 matrix, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"R must be finite, got {arr.tolist()}")
+    if not np.allclose(arr, arr.T, rtol=1e-12, atol=0) or np.linalg.eigvalsh(arr)[0] <= 0:
+        raise InputError(f"R must be symmetric positive definite, got {arr.tolist()}")
+    return 0.5 * (arr + arr.T)
 
 
 class RiccatiController(Controller):
@@ -132,15 +159,26 @@ class RiccatiController(Controller):
     def __init__(self, wp: float | None = None, wv: float | None = None, R=1.0, theta: float | None = None,
                  beta=DEFAULT_BETA, full_covariance: bool = False, feedforward: bool = False,
                  solver: str = "auto"):
+        try:
+            self._configure(wp, wv, R, theta, beta, full_covariance, feedforward, solver)
+        except InputError as exc:
+            msg = str(exc)
+            raise InputError(msg if msg.startswith(self.name + " ") else f"{self.name}: {msg}") from None
+
+    def _configure(self, wp, wv, R, theta, beta, full_covariance, feedforward, solver) -> None:
         self.wp = self.default_wp if wp is None else _positive("wp", wp)
         self.wv = self.default_wv if wv is None else _positive("wv", wv)
         self.R = _weight_matrix(R)
         if not (isinstance(beta, str) and beta == "auto"):
-            beta = _positive("beta", beta)
+            try:
+                beta = _positive("beta", beta)
+            except InputError:
+                raise InputError(f"beta must be a positive number or \"auto\", got {_show(beta)}") from None
         self.beta = beta
         if theta is not None:
-            if isinstance(theta, bool) or not isinstance(theta, numbers.Real) or not np.isfinite(theta):
-                raise InputError(f"theta must be a finite number, got {theta!r}")
+            if isinstance(theta, (bool, np.bool_)) or not isinstance(theta, numbers.Real) \
+                    or not np.isfinite(theta):
+                raise InputError(f"theta must be a finite number, got {_show(theta)}")
             theta = float(theta)
             if self.risk == 0 and theta != 0.0:
                 raise InputError(f"{self.name} has theta = 0 (got {theta:g}); use risk-averse (theta < 0) "
@@ -150,13 +188,13 @@ class RiccatiController(Controller):
             if self.risk > 0 and not theta > 0:
                 raise InputError(f"risk-seeking needs theta > 0, got {theta:g}")
         self.theta = theta
-        if full_covariance and self.distance == "euclidean":
+        self.full_covariance = _flag("full_covariance", full_covariance)
+        self.feedforward = _flag("feedforward", feedforward)
+        if self.full_covariance and self.distance == "euclidean":
             raise InputError(f"{self.name} uses the Euclidean distance; full_covariance applies to the "
                              "Mahalanobis controllers (b)-(d)")
-        self.full_covariance = bool(full_covariance)
-        self.feedforward = bool(feedforward)
-        if solver not in _SOLVERS:
-            raise InputError(f"solver must be one of {', '.join(_SOLVERS)}, got {solver!r}")
+        if not (isinstance(solver, str) and solver in _SOLVERS):
+            raise InputError(f"solver must be one of {', '.join(_SOLVERS)}, got {_show(solver)}")
         self.solver = solver
 
     # -- problem set-up -------------------------------------------------------

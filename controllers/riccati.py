@@ -445,10 +445,29 @@ def guaranteed_theta(R, sigma_eps) -> float:
         Force covariances, N^2.
     """
     R = np.asarray(R, dtype=float)
+    sigma_eps = np.asarray(sigma_eps, dtype=float)
     lam, V = np.linalg.eigh(R)
     Rh = (V * np.sqrt(lam)) @ V.T
-    lmax = np.linalg.eigvalsh(Rh @ np.asarray(sigma_eps, dtype=float) @ Rh)[:, -1].max()
+    if R.shape == (2, 2):
+        lmax = _lambda_max_2x2(Rh, sigma_eps)
+    else:
+        lmax = np.linalg.eigvalsh(Rh @ sigma_eps @ Rh)[:, -1].max()
     return -1.0 / lmax if lmax > 0 else -math.inf
+
+
+def _lambda_max_2x2(Rh, S) -> float:
+    """``max_k lambda_max(Rh S[k] Rh)`` for symmetric 2x2 ``Rh`` and ``S (T, 2, 2)``, in closed form.
+
+    ``lambda_max([[a, b], [b, c]]) = (a + c) / 2 + hypot((a - c) / 2, b)``: the
+    same as ``eigvalsh`` to rounding, over ten times faster than a stack of
+    LAPACK calls (it runs in every plan of (c) and (d) with ``beta="auto"``).
+    """
+    p, q, r = float(Rh[0, 0]), 0.5 * float(Rh[0, 1] + Rh[1, 0]), float(Rh[1, 1])
+    a, b, c = S[:, 0, 0], 0.5 * (S[:, 0, 1] + S[:, 1, 0]), S[:, 1, 1]
+    m11 = p * p * a + 2.0 * p * q * b + q * q * c
+    m12 = p * q * a + (p * r + q * q) * b + q * r * c
+    m22 = q * q * a + 2.0 * q * r * b + r * r * c
+    return float(np.max(0.5 * (m11 + m22) + np.hypot(0.5 * (m11 - m22), m12)))
 
 
 def bisect_bound(breaks, start: float, rtol: float = 1e-6, max_doublings: int = 200) -> float:

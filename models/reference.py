@@ -44,8 +44,11 @@ class Reference:
 
     def __post_init__(self):
         for key in ("t", "mean", "cov", "force_mean", "force_cov"):
-            object.__setattr__(self, key, np.ascontiguousarray(getattr(self, key), dtype=float))
-        object.__setattr__(self, "dt", float(self.dt))
+            object.__setattr__(self, key, _float_array(getattr(self, key), self.source, key))
+        dt = _float_array(self.dt, self.source, "dt")
+        if dt.size != 1:
+            raise InputError(f"{self.source}: dt must be a scalar, got shape {dt.shape}")
+        object.__setattr__(self, "dt", float(dt.reshape(())))
         self.validate()
 
     @property
@@ -97,13 +100,25 @@ class Reference:
     def load(cls, path) -> "Reference":
         """Read and validate a ``reference.npz``; bad files raise :class:`InputError`."""
         data = load_npz(path, required=_KEYS)
-        try:
-            dt = float(np.asarray(data["dt"]).reshape(()))
-        except (TypeError, ValueError):
-            raise InputError(f"{path}: dt must be a scalar") from None
-        return cls(t=data["t"], dt=dt, mean=data["mean"], cov=data["cov"],
+        return cls(t=data["t"], dt=data["dt"], mean=data["mean"], cov=data["cov"],
                    force_mean=data["force_mean"], force_cov=data["force_cov"], source=str(Path(path)))
 
     def at(self, k: int) -> int:
         """Index used at control step ``k``: steps past the horizon hold the last sample."""
         return min(k, self.T - 1)
+
+
+def _float_array(value, source: str, key: str) -> np.ndarray:
+    """``value`` as a contiguous float array; InputError unless it holds real numbers.
+
+    Only integer and float arrays qualify: NumPy would convert strings such as
+    ``"0.5"`` silently (and fail with a bare ValueError on others), booleans
+    and complex numbers lose their meaning.
+    """
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError):   # ragged nested sequences
+        raise InputError(f"{source}: {key} is not numeric") from None
+    if arr.dtype.kind not in "iuf":
+        raise InputError(f"{source}: {key} is not numeric")
+    return np.ascontiguousarray(arr, dtype=float)

@@ -110,6 +110,80 @@ def test_bad_parameters_are_input_errors(name, params, match):
         controllers.get(name, **params)
 
 
+@pytest.mark.parametrize("params, match", [
+    # bool("false") is True: text from a study file must not switch an option on
+    ({"feedforward": "false"}, r"^risk-averse: feedforward must be true or false, got 'false'$"),
+    ({"full_covariance": "no"}, r"^risk-averse: full_covariance must be true or false, got 'no'$"),
+    ({"feedforward": 0}, "feedforward must be true or false, got 0"),
+    ({"full_covariance": None}, "full_covariance must be true or false, got None"),
+    ({"R": [[1.0, 2.0], [3.0]]}, r"R must be a positive number or a 2x2 matrix of numbers, got \[\[1.0, 2.0\], \[3.0\]\]"),
+    ({"R": "abc"}, "R must be a positive number or a 2x2 matrix, got 'abc'"),
+    ({"R": "2.0"}, "R must be a positive number or a 2x2 matrix, got '2.0'"),
+    ({"R": True}, "R must be a positive number or a 2x2 matrix, got True"),
+    ({"R": [[1.0, "a"], [0.0, 1.0]]}, "R must be a positive number or a 2x2 matrix of numbers"),
+    ({"R": np.array([["a", "b"], ["c", "d"]])}, "R must be a positive number or a 2x2 matrix of numbers"),
+    ({"R": None}, "R must be a positive number or a 2x2 matrix of numbers, got None"),
+    ({"R": [1.0, 2.0]}, r"R must be a positive number or a 2x2 matrix, got shape \(2,\)"),
+    ({"R": [[1.0, np.nan], [np.nan, 1.0]]}, "R must be finite"),
+    ({"R": float("nan")}, "R must be a positive number, got nan"),
+    ({"R": -2.0}, "R must be a positive number, got -2.0"),
+    ({"R": [[1.0, 0.5], [0.4, 1.0]]}, "R must be symmetric positive definite"),
+    ({"R": [[1.0, 0.0], [0.0, -1.0]]}, "R must be symmetric positive definite"),
+    ({"wp": "abc"}, "wp must be a positive number, got 'abc'"),
+    ({"wv": [1e-3]}, r"wv must be a positive number, got \[0.001\]"),
+    ({"wv": float("nan")}, "wv must be a positive number, got nan"),
+    ({"beta": "abc"}, "beta must be a positive number or \"auto\", got 'abc'"),
+    ({"beta": None}, "beta must be a positive number or \"auto\", got None"),
+    ({"beta": float("nan")}, "beta must be a positive number or \"auto\", got nan"),
+    ({"theta": "-0.1"}, "theta must be a finite number, got '-0.1'"),
+    ({"theta": float("nan")}, "theta must be a finite number, got nan"),
+    ({"solver": None}, "solver must be one of auto, axes, direct, got None"),
+    ({"solver": np.array(["axes", "direct"])}, "solver must be one of auto, axes, direct, got array"),
+])
+def test_malformed_parameters_are_one_line_input_errors(params, match):
+    with pytest.raises(InputError, match=match) as info:
+        controllers.get("c", **params)
+    assert "\n" not in str(info.value) and str(info.value).startswith("risk-averse: ")
+
+
+def test_flags_accept_python_and_numpy_booleans():
+    for value in (True, np.bool_(True)):
+        c = controllers.get("c", full_covariance=value, feedforward=value)
+        assert c.full_covariance is True and c.feedforward is True
+    c = controllers.get("c", full_covariance=np.bool_(False), feedforward=False)
+    assert c.full_covariance is False and c.feedforward is False
+    np.testing.assert_array_equal(controllers.get("c", R=np.int64(3)).R, 3.0 * np.eye(2))
+    np.testing.assert_array_equal(controllers.get("c", R=[[2, 0], [0, 3]]).R, np.diag([2.0, 3.0]))
+
+
+@pytest.mark.parametrize("params, message", [
+    ('{ R = [[1.0, 2.0], [3.0]] }', "R must be a positive number or a 2x2 matrix of numbers"),
+    ('{ R = "abc" }', "R must be a positive number or a 2x2 matrix, got 'abc'"),
+    ('{ feedforward = "false" }', "risk-averse: feedforward must be true or false, got 'false'"),
+])
+def test_malformed_parameter_in_a_study_exits_2(tmp_path, capsys, params, message):
+    """Plugin parameters reach the plugin as typed in study.toml: exit 2 with one line, no traceback."""
+    from trials.cli import main
+    study = tmp_path / "study.toml"
+    study.write_text(textwrap.dedent(f"""
+        [study]
+        name = "t"
+        seed = 1
+        [[participants]]
+        id = "S01"
+        human = "leader"
+        [[conditions]]
+        name = "c"
+        controller = "c"
+        params = {params}
+    """))
+    out = tmp_path / "out"
+    assert main(["study", str(study), "--out", str(out), "--no-record"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+    assert not out.exists()
+
+
 def test_bad_plans_are_input_errors():
     ref = refs.random_reference(100, seed=3)
     with pytest.raises(InputError, match="dt=0.001 s does not match the plant's dt=0.002 s"):
@@ -154,6 +228,51 @@ def test_replanning_switches_the_force_path():
     ctrl.plan(A, B, refs.DT, ref)
     np.testing.assert_allclose(ctrl.force(10, *xi), _eq7(ctrl, 10, xi), rtol=1e-12)
     assert ctrl.force(10, *xi) != diag_force
+
+
+def _loop_lists_built(ctrl) -> bool:
+    return "force" in ctrl.__dict__ or ctrl._fast_force is not None or any(
+        getattr(ctrl, name) is not None for name in ("_kx", "_mx", "_K_rows", "_mean_rows", "_ff_rows"))
+
+
+@pytest.mark.parametrize("params", [{}, {"full_covariance": True}, {"feedforward": True}])
+def test_loop_lists_are_built_at_the_first_force_not_by_plan(params):
+    """plan() (gains, figures, report) does not pay for the loop's Python lists; the force is unchanged."""
+    ref = refs.random_reference(300, seed=6, correlation=0.5, force_correlation=0.4)
+    ctrl = controllers.get("c", **params).plan(A, B, refs.DT, ref)
+    assert not _loop_lists_built(ctrl)
+    held = ctrl.force                    # what a loop fetches before its first step
+    rng = np.random.default_rng(2)
+    steps = [0, 1, 150, 298, 299, 300, 1000]
+    xis = [ref.mean[min(k, 299)] + rng.normal(scale=[1e-2, 1e-2, 0.1, 0.1]) for k in steps]
+    first = [ctrl.force(k, *xi) for k, xi in zip(steps, xis)]
+    assert _loop_lists_built(ctrl) and ctrl.force == ctrl.loop_force()   # rebound to the fast path
+    later = [ctrl.force(k, *xi) for k, xi in zip(steps, xis)]
+    via_held = [held(k, *xi) for k, xi in zip(steps, xis)]
+    assert first == later == via_held                  # bit for bit
+    for k, xi, u in zip(steps, xis, first):
+        np.testing.assert_allclose(u, _eq7(ctrl, k, xi), rtol=1e-12, atol=1e-12)
+    # re-planning drops the lists; the held lazy force follows the new plan
+    ctrl.plan(A, B, refs.DT, refs.random_reference(300, seed=7))
+    assert not _loop_lists_built(ctrl)
+    np.testing.assert_allclose(held(5, *xis[2]), _eq7(ctrl, 5, xis[2]), rtol=1e-12, atol=1e-12)
+
+
+def test_a_plugin_overriding_force_keeps_its_own_force():
+    class Doubled(RiskNeutral):
+        name = "doubled"
+
+        def force(self, k, x, y, vx, vy):
+            fx, fy = super().force(k, x, y, vx, vy)
+            return 2.0 * fx, 2.0 * fy
+
+    ref = refs.random_reference(100, seed=8)
+    ctrl = Doubled().plan(A, B, refs.DT, ref)
+    xi = ref.mean[10] + 0.01
+    u = [ctrl.force(10, *xi) for _ in range(2)]          # the second call too: not rebound
+    assert u[0] == u[1]
+    np.testing.assert_allclose(u[0], 2.0 * _eq7(ctrl, 10, xi), rtol=1e-12)
+    assert controllers.get("none").plan(A, B, refs.DT).loop_force()(3, 0.1, 0.2, 0.0, 0.0) == (0.0, 0.0)
 
 
 def _rollout_cost(ctrl, A, B, mean, delta=None):

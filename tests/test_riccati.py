@@ -177,6 +177,23 @@ def test_guaranteed_theta_with_full_R_and_correlated_force():
     assert guaranteed_theta(R, sig) == pytest.approx(-1 / lam, rel=1e-12)
 
 
+def test_guaranteed_theta_closed_form_equals_eigvalsh():
+    """The 2x2 closed form against LAPACK on random SPD R and force covariances (and a 3x3 R)."""
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        G = rng.normal(size=(2, 2))
+        R = G @ G.T + 0.1 * np.eye(2)
+        F = rng.normal(scale=10.0, size=(200, 2, 2))
+        sig = F @ np.swapaxes(F, 1, 2)
+        lam, V = np.linalg.eigh(R)
+        Rh = (V * np.sqrt(lam)) @ V.T
+        lmax = np.linalg.eigvalsh(Rh @ sig @ Rh)[:, -1].max()
+        assert guaranteed_theta(R, sig) == pytest.approx(-1 / lmax, rel=1e-12)
+    R3 = np.diag([1.0, 2.0, 4.0])
+    sig3 = np.tile(np.diag([3.0, 1.0, 2.0]), (4, 1, 1))
+    assert guaranteed_theta(R3, sig3) == pytest.approx(-1 / 8.0, rel=1e-14)
+
+
 def test_general_per_axis_plant_uses_the_general_axis_loop():
     """A plant with b1 != 0 and a21 != 0 (a spring, zero-order hold) still decouples x and y."""
     dt, M, D, k = refs.DT, 40.0, 90.0, 200.0
