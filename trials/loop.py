@@ -155,7 +155,7 @@ def run_trial(controller="none", *, human="leader", reference: Reference | None 
         record.begin(info, track, reference, ctrl)
     try:
         t_loop = time.perf_counter()
-        n = _simulate(buf, device, person.force, ctrl.force, track.goal, dt, record, log_view)
+        n = _simulate(buf, device, person.force, ctrl.loop_force(), track.goal, dt, record, log_view)
         t_after = time.perf_counter()
         reached = _at_goal(buf[n - 1], track.goal)
         log = log_view.arrays(n)

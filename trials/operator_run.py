@@ -102,7 +102,7 @@ class TrialRun:
             return
         buf, dev, dt = self.buf, self.device, DT
         state, sense, command, step = dev.state, dev.sense_human, dev.command_robot, dev.step
-        human, robot = self.input.force, self.ctrl.force
+        human, robot = self.input.force, self.ctrl.loop_force()
         gx, gy = float(self.track.goal[0]), float(self.track.goal[1])
         r2, v2 = GOAL_RADIUS**2, GOAL_SPEED**2
         last = self.n_max - 1
