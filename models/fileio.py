@@ -7,14 +7,34 @@ POSIX), so a crash or Ctrl-C never leaves half a file behind.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import tempfile
+import threading
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from models.errors import InputError
+
+
+_UMASK_LOCK = threading.Lock()
+
+
+def _file_mode() -> int:
+    """``0o666 & ~umask``: the mode ``open()`` would give a new file.
+
+    ``mkstemp`` creates its file with mode 0600 whatever the umask; results
+    files must be as readable as any other file the user writes.  The umask can
+    only be read by setting it: we set 0o077 for that instant (a file another
+    thread creates meanwhile is at worst private, never world-writable) and put
+    it back at once, under a lock so that two writers never restore each other's.
+    """
+    with _UMASK_LOCK:
+        umask = os.umask(0o077)
+        os.umask(umask)
+    return 0o666 & ~umask
 
 
 def _atomic_replace(path: Path, write) -> None:
@@ -29,6 +49,8 @@ def _atomic_replace(path: Path, write) -> None:
         with os.fdopen(fd, "wb") as fh:
             write(fh)
             fh.flush()
+            if hasattr(os, "fchmod"):      # POSIX; elsewhere mkstemp's mode stands
+                os.fchmod(fh.fileno(), _file_mode())
             os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
@@ -49,6 +71,48 @@ def atomic_write_bytes(path, data: bytes) -> None:
     _atomic_replace(Path(path), lambda fh: fh.write(data))
 
 
+def _can_create_in(folder: Path) -> str | None:
+    """None if a file can be created in the existing ``folder``, else the reason.
+
+    A real probe (an unnamed temporary file), not ``os.access``: root passes
+    ``os.access`` everywhere, including ``/proc`` and read-only mounts.
+    """
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    return None
+
+
+def check_writable_file(path) -> Path:
+    """Check, creating nothing, that the atomic writers can write the file ``path``.
+
+    Its folder must exist or be creatable, i.e. the nearest existing ancestor is
+    a folder in which we can create entries.  Call it for every output of a
+    command before computing anything, so that a bad output path fails at once
+    and no output is written while another is refused.
+
+    Raises
+    ------
+    InputError
+        ``path`` is a folder, an ancestor is a file, or the folder is not writable.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder, expected a file name")
+    folder = path.parent if str(path.parent) else Path(".")
+    existing = folder
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise InputError(f"{path}: cannot write there: {existing} is not a folder")
+    reason = _can_create_in(existing)
+    if reason is not None:
+        raise InputError(f"{path}: cannot write there: folder {existing} is not writable ({reason})")
+    return path
+
+
 def ensure_writable_dir(path) -> Path:
     """Create the folder ``path`` if needed and check that we may write in it.
 
@@ -62,9 +126,45 @@ def ensure_writable_dir(path) -> Path:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"{path}: cannot create output folder ({exc.strerror or exc})") from None
-    if not os.access(path, os.W_OK):
-        raise InputError(f"{path}: output folder is not writable")
+    reason = _can_create_in(path)
+    if reason is not None:
+        raise InputError(f"{path}: output folder is not writable ({reason})")
     return path
+
+
+@contextlib.contextmanager
+def output_dir(path, *, keep_empty: bool = True):
+    """Create the output folder ``path`` for a block; take it back if the block leaves it empty.
+
+    The folder (and its missing parents) is created and checked as by
+    :func:`ensure_writable_dir`.  If the block raises, the folders created here
+    that are still empty are removed again, so that bad input found late (a
+    theta past breakdown, a window that cannot open) leaves no trace; with
+    ``keep_empty=False`` they are removed after a normal exit too.  A folder
+    that existed before, or that holds anything, is never touched.
+    """
+    path = Path(path)
+    created = []
+    p = path.absolute()
+    while not p.exists() and p != p.parent:
+        created.append(p)
+        p = p.parent
+    ensure_writable_dir(path)
+
+    def take_back():
+        for folder in created:            # deepest first
+            try:
+                folder.rmdir()            # fails, as it should, unless empty
+            except OSError:
+                break
+
+    try:
+        yield path
+    except BaseException:
+        take_back()
+        raise
+    if not keep_empty:
+        take_back()
 
 
 def atomic_write_text(path, text: str) -> None:

@@ -151,10 +151,8 @@ class Recording:
             log["gains"] = K
         return log
 
-    def summary_lines(self) -> list[str]:
-        """What the recording holds, for ``assistlab review --summary``."""
-        trial = self.trial
-        verdict = "complete" if self.complete else "INCOMPLETE"
+    def incomplete_reasons(self) -> list[str]:
+        """Why the recording is INCOMPLETE (empty for a complete one), as short phrases."""
         why = []
         if self.status != "complete":
             why.append({"running": "the process stopped before the trial ended",
@@ -164,6 +162,13 @@ class Recording:
             why.append("no footer: the file was not closed")
         if self.ignored_bytes:
             why.append(f"the last {self.ignored_bytes} bytes, a partly written message, were ignored")
+        return why
+
+    def summary_lines(self) -> list[str]:
+        """What the recording holds, for ``assistlab review --summary``."""
+        trial = self.trial
+        verdict = "complete" if self.complete else "INCOMPLETE"
+        why = self.incomplete_reasons()
         lines = [f"recording   {self.path}",
                  f"status      {verdict}" + (f" ({'; '.join(why)})" if why else ""),
                  f"app id      {self.application_id}",
@@ -367,9 +372,30 @@ def summary(path) -> str:
     return "\n".join(read_recording(path).summary_lines())
 
 
+def load_demonstration(path, *, allow_incomplete: bool = False):
+    """One recorded trial as a :class:`models.demonstrations.Demonstration`.
+
+    A recording that ``review --summary`` calls INCOMPLETE (its writer was
+    killed, or the trial was interrupted) holds a trial that never reached its
+    end; it is refused unless ``allow_incomplete``, since a task model fitted to
+    it would learn a movement that stops half-way.
+
+    Raises
+    ------
+    InputError
+        Unreadable, or INCOMPLETE and not ``allow_incomplete``.
+    """
+    rec = read_recording(path)
+    if not rec.complete and not allow_incomplete:
+        raise InputError(f"{rec.path}: recording is INCOMPLETE, status {rec.status} "
+                         f"({'; '.join(rec.incomplete_reasons())}); refusing to fit a trial that did not "
+                         f"finish (--allow-incomplete uses its {rec.rows} rows)")
+    return demonstrations.Demonstration.from_trial_log(rec.trial_log(), source=str(path))
+
+
 def _load_rrd(path: Path, _options) -> list:
-    """``models.demonstrations`` loader: one recorded trial -> one Demonstration."""
-    return [demonstrations.Demonstration.from_trial_log(read_trial_log(path), source=str(path))]
+    """``models.demonstrations`` loader: one complete recorded trial -> one Demonstration."""
+    return [load_demonstration(path)]
 
 
 demonstrations.register_loader(".rrd", _load_rrd)

@@ -29,7 +29,7 @@ import numpy as np
 import controllers
 from app.world import DAMPING, MASS, discrete_model
 from models.errors import InputError
-from models.fileio import atomic_savez, atomic_write_bytes
+from models.fileio import atomic_savez, atomic_write_bytes, check_writable_file
 from models.reference import Reference
 
 HELP = "plan a controller's gain schedule on a reference and write GAINS.npz (and the Fig. 7 plot)"
@@ -69,6 +69,15 @@ def run(args) -> int:
         raise InputError("--relative needs --plot FIG.png")
     if args.out.suffix != ".npz":
         raise InputError(f"{args.out}: the gains file must end in .npz")
+    outputs = [p for p in (args.out, args.plot) if p is not None]
+    for p in outputs:
+        if p.resolve() == args.reference.resolve():
+            raise InputError(f"{p}: output would overwrite the input reference")
+    if args.plot is not None and args.plot.resolve() == args.out.resolve():
+        raise InputError("--out and --plot must be different files")
+    # every output is checked before planning, so that a bad --plot leaves no GAINS.npz behind
+    for p in outputs:
+        check_writable_file(p)
     reference = Reference.load(args.reference)
     A, B = discrete_model(MASS, DAMPING, reference.dt)
     params = _params(args)

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from models.errors import InputError
+from models.fileio import atomic_write_bytes, check_writable_file
 
 HELP = "fit the task model (left-to-right HMM + GMR) to demonstrations and derive the reference"
 
@@ -28,13 +29,18 @@ def add_arguments(p):
         "Fit a left-to-right HMM on [t, x, y, vx, vy, u_x, u_y] to the demonstrations and, with "
         "Gaussian mixture regression on time, derive the reference (mean and covariance of the "
         "state and the force at every control step). DEMO files: trial .npz, trial .rrd (Rerun "
-        "recording), .csv (header t,x,y,vx,vy,fx,fy), pbdlib 2Dletters .mat. Nothing is written when an input is bad."))
+        "recording), .csv (header t,x,y,vx,vy,fx,fy), pbdlib 2Dletters .mat. An INCOMPLETE .rrd "
+        "(see review --summary: killed writer or interrupted trial) is refused unless --allow-incomplete. "
+        "Nothing is written when an input is bad."))
     fit.add_argument("demos", nargs="+", metavar="DEMO", type=Path, help="demonstration file(s)")
     fit.add_argument("--states", type=int, default=40, help="HMM states (default 40, as in the paper)")
     fit.add_argument("--out", type=Path, required=True, metavar="MODEL.npz", help="model file to write")
     fit.add_argument("--reference", type=Path, metavar="REF.npz", help="also write the reference")
     fit.add_argument("--plot", type=Path, metavar="FIG.png", help="also write a figure of the fit")
     fit.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    fit.add_argument("--allow-incomplete", action="store_true",
+                     help="also fit INCOMPLETE .rrd recordings (killed writer or interrupted trial: "
+                          "the rows up to where they stop); default: refuse them")
     fit.add_argument("--fit-rate", type=float, default=50.0, metavar="HZ",
                      help="resample demonstrations to this rate for fitting (default 50; 0 = every sample)")
     fit.add_argument("--dt", type=float, default=1e-3, help="control period of the reference, s (default 0.001)")
@@ -48,9 +54,9 @@ def add_arguments(p):
 
 
 def _run_fit(args) -> int:
-    from models.demonstrations import MatImport, load_all
+    from models.demonstrations import MatImport, load_demonstrations
     from models.task_model import TaskModel
-    import trials.rrd  # noqa: F401  (registers the .rrd loader: recorded trials are demonstrations too)
+    from trials import rrd  # recorded trials are demonstrations too
 
     if args.seed < 0:
         raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
@@ -64,11 +70,30 @@ def _run_fit(args) -> int:
             raise InputError(f"{p}: output would overwrite an input demonstration")
     if len({p.resolve() for p in outputs}) != len(outputs):
         raise InputError("--out, --reference and --plot must be different files")
+    # every output is checked before the fit, so that a bad --reference or --plot leaves no MODEL.npz
+    for p in outputs:
+        check_writable_file(p)
 
-    demos = load_all(args.demos, MatImport(height=args.mat_height, duration=args.mat_duration, dt=args.dt))
+    options = MatImport(height=args.mat_height, duration=args.mat_duration, dt=args.dt)
+    demos = []
+    for path in args.demos:
+        if path.suffix.lower() == ".rrd":
+            demos.append(rrd.load_demonstration(path, allow_incomplete=args.allow_incomplete))
+        else:
+            demos.extend(load_demonstrations(path, options))
     model = TaskModel(args.states, fit_rate=None if args.fit_rate == 0 else args.fit_rate,
                       seed=args.seed).fit(demos)
     reference = model.reference(args.steps, dt=args.dt) if (args.reference or args.plot) else None
+
+    png = None
+    if args.plot:
+        from trials.figures import model_fit
+        from trials.figures.output import png_bytes
+
+        # rendered into memory first: a failing figure must not leave the other outputs behind
+        png = png_bytes(model_fit.draw(demos, reference,
+                                       title=f"task model: {len(demos)} demonstrations, {args.states} states"),
+                        dpi=model_fit.DPI)
 
     for line in model.summary().lines():
         print(line)
@@ -77,11 +102,8 @@ def _run_fit(args) -> int:
     if args.reference:
         reference.save(args.reference)
         print(f"wrote reference   {args.reference} ({reference.T} steps of {reference.dt:g} s)")
-    if args.plot:
-        from trials.figures import model_fit
-
-        model_fit.save(demos, reference, args.plot,
-                       title=f"task model: {len(demos)} demonstrations, {args.states} states")
+    if png is not None:
+        atomic_write_bytes(args.plot, png)
         print(f"wrote figure      {args.plot}")
     return 0
 

@@ -69,6 +69,10 @@ def draw(demos, reference, *, title: str = "task model") -> Figure:
     return fig
 
 
+#: resolution of the written figure, dots per inch
+DPI = 110
+
+
 def save(demos, reference, path, *, title: str = "task model") -> Path:
     """Draw and write the figure as PNG, atomically."""
-    return save_png(draw(demos, reference, title=title), path, dpi=110)
+    return save_png(draw(demos, reference, title=title), path, dpi=DPI)
