@@ -20,6 +20,7 @@ from __future__ import annotations
 import io
 import math
 import os
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -28,8 +29,15 @@ import numpy as np
 from app.track import Track
 from app.world import WORKSPACE
 from models.errors import InputError
+from models.fileio import atomic_write_bytes
 
 RENDER_MODES = ("human", "rgb_array")
+#: image formats of :meth:`Window.save`, by file suffix
+IMAGE_FORMATS = ("png", "jpg", "jpeg", "bmp", "tga")
+#: SDL video drivers that draw into memory only: a "human" window on them is invisible
+INVISIBLE_DRIVERS = ("offscreen", "dummy")
+#: the one-line error of a "human" window without a display
+NO_DISPLAY = "no display available for the window; use --headless --autopilot PROFILE"
 
 #: colours, RGB; tests look for some of them in the rendered pixels
 COLORS = {
@@ -142,11 +150,21 @@ class SceneState:
     overlay: Overlay | None = None
 
 
-def _init_pygame(render_mode: str):
+def _no_display_env() -> bool:
+    """Linux without X11 or Wayland, and no video driver chosen explicitly (e.g. kmsdrm)."""
+    return (sys.platform.startswith("linux") and not os.environ.get("DISPLAY")
+            and not os.environ.get("WAYLAND_DISPLAY")
+            and os.environ.get("SDL_VIDEODRIVER", "").lower() in ("",) + INVISIBLE_DRIVERS)
+
+
+def _init_pygame(render_mode: str, require_display: bool = True):
     if render_mode == "rgb_array":
         # headless: the dummy video driver must be chosen before SDL starts its video
         os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
         os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+    elif require_display and _no_display_env():
+        # SDL would fall back to its offscreen driver: an invisible window that nobody can close
+        raise InputError(NO_DISPLAY)
     os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
     import pygame
     try:
@@ -154,6 +172,9 @@ def _init_pygame(render_mode: str):
     except pygame.error as exc:
         raise InputError(f"cannot start the video driver ({exc}); on a machine without a display "
                          "use --headless (SDL_VIDEODRIVER=dummy)") from None
+    if render_mode == "human" and require_display and pygame.display.get_driver() in INVISIBLE_DRIVERS:
+        pygame.display.quit()
+        raise InputError(NO_DISPLAY)
     pygame.font.init()
     return pygame
 
@@ -170,13 +191,19 @@ class Window:
     size : (int, int)
         Initial size, px; a "human" window is resizable.
     title : str
+    require_display : bool
+        ``"human"`` only: refuse (:data:`NO_DISPLAY`) when there is no display
+        to show the window on (Linux without ``DISPLAY`` or ``WAYLAND_DISPLAY``,
+        or SDL's ``offscreen``/``dummy`` driver), since an invisible window waits
+        forever for keys nobody can press.  False lets tests drive a "human"
+        window on the dummy driver.
     """
 
     def __init__(self, track: Track | None = None, reference=None, render_mode: str = "human",
-                 size=(960, 720), title: str = "assistlab"):
+                 size=(960, 720), title: str = "assistlab", require_display: bool = True):
         if render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be one of {RENDER_MODES}, got {render_mode!r}")
-        self.pg = pg = _init_pygame(render_mode)
+        self.pg = pg = _init_pygame(render_mode, require_display)
         self.render_mode = render_mode
         self.track = track or Track()
         self.reference = reference
@@ -508,11 +535,24 @@ class Window:
         return self.encode_jpeg(self.surface, max_width)
 
     def save(self, path) -> Path:
-        """Write the last drawn frame as an image (PNG by the file's suffix)."""
+        """Write the last drawn frame as an image, atomically; the format follows the suffix.
+
+        ``.png`` (also ``.jpg``, ``.jpeg``, ``.bmp``, ``.tga``).  The image is
+        encoded in memory first, then written with
+        :func:`models.fileio.atomic_write_bytes`.
+
+        Raises
+        ------
+        InputError
+            The suffix names no image format, or the file cannot be written.
+        """
         path = Path(path)
-        tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")   # the format follows the suffix
-        self.pg.image.save(self.surface, str(tmp))
-        os.replace(tmp, path)
+        fmt = path.suffix.lower().lstrip(".")
+        if fmt not in IMAGE_FORMATS:
+            raise InputError(f"{path}: an image file must end in {', '.join('.' + f for f in IMAGE_FORMATS)}")
+        buf = io.BytesIO()
+        self.pg.image.save(self.surface, buf, fmt)
+        atomic_write_bytes(path, buf.getvalue())
         return path
 
     def close(self) -> None:

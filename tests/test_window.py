@@ -139,7 +139,7 @@ def test_jpeg_and_png_of_the_frame(window, tmp_path):
 
 def test_human_mode_window_follows_resize_events():
     # a "human" window on the dummy driver: flips each frame and takes VIDEORESIZE events
-    w = Window(Track(), render_mode="human", size=(800, 600))
+    w = Window(Track(), render_mode="human", size=(800, 600), require_display=False)
     try:
         pg = w.pg
         w.draw(SceneState(pos=(0.0, 0.0)))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 
 
 def _int_at_least(text: str, minimum: int, expected: str) -> int:
@@ -24,3 +25,14 @@ def positive_int(text: str) -> int:
 def seed_type(text: str) -> int:
     """argparse type: a non-negative integer seed."""
     return _int_at_least(text, 0, "seed must be a non-negative integer")
+
+
+def positive_seconds(text: str) -> float:
+    """argparse type: a finite number of seconds > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got '{text}'") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got '{text}'")
+    return value

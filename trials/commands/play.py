@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import uuid
 from pathlib import Path
 
 from models.errors import InputError
@@ -67,9 +68,12 @@ def _check(args):
     if args.screenshot is not None:
         if args.screenshot.suffix.lower() not in (".png", ".jpg", ".jpeg", ".bmp", ".tga"):
             raise InputError(f"--screenshot {args.screenshot}: use a .png (or .jpg, .bmp, .tga) file name")
+        from models.fileio import check_writable_file
+
         folder = args.screenshot.parent
-        if not folder.is_dir() or not os.access(folder, os.W_OK):
-            raise InputError(f"--screenshot {args.screenshot}: folder {folder} does not exist or is not writable")
+        if not folder.is_dir():
+            raise InputError(f"--screenshot {args.screenshot}: folder {folder} does not exist")
+        check_writable_file(args.screenshot)     # a real probe: root passes os.access even in /proc
     if args.seed < 0:
         raise InputError(f"--seed must be a non-negative integer, got {args.seed}")
     if not (args.time_limit > 0 and args.time_limit < 3600):
@@ -83,9 +87,6 @@ def _check(args):
     from trials.operator_run import plan_controller
     # plan the first controller now: a bad reference or theta exits 2 before any window opens
     planned = plan_controller(name, reference, _params(name, args.theta))
-    if args.out is not None:
-        from models.fileio import ensure_writable_dir
-        ensure_writable_dir(args.out)
     return name, reference, planned
 
 
@@ -98,6 +99,17 @@ def _params(name: str, theta) -> dict:
 
 def run(args) -> int:
     name, reference, planned = _check(args)
+    if args.out is None:
+        return _play(args, name, reference, planned)
+    from models.fileio import output_dir
+
+    # the folder is made before the window opens; if no run is saved into it (the window
+    # cannot open, Esc before the first goal) and it was made here, it is removed again
+    with output_dir(args.out, keep_empty=False):
+        return _play(args, name, reference, planned)
+
+
+def _play(args, name, reference, planned) -> int:
     if args.headless:
         os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
         os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
@@ -205,7 +217,12 @@ class FreePlay:
         from trials.operator_recording import operator_recorder
 
         partial = self.args.out / f".run-{index:03d}.partial.rrd"
-        return operator_recorder(partial, frames=self.loop.frames, properties={"trial_index": index}), partial
+        # an autopilot's run is a function of its description, so its id is derived from it; a
+        # person's run-001 of two sessions would share that description: a random id keeps
+        # them apart when both are opened in one viewer
+        rid = None if getattr(self.args, "autopilot", None) is not None else uuid.uuid4().hex
+        return operator_recorder(partial, frames=self.loop.frames, properties={"trial_index": index},
+                                 recording_id=rid), partial
 
     def play(self) -> None:
         from trials.operator_run import TrialRun

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import controllers
 from models.errors import InputError
-from models.fileio import ensure_writable_dir
+from models.fileio import output_dir
 from models.reference import Reference
-from trials.commands.argtypes import seed_type
+from trials.commands.argtypes import positive_seconds, seed_type
 from trials.humans import PROFILES, profile_params
 from trials.loop import run_trial
 from trials.table import metrics_table
@@ -24,7 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reference", type=Path, help="reference.npz the controller tracks (needed by a-d)")
     p.add_argument("--theta", type=float, help="risk-sensitivity theta of eq. (10)-(13); negative is risk-averse")
     p.add_argument("--seed", type=seed_type, default=0, help="seed of the human's noise (default: 0)")
-    p.add_argument("--time-limit", type=float, help="s (default: the human's duration + 15 s)")
+    p.add_argument("--time-limit", type=positive_seconds, help="s (default: the human's duration + 15 s)")
     p.add_argument("--out", type=Path, default=Path("trial-out"), help="output folder (default: trial-out)")
     p.add_argument("--no-record", action="store_true", help="do not write the Rerun recording trial.rrd")
     p.add_argument("--live", action="store_true",
@@ -43,16 +43,18 @@ def run(args) -> int:
 
         if not display_available():
             raise InputError("--live needs a display for the viewer (DISPLAY and WAYLAND_DISPLAY are unset)")
-    out = ensure_writable_dir(args.out)
     params = {} if args.theta is None else {"theta": args.theta}
-    recorder = None
-    if not args.no_record:
-        from trials.recording import Recorder
+    # run_trial plans the controller: a theta past breakdown or a reference of another dt is
+    # found there, after the folder exists; output_dir then removes the folder if it made it
+    with output_dir(args.out) as out:
+        recorder = None
+        if not args.no_record:
+            from trials.recording import Recorder
 
-        recorder = Recorder(out / "trial.rrd", live=args.live)
-    result = run_trial(args.controller, human=args.human, reference=reference, seed=args.seed,
-                       controller_params=params, time_limit=args.time_limit, record=recorder)
-    result.save(out)
+            recorder = Recorder(out / "trial.rrd", live=args.live)
+        result = run_trial(args.controller, human=args.human, reference=reference, seed=args.seed,
+                           controller_params=params, time_limit=args.time_limit, record=recorder)
+        result.save(out)
     print(metrics_table(result.metrics, title=f"trial: controller={result.info['controller']} "
                         f"human={args.human} seed={args.seed}"))
     written = [out / "trial.npz", out / "metrics.json"] + ([recorder.path] if recorder else [])
