@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-import shutil
 import time
 from pathlib import Path
 
+from models.errors import InputError
+from models.fileio import atomic_write_bytes
 from trials.report import report
 from trials.study import run_study
 from trials.study_spec import parse_study
@@ -47,8 +48,11 @@ def run_demo(out, seed: int = 1, *, record: bool = True, echo=print) -> dict:
     result = report(out, echo=echo)
     pid = study.participants[0].id
     fig = out / f"fig7-{pid}.png"
-    if fig.exists():
-        shutil.copyfile(fig, out / "fig7.png")
+    if not fig.is_file():
+        # the report draws it from the participant's reference: without it the demo has no Fig. 7
+        raise InputError(f"{fig}: missing, so no {out / 'fig7.png'}: the report draws it from "
+                         f"{out / 'participants' / pid / 'reference.npz'}, which the acquisition did not leave")
+    atomic_write_bytes(out / "fig7.png", fig.read_bytes())
     summary["seconds"] = time.perf_counter() - start
     summary["report"] = result
     return summary

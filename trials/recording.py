@@ -157,6 +157,51 @@ def default_blueprint(window: bool = False):
     )
 
 
+#: namespace of the derived recording ids (uuid5)
+_ID_NAMESPACE = uuid.uuid5(uuid.NAMESPACE_DNS, "assistlab.recording")
+
+
+def default_recording_id(app_id: str, info: dict, track=None, reference=None, controller=None) -> str:
+    """A recording id that is a function of the trial: uuid5 over its canonical description.
+
+    The description is the canonical JSON (sorted keys) of the app id, the
+    trial's ``info`` (controller, theta, human and its parameters, seed, dt,
+    properties such as participant and trial index), the track's parameters,
+    and SHA-256 digests of the reference's arrays and of the planned schedule
+    (``K_``, ``mean_``, ``ff_``: they carry every controller parameter that
+    ``info`` does not name).  Identical trials get one id, so re-running a
+    trial yields the same recording id; trials that differ in any of these get
+    different ids, so the viewer never merges them.
+
+    Returns
+    -------
+    str
+        32 hex digits.
+    """
+    import hashlib
+
+    def digest(*arrays) -> str | None:
+        present = [np.ascontiguousarray(a) for a in arrays if a is not None]
+        if not present:
+            return None
+        h = hashlib.sha256()
+        for a in present:
+            h.update(str((a.dtype.str, a.shape)).encode())
+            h.update(a.tobytes())
+        return h.hexdigest()
+
+    doc = {"app_id": app_id, "info": info}
+    if track is not None:
+        doc["track"] = {k: getattr(track, k) for k in ("stem", "radius", "tail", "width", "duration")}
+    if reference is not None:
+        doc["reference"] = digest(reference.t, reference.mean, reference.cov, reference.force_mean,
+                                  reference.force_cov)
+    if controller is not None:
+        doc["plan"] = digest(*(getattr(controller, k, None) for k in ("K_", "mean_", "ff_")))
+    text = json.dumps(doc, default=_json_default, sort_keys=True, separators=(",", ":"))
+    return uuid.uuid5(_ID_NAMESPACE, text).hex
+
+
 class Recorder:
     """Write one trial into a Rerun ``.rrd`` while it runs (the ``trials.loop.Recorder`` protocol).
 
@@ -167,7 +212,9 @@ class Recorder:
     app_id : str
         Rerun application id; all trials of a study share one (:func:`app_id_for`).
     recording_id : str, optional
-        Unique per trial; default a random UUID.
+        Unique per trial.  Default: derived in :meth:`begin` from the app id and
+        what makes the trial (:func:`default_recording_id`), so the same trial
+        run twice gets the same id, and another trial another one.
     live : bool
         Also stream to a Rerun viewer (spawned if none listens on the default port).
         Needs a display; never in CI.
@@ -213,7 +260,8 @@ class Recorder:
         if live and not display_available():
             raise InputError("--live needs a display for the viewer (DISPLAY and WAYLAND_DISPLAY are unset)")
         self.app_id = app_id
-        self.recording_id = recording_id or uuid.uuid4().hex
+        #: None until :meth:`begin` derives it, unless given
+        self.recording_id = recording_id or None
         self.live = bool(live)
         self.chunk_steps = chunk_steps
         self.batch_steps = batch_steps
@@ -236,6 +284,8 @@ class Recorder:
         self.dt = float(self.info.get("dt", 1e-3))
         self._dt_ns = int(round(self.dt * 1e9))
         self._stride = max(1, int(round(1.0 / (DISPLAY_RATE * self.dt))))
+        if self.recording_id is None:
+            self.recording_id = default_recording_id(self.app_id, self.info, track, reference, controller)
         rec = rr.RecordingStream(self.app_id, recording_id=self.recording_id)
         sinks = [rr.FileSink(self.path)]
         if self.live:

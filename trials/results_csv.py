@@ -82,13 +82,35 @@ def read_rows(path) -> list[dict]:
     if not path.is_file():
         raise InputError(f"{path}: no such file (is this a study output folder?)")
     out = []
-    with open(path, newline="", encoding="utf-8") as fh:
-        for row in csv.DictReader(fh):
-            parsed = dict(row)
-            for key in METRIC_COLUMNS + ("theta", "rating", "frame_overruns"):
-                if key in parsed:
-                    parsed[key] = float(parsed[key]) if parsed[key] not in ("", None) else float("nan")
-            for key in ("repetition", "order", "seed"):
-                parsed[key] = int(parsed[key]) if parsed.get(key) not in ("", None) else None
-            out.append(parsed)
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            reader = csv.DictReader(fh)
+            for row in reader:
+                # the reader's line number is that of the row's last line (a quoted cell may span lines)
+                where = f"{path}: line {reader.line_num}"
+                if None in row:
+                    raise InputError(f"{where}: {len(reader.fieldnames or ())} columns in the header, "
+                                     f"{len(reader.fieldnames or ()) + len(row[None])} in the row")
+                parsed = dict(row)
+                for key in METRIC_COLUMNS + ("theta", "rating", "frame_overruns"):
+                    if key in parsed:
+                        parsed[key] = _number(parsed[key], float, where, key)
+                for key in ("repetition", "order", "seed"):
+                    parsed[key] = _number(parsed.get(key), int, where, key)
+                out.append(parsed)
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except csv.Error as exc:
+        raise InputError(f"{path}: not a readable CSV file ({exc})") from None
     return out
+
+
+def _number(text, kind, where: str, column: str):
+    """``kind(text)``; an empty cell is NaN (float) or None (int); anything else unparsable is an InputError."""
+    if text in ("", None):
+        return float("nan") if kind is float else None
+    try:
+        return kind(text)
+    except ValueError:
+        what = "a number" if kind is float else "an integer"
+        raise InputError(f"{where}: column {column} must be {what}, got {text!r}") from None
