@@ -150,7 +150,7 @@ class SceneState:
     overlay: Overlay | None = None
 
 
-def _no_display_env() -> bool:
+def no_display() -> bool:
     """Linux without X11 or Wayland, and no video driver chosen explicitly (e.g. kmsdrm)."""
     return (sys.platform.startswith("linux") and not os.environ.get("DISPLAY")
             and not os.environ.get("WAYLAND_DISPLAY")
@@ -162,7 +162,7 @@ def _init_pygame(render_mode: str, require_display: bool = True):
         # headless: the dummy video driver must be chosen before SDL starts its video
         os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
         os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
-    elif require_display and _no_display_env():
+    elif require_display and no_display():
         # SDL would fall back to its offscreen driver: an invisible window that nobody can close
         raise InputError(NO_DISPLAY)
     os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")

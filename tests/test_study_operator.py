@@ -70,3 +70,15 @@ def test_headless_needs_an_autopilot(operator_study, capsys):
     tmp, out, _ = operator_study
     assert main(["study", str(tmp / "study.toml"), "--out", str(tmp / "other"), "--headless"]) == 2
     assert "--headless needs --autopilot" in capsys.readouterr().err
+
+
+def test_operator_study_without_a_display_exits_2_and_writes_nothing(tmp_path):
+    import subprocess
+    import sys
+    (tmp_path / "study.toml").write_text(STUDY)
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "SDL_VIDEODRIVER")}
+    proc = subprocess.run([sys.executable, "-m", "trials.cli", "study", str(tmp_path / "study.toml"),
+                           "--out", str(tmp_path / "out")], env=env, capture_output=True, text=True, timeout=90)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == "assistlab study: no display available for the window; use --headless --autopilot PROFILE"
+    assert not (tmp_path / "out").exists()

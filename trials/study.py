@@ -381,6 +381,10 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
         ``ran`` (trials run now), ``skipped`` (already finished), ``total``.
     """
     out = Path(out)
+    if any(not p.scripted for p in study.participants) and not (operator or {}).get("headless"):
+        from app.window import NO_DISPLAY, no_display
+        if no_display():
+            raise InputError(NO_DISPLAY)
     pool = _Pool(workers, scheduler)     # connect first: a bad address writes nothing
     try:
         prepare_output(study, out, restart)
