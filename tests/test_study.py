@@ -85,6 +85,7 @@ def finished(tmp_path_factory):
     (('params = { stiffness = 450.0 }', 'params = { stiffness = "x" }'),
      "study.toml: participants[1]: human 'delayed': stiffness must be a finite number"),
     (('states = 8', 'states = 8\nseed = 4'), "study.toml: acquisition.seed: unknown key"),
+    (('states = 8', 'states = 100000'), "study.toml: acquisition.states: must be at most 200"),
 ])
 def test_bad_study_file_exits_2_before_anything_runs(tmp_path, capsys, edit, message):
     path = write(tmp_path, STUDY.replace(*edit))

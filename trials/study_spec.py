@@ -20,6 +20,7 @@ from models.errors import InputError
 from trials.humans import PROFILES, profile_params
 
 ORDERS = ("sequential", "random", "latin-square")
+MAX_STATES = 200
 OPERATOR = "operator"
 
 _SECTIONS = {
@@ -200,6 +201,9 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "") -> Study:
     acq = _table(src, "acquisition", doc.get("acquisition", {}))
     _unknown_keys(src, "acquisition", acq, _SECTIONS["acquisition"])
     states = _int(src, "acquisition.states", acq.get("states", 40), 2)
+    if states > MAX_STATES:
+        # a 12 s execution fitted at 50 Hz has ~600 frames: more states than that cannot be fitted
+        _fail(src, "acquisition.states", f"must be at most {MAX_STATES}, got {states}")
 
     conditions = []
     clist = _tables(src, "conditions", doc["conditions"], "[[conditions]]")
