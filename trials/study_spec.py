@@ -131,6 +131,14 @@ def _str(src, key, value):
     return value
 
 
+def _plain_name(src, key, value):
+    """A name that becomes part of a folder name."""
+    value = _str(src, key, value)
+    if any(ch in value for ch in "/\\ ") or value.startswith("."):
+        _fail(src, key, f"must be a plain name (no spaces or slashes), got {value!r}")
+    return value
+
+
 def load_study(path) -> Study:
     """Read and validate a study file.
 
@@ -172,9 +180,7 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "") -> Study:
     for i, p in enumerate(plist):
         where = f"participants[{i}]"
         _unknown_keys(src, where, p, _SECTIONS["participants"])
-        pid = _str(src, f"{where}.id", p.get("id"))
-        if any(c in pid for c in "/\\ ") or pid.startswith("."):
-            _fail(src, f"{where}.id", f"must be a plain name (no spaces or slashes), got {pid!r}")
+        pid = _plain_name(src, f"{where}.id", p.get("id"))
         human = _str(src, f"{where}.human", p.get("human"))
         if human != OPERATOR and human not in PROFILES:
             close = difflib.get_close_matches(human, [*PROFILES, OPERATOR], n=1)
@@ -210,9 +216,7 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "") -> Study:
     for i, c in enumerate(clist):
         where = f"conditions[{i}]"
         _unknown_keys(src, where, c, _SECTIONS["conditions"])
-        cname = _str(src, f"{where}.name", c.get("name"))
-        if any(ch in cname for ch in "/\\ ") or cname.startswith("."):
-            _fail(src, f"{where}.name", f"must be a plain name (no spaces or slashes), got {cname!r}")
+        cname = _plain_name(src, f"{where}.name", c.get("name"))
         try:
             ctrl = controllers.canonical(_str(src, f"{where}.controller", c.get("controller")))
         except InputError as exc:
