@@ -26,7 +26,9 @@ Files, dispatched on the suffix (:data:`LOADERS`; :func:`register_loader` adds o
     Every demonstration of the file becomes one Demonstration; see
     :class:`MatImport` for how they are scaled into the workspace and resampled.
 ``.rrd``
-    Rerun recordings of trials: not readable yet (a clear :class:`InputError`).
+    Rerun recordings of trials: read by ``trials.rrd``, which registers its loader
+    here when imported (models never import rerun); until then a clear
+    :class:`InputError` says so.
 
 Every problem with a file or its contents is one :class:`InputError` line that
 names the file and the field.
