@@ -7,6 +7,7 @@ Third-party plugins register through the entry-point group
 from __future__ import annotations
 
 import difflib
+import inspect
 from importlib.metadata import entry_points
 
 from controllers.base import Controller, NoAssist
@@ -57,7 +58,22 @@ def get(name: str, **params) -> Controller:
         cls = _third_party()[name].load()
         if not (isinstance(cls, type) and issubclass(cls, Controller)):
             raise InputError(f"controller plugin '{name}' is not a Controller subclass")
+    accepted = _parameters(cls)
+    unknown = sorted(set(params) - accepted) if accepted is not None else []
+    if unknown:
+        known = ", ".join(sorted(accepted)) or "none"
+        raise InputError(f"controller '{name}': unknown parameter(s) {', '.join(unknown)}; it takes: {known}")
     try:
         return cls(**params)
     except TypeError as exc:
         raise InputError(f"controller '{name}': {exc}") from None
+
+
+def _parameters(cls) -> set[str] | None:
+    """Keyword parameters of ``cls.__init__`` (None when it takes ``**kwargs``)."""
+    if cls.__init__ is object.__init__:
+        return set()
+    sig = inspect.signature(cls.__init__)
+    if any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values()):
+        return None
+    return {n for n, p in sig.parameters.items() if n != "self" and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}

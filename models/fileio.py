@@ -187,7 +187,9 @@ def load_npz(path, required: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
         with np.load(path, allow_pickle=False) as data:
             out = {k: data[k] for k in data.files}
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise InputError(f"{path}: not a readable .npz file ({exc})") from None
+        # NumPy reads a non-zip file as a pickle and says so: that is a wrong file, not a trust question
+        why = "not a NumPy .npz archive" if "pickle" in str(exc) else str(exc)
+        raise InputError(f"{path}: not a readable .npz file ({why})") from None
     missing = [k for k in required if k not in out]
     if missing:
         raise InputError(f"{path}: missing key(s) {', '.join(missing)}")

@@ -102,8 +102,8 @@ def test_beta_auto_is_a_fraction_of_the_closed_form_bound():
     ("c", {"wp": 0.0}, "wp must be a positive number"),
     ("c", {"R": [[1.0, 2.0], [2.0, 1.0]]}, "R must be symmetric positive definite"),
     ("c", {"solver": "fast"}, "solver must be one of"),
-    ("c", {"bogus": 1}, "unexpected keyword"),
-    ("none", {"theta": 0.1}, "takes no arguments"),
+    ("c", {"bogus": 1}, r"unknown parameter\(s\) bogus; it takes: R, beta"),
+    ("none", {"theta": 0.1}, r"^controller 'none': unknown parameter\(s\) theta; it takes: none$"),
 ])
 def test_bad_parameters_are_input_errors(name, params, match):
     with pytest.raises(InputError, match=match):

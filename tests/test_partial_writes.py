@@ -307,7 +307,7 @@ def test_report_on_a_row_with_extra_cells_exits_2(tmp_path, capsys):
 def _fake_demo(monkeypatch, tmp_path, figure: bool):
     import trials.demo as demo
 
-    def fake_study(study, out, record=True):
+    def fake_study(study, out, record=True, **_):
         out.mkdir(parents=True, exist_ok=True)
         if figure:
             (out / "fig7-P1.png").write_bytes(b"\x89PNG fake")

@@ -39,12 +39,12 @@ def demo_study(seed: int = 1):
     return parse_study(doc, "demo", sha256=f"demo-seed-{seed}")
 
 
-def run_demo(out, seed: int = 1, *, record: bool = True, echo=print) -> dict:
+def run_demo(out, seed: int = 1, *, record: bool = True, restart: bool = False, echo=print) -> dict:
     """Run the demo study into ``out`` (resumable), report it, and copy Fig. 7 to ``out/fig7.png``."""
     out = Path(out)
     start = time.perf_counter()
     study = demo_study(seed)
-    summary = run_study(study, out, record=record)
+    summary = run_study(study, out, record=record, restart=restart)
     result = report(out, echo=echo)
     pid = study.participants[0].id
     fig = out / f"fig7-{pid}.png"

@@ -132,6 +132,10 @@ def _check(name: str, p: HumanParams) -> None:
                 raise InputError(f"human '{name}': segments[{i}].{key} must be a finite number")
         if kind in ("pause", "hurry") and not seg["duration"] > 0:
             raise InputError(f"human '{name}': segments[{i}].duration must be > 0 s")
+        if kind in ("pause", "hurry") and seg["t"] < 0:
+            raise InputError(f"human '{name}': segments[{i}].t must be >= 0 s, got {seg['t']}")
+        if kind == "offset" and seg["s0"] < 0:
+            raise InputError(f"human '{name}': segments[{i}].s0 must be >= 0 m, got {seg['s0']}")
         if kind == "offset" and not seg["s1"] > seg["s0"]:
             raise InputError(f"human '{name}': segments[{i}]: s1 must be greater than s0")
 

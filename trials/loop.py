@@ -35,6 +35,7 @@ from trials.metrics import trial_metrics
 GOAL_RADIUS = 0.005   #: m, a quarter of the corridor width
 GOAL_SPEED = 0.01     #: m/s
 EXTRA_TIME = 15.0     #: s allowed past the human's intended duration
+MAX_TIME_LIMIT = 3600.0  #: s; the log is preallocated (72 B a step), so an hour is 260 MB
 
 #: columns of the log buffer; one row per step
 LOG_COLUMNS = ("t", "x", "y", "vx", "vy", "hx", "hy", "rx", "ry")
@@ -141,8 +142,8 @@ def run_trial(controller="none", *, human="leader", reference: Reference | None 
         lost = sum(s.get("duration", 0.0) * {"pause": 1, "hurry": -1}.get(s["kind"], 0) for s in hp.segments)
         duration = hp.duration + max(lost, 0.0)
     limit = float(time_limit) if time_limit is not None else duration + EXTRA_TIME
-    if not (math.isfinite(limit) and limit > 0):
-        raise InputError(f"time limit must be a positive number of seconds, got {time_limit!r}")
+    if not (math.isfinite(limit) and 0 < limit <= MAX_TIME_LIMIT):
+        raise InputError(f"time limit must be a number of seconds in (0, {MAX_TIME_LIMIT:g}], got {time_limit!r}")
     n_max = int(round(limit / dt)) + 1
     if not isinstance(human, ScriptedHuman):
         person = make_human(human, track, n_max, np.random.SeedSequence(seed), dt, **(human_params or {}))

@@ -138,12 +138,13 @@ def boxplots(rows: list[dict], path: Path) -> Path:
     return path
 
 
-def participant_fig7(out: Path, pid: str, path: Path) -> Path | None:
+def participant_fig7(out: Path, pid: str, path: Path, reference: Reference | None = None) -> Path | None:
     """The paper's Fig. 7 layout of the four controllers planned on participant ``pid``'s reference."""
-    ref_path = out / "participants" / pid / "reference.npz"
-    if not ref_path.exists():
-        return None     # an operator participant without acquisition, or acquisition unfinished
-    reference = Reference.load(ref_path)
+    if reference is None:
+        ref_path = out / "participants" / pid / "reference.npz"
+        if not ref_path.exists():
+            return None     # an operator participant without acquisition, or acquisition unfinished
+        reference = Reference.load(ref_path)
     A, B = discrete_model(dt=reference.dt)
     planned = plan_paper_set(A, B, reference.dt, reference)
     # the sixth row (gains relative to (b)) shows the spread of (c) and (d) that (a)'s scale hides
@@ -152,13 +153,25 @@ def participant_fig7(out: Path, pid: str, path: Path) -> Path | None:
 
 
 def report(out, *, figures: bool = True, echo=print) -> dict:
-    """Write ``report.csv``, ``report.md`` and the figures of the study in ``out``."""
+    """Write ``report.csv``, ``report.md`` and the figures of the study in ``out``.
+
+    Everything is read and checked (rows, participants' references) before
+    anything is written.
+    """
     out = Path(out)
     if not out.is_dir():
         raise InputError(f"{out}: no such folder")
     rows = read_rows(out / "trials.csv")
     if not rows:
         raise InputError(f"{out / 'trials.csv'}: no finished trials yet")
+    references = {}
+    if figures:
+        for pid in sorted({r["participant"] for r in rows}):
+            ref_path = out / "participants" / pid / "reference.npz"
+            if ref_path.exists():
+                references[pid] = Reference.load(ref_path)
+            else:
+                echo(f"note: no fig7-{pid}.png: {ref_path} does not exist (acquisition unfinished)")
     summary = summarise(rows)
     text, csv_text, md = tables(summary)
     atomic_write_text(out / "report.csv", csv_text)
@@ -167,8 +180,6 @@ def report(out, *, figures: bool = True, echo=print) -> dict:
     written = [out / "report.csv", out / "report.md"]
     if figures:
         written.append(boxplots(rows, out / "boxplots.png"))
-        for pid in sorted({r["participant"] for r in rows}):
-            fig = participant_fig7(out, pid, out / f"fig7-{pid}.png")
-            if fig:
-                written.append(fig)
+        for pid, reference in references.items():
+            written.append(participant_fig7(out, pid, out / f"fig7-{pid}.png", reference))
     return {"summary": summary, "written": written}

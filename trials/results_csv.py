@@ -83,21 +83,27 @@ def read_rows(path) -> list[dict]:
         raise InputError(f"{path}: no such file (is this a study output folder?)")
     out = []
     try:
-        with open(path, newline="", encoding="utf-8") as fh:
-            reader = csv.DictReader(fh)
-            for row in reader:
-                # the reader's line number is that of the row's last line (a quoted cell may span lines)
-                where = f"{path}: line {reader.line_num}"
-                if None in row:
-                    raise InputError(f"{where}: {len(reader.fieldnames or ())} columns in the header, "
-                                     f"{len(reader.fieldnames or ()) + len(row[None])} in the row")
-                parsed = dict(row)
-                for key in METRIC_COLUMNS + ("theta", "rating", "frame_overruns"):
-                    if key in parsed:
-                        parsed[key] = _number(parsed[key], float, where, key)
-                for key in ("repetition", "order", "seed"):
-                    parsed[key] = _number(parsed.get(key), int, where, key)
-                out.append(parsed)
+        text = path.read_bytes().decode("utf-8")
+        if text and not text.endswith("\n"):
+            text = text[:text.rfind("\n") + 1]   # a row cut short by a crash: not a finished trial
+        reader = csv.DictReader(io.StringIO(text, newline=""))
+        for row in reader:
+            # the reader's line number is that of the row's last line (a quoted cell may span lines)
+            where = f"{path}: line {reader.line_num}"
+            if None in row:
+                raise InputError(f"{where}: {len(reader.fieldnames or ())} columns in the header, "
+                                 f"{len(reader.fieldnames or ()) + len(row[None])} in the row")
+            if None in row.values():
+                short = sum(v is None for v in row.values())
+                raise InputError(f"{where}: {len(reader.fieldnames or ())} columns in the header, "
+                                 f"{len(reader.fieldnames or ()) - short} in the row")
+            parsed = dict(row)
+            for key in METRIC_COLUMNS + ("theta", "rating", "frame_overruns"):
+                if key in parsed:
+                    parsed[key] = _number(parsed[key], float, where, key)
+            for key in ("repetition", "order", "seed"):
+                parsed[key] = _number(parsed.get(key), int, where, key)
+            out.append(parsed)
     except UnicodeDecodeError as exc:
         raise InputError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     except csv.Error as exc:

@@ -443,7 +443,7 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
                         run_operator_participant(session, i, finished, take, left)
     except KeyboardInterrupt:
         interrupted = True
-        print(f"\ninterrupted: {skipped + ran} of {total} trials finished and kept; "
+        print(f"\n{skipped + ran} of {total} trials finished and kept; "
               "run the same command again to resume", file=sys.stderr)
         raise
     finally:

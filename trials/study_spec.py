@@ -18,6 +18,7 @@ from pathlib import Path
 import controllers
 from models.errors import InputError
 from trials.humans import PROFILES, profile_params
+from trials.loop import MAX_TIME_LIMIT
 
 ORDERS = ("sequential", "random", "latin-square")
 MAX_STATES = 200
@@ -222,6 +223,8 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "") -> Study:
         except InputError as exc:
             _fail(src, f"{where}.controller", str(exc).split(";")[0])
         theta = None if "theta" not in c else _number(src, f"{where}.theta", c["theta"])
+        if "theta" in c and isinstance(c.get("params"), dict) and "theta" in c["params"]:
+            _fail(src, f"{where}.params.theta", "theta is given twice: keep conditions[].theta only")
         params = c.get("params", {})
         if not isinstance(params, dict):
             _fail(src, f"{where}.params", "must be a table of controller parameters")
@@ -246,8 +249,8 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "") -> Study:
     time_limit = ev.get("time_limit")
     if time_limit is not None:
         time_limit = _number(src, "evaluation.time_limit", time_limit)
-        if time_limit <= 0:
-            _fail(src, "evaluation.time_limit", f"must be > 0 s, got {time_limit}")
+        if not 0 < time_limit <= MAX_TIME_LIMIT:
+            _fail(src, "evaluation.time_limit", f"must be in (0, {MAX_TIME_LIMIT:g}] s, got {time_limit}")
     return Study(name=name, seed=seed, participants=tuple(participants), conditions=tuple(conditions),
                  states=states, repetitions=repetitions, order=order, practice=practice,
                  time_limit=time_limit, description=str(study.get("description", "")), source=src,

@@ -28,11 +28,12 @@ def seed_type(text: str) -> int:
 
 
 def positive_seconds(text: str) -> float:
-    """argparse type: a finite number of seconds > 0."""
+    """argparse type: a number of seconds in (0, 3600] (a trial's log is preallocated)."""
+    message = f"must be a positive number of seconds up to 3600, got '{text}'"
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got '{text}'") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got '{text}'")
+        raise argparse.ArgumentTypeError(message) from None
+    if not (math.isfinite(value) and 0 < value <= 3600.0):
+        raise argparse.ArgumentTypeError(message)
     return value
