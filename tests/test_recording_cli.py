@@ -64,7 +64,7 @@ def test_review_summary(study_dir, capsys):
 
 
 def test_review_without_display_says_so_in_one_line(study_dir, no_display, capsys):
-    assert main(["review", str(study_dir / "t1" / "trial.rrd")]) == 1
+    assert main(["review", str(study_dir / "t1" / "trial.rrd")]) == 2
     err = capsys.readouterr().err.strip()
     assert "no display" in err and "\n" not in err
 

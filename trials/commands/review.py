@@ -85,6 +85,6 @@ def run(args) -> int:
     if not display_available():
         print("assistlab review: no display available (DISPLAY and WAYLAND_DISPLAY are unset); "
               "use --summary here, or open the files on a machine with a display", file=sys.stderr)
-        return 1
+        return 2
     print(f"opening {len(files)} recording(s) in the Rerun viewer")
     return subprocess.call(command)
