@@ -51,6 +51,7 @@ from controllers import riccati, weights
 from controllers.base import Controller
 from controllers.registry import get as _registry_get, register
 from models.errors import InputError
+from models.numeric import real_array
 from models.reference import Reference
 
 #: default |theta| of (c) and (d): "auto", see the module docstring
@@ -87,13 +88,9 @@ def _weight_matrix(R) -> np.ndarray:
         raise InputError(f"R must be a positive number or a 2x2 matrix, got {_show(R)}")
     if isinstance(R, numbers.Real):
         return _positive("R", R) * np.eye(2)
-    try:
-        arr = np.asarray(R)
-    except (TypeError, ValueError):  # ragged nested lists
-        raise InputError(f"R must be a positive number or a 2x2 matrix of numbers, got {_show(R)}") from None
-    if arr.dtype.kind not in "iuf":
+    arr = real_array(R)
+    if arr is None:
         raise InputError(f"R must be a positive number or a 2x2 matrix of numbers, got {_show(R)}")
-    arr = arr.astype(float)
     if arr.ndim == 0:
         return _positive("R", float(arr)) * np.eye(2)
     if arr.shape != (2, 2):

@@ -22,6 +22,7 @@ import numpy as np
 
 from models.errors import InputError
 from models.fileio import atomic_savez, load_npz
+from models.numeric import real_array
 
 _KEYS = ("t", "dt", "mean", "cov", "force_mean", "force_cov")
 
@@ -109,16 +110,8 @@ class Reference:
 
 
 def _float_array(value, source: str, key: str) -> np.ndarray:
-    """``value`` as a contiguous float array; InputError unless it holds real numbers.
-
-    Only integer and float arrays qualify: NumPy would convert strings such as
-    ``"0.5"`` silently (and fail with a bare ValueError on others), booleans
-    and complex numbers lose their meaning.
-    """
-    try:
-        arr = np.asarray(value)
-    except (TypeError, ValueError):   # ragged nested sequences
-        raise InputError(f"{source}: {key} is not numeric") from None
-    if arr.dtype.kind not in "iuf":
+    """``value`` as a contiguous float array; InputError unless it holds real numbers."""
+    arr = real_array(value)
+    if arr is None:
         raise InputError(f"{source}: {key} is not numeric")
-    return np.ascontiguousarray(arr, dtype=float)
+    return arr
