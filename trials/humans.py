@@ -221,20 +221,23 @@ class ScriptedHuman:
         # flat Python lists: the 1 kHz loop indexes them once per step
         self._table = np.hstack([pos, vel, ff, noise]).tolist()
         self._err = [(0.0, 0.0, 0.0, 0.0)] * (n_steps + 1)
+        # plain floats, read once per step: K_h, B_h, sigma_0, c
+        self._gains = (float(params.stiffness), float(params.damping), float(params.noise_floor),
+                       float(params.noise_gain))
 
     def force(self, k: int, x: float, y: float, vx: float, vy: float) -> tuple[float, float]:
         """Force on the handle at step ``k`` given the handle state, N."""
-        p = self.params
         row = self._table[k] if k < len(self._table) else self._table[-1]
         err = (row[0] - x, row[1] - y, row[2] - vx, row[3] - vy)
         kd = k - self.delay_steps
         if self.delay_steps:
             self._err[k] = err
             err = self._err[kd] if kd >= 0 else (0.0, 0.0, 0.0, 0.0)
-        ux = row[4] + p.stiffness * err[0] + p.damping * err[2]
-        uy = row[5] + p.stiffness * err[1] + p.damping * err[3]
-        return (ux + row[6] * (p.noise_floor + p.noise_gain * abs(ux)),
-                uy + row[7] * (p.noise_floor + p.noise_gain * abs(uy)))
+        kh, bh, s0, c = self._gains
+        ux = row[4] + kh * err[0] + bh * err[2]
+        uy = row[5] + kh * err[1] + bh * err[3]
+        return (ux + row[6] * (s0 + c * abs(ux)),
+                uy + row[7] * (s0 + c * abs(uy)))
 
 
 def make_human(profile: str, track: Track, n_steps: int, seed, dt: float = DT, **overrides) -> ScriptedHuman:
