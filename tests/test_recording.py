@@ -289,3 +289,53 @@ def test_default_blueprint_has_world_and_fig7_views(assisted):
             origins.update(o for row in batch.column("ViewBlueprint:space_origin").to_pylist() for o in row)
     assert {"/", "/signals/gain/pos", "/signals/var/pos", "/signals/gain/vel", "/signals/var/vel",
             "/signals/var/force", "/signals/force", "/signals/error"} <= origins
+
+
+def _blank_ids(value):
+    """Nested lists with every 16-byte id (a list of 16 ints) replaced by "ID"."""
+    if isinstance(value, list):
+        if len(value) == 16 and all(isinstance(v, int) for v in value):
+            return "ID"
+        return [_blank_ids(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _blank_ids(v) for k, v in value.items()}
+    return value
+
+
+def _blueprint_store(path):
+    """The blueprint store of a .rrd as sorted (entity, column, values) with view ids blanked."""
+    import re
+
+    reader = rr.chunk.RrdReader(path)
+    (store,) = reader.blueprints()
+    uuid_re = re.compile(r"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}")
+    rows = []
+    for chunk in reader.stream(store=store):
+        if chunk.entity_path.startswith("/__properties"):
+            continue   # the store's start time
+        batch = chunk.to_record_batch()
+        for name in batch.schema.names:
+            if name.startswith("rerun.controls") or name in ("blueprint", "log_time"):
+                continue   # row ids and timelines
+            values = uuid_re.sub("ID", str(_blank_ids(batch.column(name).to_pylist())))
+            rows.append((uuid_re.sub("ID", chunk.entity_path), name, values, chunk.is_static))
+    return sorted(rows)
+
+
+def test_stored_blueprint_writes_the_same_blueprint_store(tmp_path):
+    """The Recorder sends the blueprint as stored chunks (StoredBlueprint); the file must hold
+    what rerun's own path (``save(path, default_blueprint=Blueprint)``) writes."""
+    from trials.recording import default_blueprint
+
+    for window in (False, True):
+        ours = tmp_path / f"ours-{window}.rrd"
+        rec = Recorder(ours)
+        rec.window_view = window
+        run_trial("none", seed=1, time_limit=0.05, record=rec)
+        theirs = tmp_path / f"theirs-{window}.rrd"
+        stream = rr.RecordingStream("assistlab", recording_id=f"theirs-{window}")
+        stream.save(theirs, default_blueprint=default_blueprint(window=window))
+        stream.disconnect()
+        expected = _blueprint_store(theirs)
+        assert len(expected) > 20 and any("/signals/gain/pos" in r[2] for r in expected)
+        assert _blueprint_store(ours) == expected

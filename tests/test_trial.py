@@ -147,3 +147,24 @@ def test_metrics_on_a_hand_made_log():
     assert m["disagreement_force"] == pytest.approx(2.0)
     assert (m["human_saturation_steps"], m["robot_saturation_steps"], m["workspace_limit_steps"]) == (1, 2, 3)
     assert m["completion_time"] == pytest.approx(1.0)
+
+
+def test_lateral_error_projected_once_per_row_matches_whole_log(tmp_path):
+    """The loop projects each row once, chunk by chunk (LogView.lateral); the recorder and the
+    metrics share it.  It must equal one projection of the whole saved log, and the metrics
+    must equal those recomputed from the saved arrays alone."""
+    from trials.loop import LOG_COLUMNS, LogView
+    from trials.recording import Recorder
+
+    r = run_trial("none", human="disagreeing", seed=3, record=Recorder(tmp_path / "t.rrd"))
+    n = len(r.log["t"])
+    buf = np.column_stack([r.log["t"], r.log["pos"], r.log["vel"], r.log["force_human"], r.log["force_robot"]])
+    assert buf.shape[1] == len(LOG_COLUMNS)
+    view = LogView(buf, Track())
+    for k in (1, 999, 1000, 4321, n):   # uneven chunks, each row projected once
+        view.lateral(k)
+    np.testing.assert_array_equal(view.lateral(n), Track().project(r.log["pos"])[1])
+    recomputed = trial_metrics(r.log, Track(), DT, bool(r.metrics["reached_goal"]),
+                               LimitCounts(*(int(r.metrics[k]) for k in (
+                                   "human_saturation_steps", "robot_saturation_steps", "workspace_limit_steps"))))
+    assert recomputed == r.metrics

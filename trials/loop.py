@@ -42,7 +42,12 @@ LOG_COLUMNS = ("t", "x", "y", "vx", "vy", "hx", "hy", "rx", "ry")
 
 
 class Recorder(Protocol):
-    """What ``run_trial(record=...)`` drives (trials.recording implements it)."""
+    """What ``run_trial(record=...)`` drives (trials.recording implements it).
+
+    ``chunk`` and ``end`` get :meth:`LogView.views`: the trial arrays of the
+    rows so far, plus ``lateral (n,)``, the signed lateral error (m) that the
+    metrics use too, computed once per row.
+    """
 
     chunk_steps: int
 
@@ -151,7 +156,7 @@ def run_trial(controller="none", *, human="leader", reference: Reference | None 
     info = dict(info or {}, controller=ctrl.name, theta=getattr(ctrl, "theta_", 0.0), human=profile,
                 human_params=_jsonable(person.params), seed=seed, dt=dt)
     buf = np.empty((n_max, len(LOG_COLUMNS)))
-    log_view = LogView(buf)
+    log_view = LogView(buf, track)
     if record is not None:
         record.begin(info, track, reference, ctrl)
     try:
@@ -164,13 +169,13 @@ def run_trial(controller="none", *, human="leader", reference: Reference | None 
         if ctrl.K_.shape[0]:
             log["ref_mean"] = ctrl.mean_[np.minimum(np.arange(n), ctrl.mean_.shape[0] - 1)]
             log["gains"] = ctrl.K_[np.minimum(np.arange(n), ctrl.K_.shape[0] - 1)]
-        metrics = trial_metrics(log, track, dt, reached, device.limits)
+        metrics = trial_metrics(log, track, dt, reached, device.limits, lateral=log_view.lateral(n))
     except BaseException:  # Ctrl-C included: the recording keeps what was logged
         if record is not None:
-            record.end(log_view.arrays(log_view.rows), None, complete=False)
+            record.end(log_view.views(log_view.rows), None, complete=False)
         raise
     if record is not None:
-        record.end(log, metrics, complete=True)
+        record.end(log_view.views(n), metrics, complete=True)
     t_end = time.perf_counter()
     seconds = {"setup": t_loop - t_start, "loop": t_after - t_loop, "after": t_end - t_after, "steps": n}
     return TrialResult(log=log, metrics=metrics, info=info, seconds=seconds)
@@ -208,22 +213,65 @@ def _simulate(buf, device, human_force, robot_force, goal, dt, record, log_view)
 
 
 class LogView:
-    """The trial-file arrays as views of the first ``rows`` rows of the buffer."""
+    """The trial-file arrays as views of the first ``rows`` rows of the buffer.
 
-    def __init__(self, buf):
+    Parameters
+    ----------
+    buf : ndarray, shape (n_max, len(LOG_COLUMNS))
+        The log buffer, filled row by row.
+    track : Track
+        For the lateral error of each row.
+    """
+
+    def __init__(self, buf, track: Track):
         self.buf = buf
+        self.track = track
         self.rows = 0
+        self._lateral = np.empty(buf.shape[0])
+        self._projected = 0
+
+    def lateral(self, n: int) -> np.ndarray:
+        """Signed lateral error to the centre line of rows < n, shape (n,), m.
+
+        Each row is projected once, when first asked for (the recorder asks
+        chunk by chunk during the trial, the metrics for all rows after it).
+        """
+        if n > self._projected:
+            k0 = self._projected
+            self._lateral[k0:n] = self.track.project(self.buf[k0:n, 1:3])[1]
+            self._projected = n
+        return self._lateral[:n]
 
     def arrays(self, n: int) -> dict:
         b = self.buf[:n]
         return {"t": b[:, 0].copy(), "pos": b[:, 1:3].copy(), "vel": b[:, 3:5].copy(),
                 "force_human": b[:, 5:7].copy(), "force_robot": b[:, 7:9].copy()}
 
-    def views(self, n: int) -> dict:
-        """Like :meth:`arrays` without the copies (for the recorder: rows < n never change)."""
+    def views(self, n: int) -> "Rows":
+        """Like :meth:`arrays` without the copies, plus ``lateral`` on first access (for the
+        recorder: rows < n never change)."""
         b = self.buf[:n]
-        return {"t": b[:, 0], "pos": b[:, 1:3], "vel": b[:, 3:5], "force_human": b[:, 5:7],
-                "force_robot": b[:, 7:9]}
+        return Rows(self, n, t=b[:, 0], pos=b[:, 1:3], vel=b[:, 3:5], force_human=b[:, 5:7],
+                    force_robot=b[:, 7:9])
+
+
+class Rows(dict):
+    """The trial arrays of the first ``n`` rows (views), and ``lateral`` once asked for.
+
+    A recorder holds rows back and sends them in batches: the lateral error is
+    projected only for the rows it sends, in a few large calls (a projection
+    per 1000-row chunk would cost more than one of the whole log).
+    """
+
+    def __init__(self, view: LogView, n: int, **arrays):
+        super().__init__(**arrays)
+        self._view, self._n = view, n
+
+    def __missing__(self, key):
+        if key != "lateral":
+            raise KeyError(key)
+        self["lateral"] = lateral = self._view.lateral(self._n)
+        return lateral
 
 
 def _jsonable(params) -> dict:

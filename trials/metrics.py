@@ -17,7 +17,8 @@ from app.track import Track
 DISAGREEMENT_MIN_ROBOT_FORCE = 0.25
 
 
-def trial_metrics(log: dict, track: Track, dt: float, reached_goal: bool, limits) -> dict[str, float]:
+def trial_metrics(log: dict, track: Track, dt: float, reached_goal: bool, limits,
+                  lateral: np.ndarray | None = None) -> dict[str, float]:
     """Metrics of one trial.
 
     Parameters
@@ -29,6 +30,9 @@ def trial_metrics(log: dict, track: Track, dt: float, reached_goal: bool, limits
         Control period, s.
     reached_goal : bool
     limits : app.device.LimitCounts
+    lateral : ndarray, shape (N,), optional
+        Signed lateral error of each row, m, when the caller has it already
+        (``trials.loop.LogView.lateral``); otherwise projected here.
 
     Returns
     -------
@@ -39,7 +43,8 @@ def trial_metrics(log: dict, track: Track, dt: float, reached_goal: bool, limits
     fh, fr = log["force_human"][:-1], log["force_robot"][:-1]
     fh_norm = np.linalg.norm(fh, axis=1)
     fr_norm = np.linalg.norm(fr, axis=1)
-    _, lateral = track.project(pos)
+    if lateral is None:
+        _, lateral = track.project(pos)
     outside = np.abs(lateral) > 0.5 * track.width
     # disagreement: the component of the human force that opposes the robot force
     pushing = fr_norm > DISAGREEMENT_MIN_ROBOT_FORCE

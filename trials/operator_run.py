@@ -73,7 +73,7 @@ class TrialRun:
         self.device = CoupledDevice(self.world, coupling)
         self.n_max = int(round(time_limit / DT)) + 1
         self.buf = np.empty((self.n_max, len(LOG_COLUMNS)))
-        self.view = LogView(self.buf)
+        self.view = LogView(self.buf, track)
         self.k = 0
         self.done = False
         self.reached = False
@@ -136,7 +136,7 @@ class TrialRun:
         """
         k = self.k
         if self.record is not None and k > self._flushed and (self.done or k - self._flushed >= self.record.chunk_steps):
-            self.pending.append((self.record.chunk, self._views(k), self._flushed, k))
+            self.pending.append((self.record.chunk, self.view.views(k), self._flushed, k))
             self._flushed = k
 
     def dispatch(self) -> None:
@@ -150,12 +150,6 @@ class TrialRun:
             for fn, *args in self.pending:
                 self.worker.submit(fn, *args)
             self.pending.clear()
-
-    def _views(self, n: int) -> dict:
-        """The log arrays as views of the buffer (no copy: a recorder reads rows k0:k1)."""
-        b = self.buf[:n]
-        return {"t": b[:, 0], "pos": b[:, 1:3], "vel": b[:, 3:5], "force_human": b[:, 5:7],
-                "force_robot": b[:, 7:9]}
 
     @property
     def t(self) -> float:
@@ -202,7 +196,8 @@ class TrialRun:
         if ctrl.K_.shape[0]:
             log["ref_mean"] = ctrl.mean_[np.minimum(np.arange(n), ctrl.mean_.shape[0] - 1)]
             log["gains"] = ctrl.K_[np.minimum(np.arange(n), ctrl.K_.shape[0] - 1)]
-        metrics = trial_metrics(log, self.track, DT, self.reached, self.device.limits)
+        metrics = trial_metrics(log, self.track, DT, self.reached, self.device.limits,
+                                lateral=self.view.lateral(n))
         self.info["coupling_saturation_steps"] = self.device.coupling_saturated
         if self.realtime is not None:
             self.info["realtime"] = dict(self.realtime)
@@ -210,7 +205,7 @@ class TrialRun:
             record, self.record = self.record, None
             self.dispatch()
             self.worker.close()
-            record.end(log, metrics if complete else None, complete=complete)
+            record.end(self.view.views(n), metrics if complete else None, complete=complete)
         return TrialResult(log=log, metrics=metrics, info=dict(self.info))
 
     def abort(self) -> None:
@@ -221,5 +216,5 @@ class TrialRun:
                 self.dispatch()
                 self.worker.close()
             finally:
-                record.end(self.view.arrays(self.k), None, complete=False)
+                record.end(self.view.views(self.k), None, complete=False)
 

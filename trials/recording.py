@@ -157,6 +157,54 @@ def default_blueprint(window: bool = False):
     )
 
 
+class StoredBlueprint:
+    """A blueprint logged once and kept as chunks, sent again into every recording.
+
+    ``rr.set_sinks(default_blueprint=bp)`` turns ``bp`` into the recording's
+    blueprint store by calling ``bp.to_blueprint()._log_to_stream(stream)``
+    (rerun-sdk 0.41, ``rerun.blueprint.api.create_in_memory_blueprint``).
+    :class:`rerun.blueprint.Blueprint` logs its ~25 archetypes one ``rr.log``
+    at a time there, about 2.5 ms a file; this class sends the same chunks,
+    taken once from a saved ``.rbl``, in one ``send_chunks`` call.  The view
+    ids are therefore the same in every recording of a process, as the
+    blueprint is.  ``tests/test_recording.py`` checks that a recording holds
+    the same blueprint store either way.
+
+    Parameters
+    ----------
+    blueprint : rerun.blueprint.Blueprint
+    """
+
+    def __init__(self, blueprint):
+        import tempfile
+
+        import rerun as rr
+
+        with tempfile.TemporaryDirectory(prefix="assistlab-blueprint-") as folder:
+            path = Path(folder) / "blueprint.rbl"
+            blueprint.save(APP_ID, path)
+            reader = rr.chunk.RrdReader(path)
+            (store,) = reader.blueprints()
+            #: the blueprint store's chunks (entity paths under /view, /container, /viewport)
+            self.chunks = reader.stream(store=store).to_chunks()
+
+    def to_blueprint(self) -> "StoredBlueprint":
+        return self
+
+    def _log_to_stream(self, stream) -> None:
+        stream.send_chunks(self.chunks)
+
+
+_STORED_BLUEPRINTS: dict = {}
+
+
+def stored_blueprint(window: bool = False) -> StoredBlueprint:
+    """:func:`default_blueprint` as a :class:`StoredBlueprint`, built once per process."""
+    if window not in _STORED_BLUEPRINTS:
+        _STORED_BLUEPRINTS[window] = StoredBlueprint(default_blueprint(window=window))
+    return _STORED_BLUEPRINTS[window]
+
+
 #: namespace of the derived recording ids (uuid5)
 _ID_NAMESPACE = uuid.uuid5(uuid.NAMESPACE_DNS, "assistlab.recording")
 
@@ -194,8 +242,9 @@ def default_recording_id(app_id: str, info: dict, track=None, reference=None, co
     if track is not None:
         doc["track"] = {k: getattr(track, k) for k in ("stem", "radius", "tail", "width", "duration")}
     if reference is not None:
-        doc["reference"] = digest(reference.t, reference.mean, reference.cov, reference.force_mean,
-                                  reference.force_cov)
+        # a study records many trials of one reference: hash its ~3 MB once
+        doc["reference"] = _cached(("digest", id(reference)), lambda: (reference, digest(
+            reference.t, reference.mean, reference.cov, reference.force_mean, reference.force_cov)))
     if controller is not None:
         doc["plan"] = digest(*(getattr(controller, k, None) for k in ("K_", "mean_", "ff_")))
     text = json.dumps(doc, default=_json_default, sort_keys=True, separators=(",", ":"))
@@ -291,7 +340,7 @@ class Recorder:
         if self.live:
             rr.spawn(connect=False, recording=rec)
             sinks.append(rr.GrpcSink())
-        rec.set_sinks(*sinks, default_blueprint=default_blueprint(window=self.window_view))
+        rec.set_sinks(*sinks, default_blueprint=stored_blueprint(window=self.window_view))
         self._rec = rec
         self._last_send = time.monotonic()
         self.rows_sent = 0
@@ -453,7 +502,7 @@ class Recorder:
         yield "/signals/vel", log["vel"][k0:k1]
         yield "/signals/force/human", log["force_human"][k0:k1]
         yield "/signals/force/robot", log["force_robot"][k0:k1]
-        yield "/signals/error", self.track.project(pos)[1]
+        yield "/signals/error", log["lateral"][k0:k1]
         ticks = np.arange(k0, k1)
         if self._mean is not None:
             m = self._mean[np.minimum(ticks, self._mean.shape[0] - 1)]
