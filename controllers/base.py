@@ -82,7 +82,7 @@ class Controller:
         # fast path held from before fails loudly until loop_force builds the new ones)
         self.__dict__.pop("force", None)
         self._fast_force = None
-        self._K_rows = self._mean_rows = self._ff_rows = None
+        self._K_cols = self._mean_cols = self._ff_cols = None
         self._kx = self._ky = self._kvx = self._kvy = None
         self._mx = self._my = self._mvx = self._mvy = None
 
@@ -132,10 +132,14 @@ class Controller:
             self._nM = mean.shape[0]
             fast = self._force_diag
         else:
-            self._K_rows = K.reshape(K.shape[0], 8).tolist()
-            self._mean_rows = mean.tolist()
+            # flat lists per entry, not lists of rows: one list object per step would be
+            # tracked by the cyclic garbage collector and trigger collections in the loop
+            self._K_cols = tuple(K.reshape(K.shape[0], 8).T.tolist())
+            self._mean_cols = tuple(mean.T.tolist())
+            self._nK = K.shape[0]
+            self._nM = mean.shape[0]
             if self._has_ff:
-                self._ff_rows = ff.tolist()
+                self._ff_cols = tuple(ff.T.tolist())
                 fast = self._force_ff
             else:
                 fast = self._force_rows
@@ -162,17 +166,17 @@ class Controller:
         return (self._fast_force or self.loop_force())(k, x, y, vx, vy)
 
     def _force_rows(self, k: int, x: float, y: float, vx: float, vy: float) -> tuple[float, float]:
-        """:meth:`force` for any gains, from one 8-float row of K per step."""
-        rows = self._K_rows
-        g = rows[k] if k < len(rows) else rows[-1]
-        means = self._mean_rows
-        m = means[k] if k < len(means) else means[-1]
-        ex = x - m[0]
-        ey = y - m[1]
-        evx = vx - m[2]
-        evy = vy - m[3]
-        return (-(g[0] * ex + g[1] * ey + g[2] * evx + g[3] * evy),
-                -(g[4] * ex + g[5] * ey + g[6] * evx + g[7] * evy))
+        """:meth:`force` for any gains, from the eight entries of K[k]."""
+        kk = k if k < self._nK else self._nK - 1
+        km = k if k < self._nM else self._nM - 1
+        g0, g1, g2, g3, g4, g5, g6, g7 = self._K_cols
+        mx, my, mvx, mvy = self._mean_cols
+        ex = x - mx[km]
+        ey = y - my[km]
+        evx = vx - mvx[km]
+        evy = vy - mvy[km]
+        return (-(g0[kk] * ex + g1[kk] * ey + g2[kk] * evx + g3[kk] * evy),
+                -(g4[kk] * ex + g5[kk] * ey + g6[kk] * evx + g7[kk] * evy))
 
     def _force_diag(self, k: int, x: float, y: float, vx: float, vy: float) -> tuple[float, float]:
         """:meth:`force` for axis-diagonal gains (same result, fewer operations)."""
@@ -183,21 +187,21 @@ class Controller:
 
     def _force_ff(self, k: int, x: float, y: float, vx: float, vy: float) -> tuple[float, float]:
         """Robot force with feed-forward, ``-K[k] (xi[k] - mean[k]) - ff[k]`` in N."""
-        rows = self._K_rows
-        if k < len(rows):
-            g = rows[k]
-            fx, fy = self._ff_rows[k]
+        if k < self._nK:
+            kk = k
+            fx, fy = self._ff_cols[0][k], self._ff_cols[1][k]
         else:
-            g = rows[-1]
+            kk = self._nK - 1
             fx = fy = 0.0
-        means = self._mean_rows
-        m = means[k] if k < len(means) else means[-1]
-        ex = x - m[0]
-        ey = y - m[1]
-        evx = vx - m[2]
-        evy = vy - m[3]
-        return (-(g[0] * ex + g[1] * ey + g[2] * evx + g[3] * evy) - fx,
-                -(g[4] * ex + g[5] * ey + g[6] * evx + g[7] * evy) - fy)
+        km = k if k < self._nM else self._nM - 1
+        g0, g1, g2, g3, g4, g5, g6, g7 = self._K_cols
+        mx, my, mvx, mvy = self._mean_cols
+        ex = x - mx[km]
+        ey = y - my[km]
+        evx = vx - mvx[km]
+        evy = vy - mvy[km]
+        return (-(g0[kk] * ex + g1[kk] * ey + g2[kk] * evx + g3[kk] * evy) - fx,
+                -(g4[kk] * ex + g5[kk] * ey + g6[kk] * evx + g7[kk] * evy) - fy)
 
 
 class NoAssist(Controller):

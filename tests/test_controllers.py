@@ -232,7 +232,7 @@ def test_replanning_switches_the_force_path():
 
 def _loop_lists_built(ctrl) -> bool:
     return "force" in ctrl.__dict__ or ctrl._fast_force is not None or any(
-        getattr(ctrl, name) is not None for name in ("_kx", "_mx", "_K_rows", "_mean_rows", "_ff_rows"))
+        getattr(ctrl, name) is not None for name in ("_kx", "_mx", "_K_cols", "_mean_cols", "_ff_cols"))
 
 
 @pytest.mark.parametrize("params", [{}, {"full_covariance": True}, {"feedforward": True}])

@@ -218,26 +218,35 @@ class ScriptedHuman:
         noise = lfilter([math.sqrt(1.0 - a * a)], [1.0, -a], white, axis=0, zi=a * y_before)[0]
         self.intended_pos = pos
         self.intended_vel = vel
-        # flat Python lists: the 1 kHz loop indexes them once per step
-        self._table = np.hstack([pos, vel, ff, noise]).tolist()
-        self._err = [(0.0, 0.0, 0.0, 0.0)] * (n_steps + 1)
+        # one flat list of Python floats per column, indexed once per step by the 1 kHz loop;
+        # not a list of rows: 27,000 row lists a trial would each be tracked by the cyclic
+        # garbage collector and trigger ~35 collections a trial (~10 ms, measured)
+        self._cols = tuple(col.tolist() for col in np.hstack([pos, vel, ff, noise]).T)
+        self._n = len(self._cols[0])
+        # the errors the delayed human sees, by step (written as the trial runs)
+        self._err = tuple([0.0] * (n_steps + 1) for _ in range(4))
         # plain floats, read once per step: K_h, B_h, sigma_0, c
         self._gains = (float(params.stiffness), float(params.damping), float(params.noise_floor),
                        float(params.noise_gain))
 
     def force(self, k: int, x: float, y: float, vx: float, vy: float) -> tuple[float, float]:
         """Force on the handle at step ``k`` given the handle state, N."""
-        row = self._table[k] if k < len(self._table) else self._table[-1]
-        err = (row[0] - x, row[1] - y, row[2] - vx, row[3] - vy)
-        kd = k - self.delay_steps
+        i = k if k < self._n else self._n - 1
+        px, py, pvx, pvy, fx, fy, nx, ny = self._cols
+        ex, ey, evx, evy = px[i] - x, py[i] - y, pvx[i] - vx, pvy[i] - vy
         if self.delay_steps:
-            self._err[k] = err
-            err = self._err[kd] if kd >= 0 else (0.0, 0.0, 0.0, 0.0)
+            kd = k - self.delay_steps
+            dx, dy, dvx, dvy = self._err
+            dx[k], dy[k], dvx[k], dvy[k] = ex, ey, evx, evy
+            if kd >= 0:
+                ex, ey, evx, evy = dx[kd], dy[kd], dvx[kd], dvy[kd]
+            else:
+                ex = ey = evx = evy = 0.0
         kh, bh, s0, c = self._gains
-        ux = row[4] + kh * err[0] + bh * err[2]
-        uy = row[5] + kh * err[1] + bh * err[3]
-        return (ux + row[6] * (s0 + c * abs(ux)),
-                uy + row[7] * (s0 + c * abs(uy)))
+        ux = fx[i] + kh * ex + bh * evx
+        uy = fy[i] + kh * ey + bh * evy
+        return (ux + nx[i] * (s0 + c * abs(ux)),
+                uy + ny[i] * (s0 + c * abs(uy)))
 
 
 def make_human(profile: str, track: Track, n_steps: int, seed, dt: float = DT, **overrides) -> ScriptedHuman:
