@@ -323,15 +323,17 @@ def _blueprint_store(path):
 
 
 def test_stored_blueprint_writes_the_same_blueprint_store(tmp_path):
-    """The Recorder sends the blueprint as stored chunks (StoredBlueprint); the file must hold
-    what rerun's own path (``save(path, default_blueprint=Blueprint)``) writes."""
+    """The Recorder sends the blueprint as stored chunks through one kept blueprint stream
+    (trials.rerun_streams); every file must hold what rerun's own path
+    (``save(path, default_blueprint=Blueprint)``) writes."""
     from trials.recording import default_blueprint
 
     for window in (False, True):
         ours = tmp_path / f"ours-{window}.rrd"
-        rec = Recorder(ours)
-        rec.window_view = window
-        run_trial("none", seed=1, time_limit=0.05, record=rec)
+        for _ in range(2):   # the kept stream must give every recording its own copy
+            rec = Recorder(ours)
+            rec.window_view = window
+            run_trial("none", seed=1, time_limit=0.05, record=rec)
         theirs = tmp_path / f"theirs-{window}.rrd"
         stream = rr.RecordingStream("assistlab", recording_id=f"theirs-{window}")
         stream.save(theirs, default_blueprint=default_blueprint(window=window))
@@ -339,3 +341,20 @@ def test_stored_blueprint_writes_the_same_blueprint_store(tmp_path):
         expected = _blueprint_store(theirs)
         assert len(expected) > 20 and any("/signals/gain/pos" in r[2] for r in expected)
         assert _blueprint_store(ours) == expected
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="counts threads through /proc")
+def test_recordings_do_not_leave_threads_behind(tmp_path):
+    """rerun-sdk 0.41 keeps 2 threads per dropped stream and per default blueprint unless the
+    recorder releases them: 12 recorded trials must not add threads."""
+    import os
+
+    def threads():
+        return len(os.listdir("/proc/self/task"))
+
+    run_trial("none", seed=1, time_limit=0.05, record=Recorder(tmp_path / "warm.rrd"))
+    before = threads()
+    for i in range(12):
+        run_trial("none", seed=i, time_limit=0.05, record=Recorder(tmp_path / f"{i}.rrd", app_id="assistlab-leak"))
+    # one kept blueprint stream for the new app id (2 threads); without the release: +48
+    assert threads() - before <= 2

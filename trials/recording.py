@@ -58,6 +58,7 @@ from pathlib import Path
 import numpy as np
 
 from models.errors import InputError
+from trials import rerun_streams
 
 #: rows between the loop's calls of :meth:`Recorder.chunk` (1 s at 1 kHz)
 CHUNK_STEPS = 1000
@@ -157,54 +158,6 @@ def default_blueprint(window: bool = False):
     )
 
 
-class StoredBlueprint:
-    """A blueprint logged once and kept as chunks, sent again into every recording.
-
-    ``rr.set_sinks(default_blueprint=bp)`` turns ``bp`` into the recording's
-    blueprint store by calling ``bp.to_blueprint()._log_to_stream(stream)``
-    (rerun-sdk 0.41, ``rerun.blueprint.api.create_in_memory_blueprint``).
-    :class:`rerun.blueprint.Blueprint` logs its ~25 archetypes one ``rr.log``
-    at a time there, about 2.5 ms a file; this class sends the same chunks,
-    taken once from a saved ``.rbl``, in one ``send_chunks`` call.  The view
-    ids are therefore the same in every recording of a process, as the
-    blueprint is.  ``tests/test_recording.py`` checks that a recording holds
-    the same blueprint store either way.
-
-    Parameters
-    ----------
-    blueprint : rerun.blueprint.Blueprint
-    """
-
-    def __init__(self, blueprint):
-        import tempfile
-
-        import rerun as rr
-
-        with tempfile.TemporaryDirectory(prefix="assistlab-blueprint-") as folder:
-            path = Path(folder) / "blueprint.rbl"
-            blueprint.save(APP_ID, path)
-            reader = rr.chunk.RrdReader(path)
-            (store,) = reader.blueprints()
-            #: the blueprint store's chunks (entity paths under /view, /container, /viewport)
-            self.chunks = reader.stream(store=store).to_chunks()
-
-    def to_blueprint(self) -> "StoredBlueprint":
-        return self
-
-    def _log_to_stream(self, stream) -> None:
-        stream.send_chunks(self.chunks)
-
-
-_STORED_BLUEPRINTS: dict = {}
-
-
-def stored_blueprint(window: bool = False) -> StoredBlueprint:
-    """:func:`default_blueprint` as a :class:`StoredBlueprint`, built once per process."""
-    if window not in _STORED_BLUEPRINTS:
-        _STORED_BLUEPRINTS[window] = StoredBlueprint(default_blueprint(window=window))
-    return _STORED_BLUEPRINTS[window]
-
-
 #: namespace of the derived recording ids (uuid5)
 _ID_NAMESPACE = uuid.uuid5(uuid.NAMESPACE_DNS, "assistlab.recording")
 
@@ -215,11 +168,11 @@ def default_recording_id(app_id: str, info: dict, track=None, reference=None, co
     The description is the canonical JSON (sorted keys) of the app id, the
     trial's ``info`` (controller, theta, human and its parameters, seed, dt,
     properties such as participant and trial index), the track's parameters,
-    and SHA-256 digests of the reference's arrays and of the planned schedule
-    (``K_``, ``mean_``, ``ff_``: they carry every controller parameter that
-    ``info`` does not name).  Identical trials get one id, so re-running a
-    trial yields the same recording id; trials that differ in any of these get
-    different ids, so the viewer never merges them.
+    the SHA-256 digest of the reference's arrays (once per reference) and the
+    controller's class and parameters (:func:`controller_config`), which with
+    the reference and dt determine its plan.  Identical trials get one id, so
+    re-running a trial yields the same recording id; trials that differ in any
+    of these get different ids, so the viewer never merges them.
 
     Returns
     -------
@@ -246,9 +199,23 @@ def default_recording_id(app_id: str, info: dict, track=None, reference=None, co
         doc["reference"] = _cached(("digest", id(reference)), lambda: (reference, digest(
             reference.t, reference.mean, reference.cov, reference.force_mean, reference.force_cov)))
     if controller is not None:
-        doc["plan"] = digest(*(getattr(controller, k, None) for k in ("K_", "mean_", "ff_")))
+        doc["controller"] = controller_config(controller)
     text = json.dumps(doc, default=_json_default, sort_keys=True, separators=(",", ":"))
     return uuid.uuid5(_ID_NAMESPACE, text).hex
+
+
+def controller_config(controller) -> dict:
+    """The controller's class and the parameters it was configured with.
+
+    Plugins follow scikit-learn's convention: parameters are public attributes
+    set in ``__init__``, learned state ends in ``_`` (``K_``, ``theta_``), so
+    the public, non-callable attributes are the configuration.  Hashing them
+    costs microseconds where hashing the planned schedule (1-2 MB) cost ~1 ms.
+    """
+    params = {k: v for k, v in vars(controller).items()
+              if not k.startswith("_") and not k.endswith("_") and not callable(v)}
+    cls = type(controller)
+    return {"class": f"{cls.__module__}.{cls.__qualname__}", "params": params}
 
 
 class Recorder:
@@ -335,12 +302,13 @@ class Recorder:
         self._stride = max(1, int(round(1.0 / (DISPLAY_RATE * self.dt))))
         if self.recording_id is None:
             self.recording_id = default_recording_id(self.app_id, self.info, track, reference, controller)
-        rec = rr.RecordingStream(self.app_id, recording_id=self.recording_id)
         sinks = [rr.FileSink(self.path)]
         if self.live:
-            rr.spawn(connect=False, recording=rec)
+            rr.spawn(connect=False)
             sinks.append(rr.GrpcSink())
-        rec.set_sinks(*sinks, default_blueprint=stored_blueprint(window=self.window_view))
+        window = self.window_view
+        rec = rerun_streams.open_stream(self.app_id, self.recording_id, sinks, ("window", window),
+                                        lambda: default_blueprint(window=window))
         self._rec = rec
         self._last_send = time.monotonic()
         self.rows_sent = 0
@@ -363,6 +331,8 @@ class Recorder:
             # the loop calls end() only once the trial runs: close the file here
             self._rec = None
             rec.disconnect()
+            del rec
+            rerun_streams.release_closed_streams()
             raise
 
     def chunk(self, log: dict, k0: int, k1: int) -> None:
@@ -454,19 +424,18 @@ class Recorder:
                 self._send_rows(log, self.rows_sent, n)
             self.status = "complete" if complete else "interrupted"
             rr = self._rr
-            chunks = [rr.chunk.Chunk.from_property("trial", rr.AnyValues(status=self.status,
-                                                                          rows=np.int64(self.rows_sent)))]
+            chunks = [_property(rr, "trial", {"status": self.status, "rows": np.int64(self.rows_sent)})]
             if metrics:
-                chunks.append(rr.chunk.Chunk.from_property(
-                    "metrics", rr.AnyValues(**{k: float(v) for k, v in metrics.items()})))
+                chunks.append(_property(rr, "metrics", {k: float(v) for k, v in metrics.items()}))
             rec.send_chunks(chunks)
         except Exception:
             if complete:
                 raise
         finally:
             self._rec = None
-            rec.flush()
             rec.disconnect()
+            del rec
+            rerun_streams.release_closed_streams()
 
     def send_jpeg(self, entity: str, k: int, jpeg: bytes) -> bool:
         """Log one JPEG image (``rr.EncodedImage``) under ``entity`` at step ``k``.
@@ -542,9 +511,9 @@ class Recorder:
         props["info_json"] = json.dumps(info, default=_json_default, sort_keys=True)
         t = self.track
         # as chunks: they take the record batches' direct path to the file, so they come first
-        rec.send_chunks([rr.chunk.Chunk.from_property("trial", rr.AnyValues(**props)),
-                         rr.chunk.Chunk.from_property("track", rr.AnyValues(
-                             stem=t.stem, radius=t.radius, tail=t.tail, width=t.width, duration=t.duration))])
+        rec.send_chunks([_property(rr, "trial", props),
+                         _property(rr, "track", {k: getattr(t, k) for k in ("stem", "radius", "tail", "width",
+                                                                             "duration")})])
         name = " ".join(str(info[k]) for k in ("participant", "condition") if info.get(k) is not None)
         label = f"{name} {info['controller']}".strip()
         if info.get("trial_index") is not None:
@@ -583,6 +552,16 @@ def _cached(key, build):
             _CACHE.pop(next(iter(_CACHE)))
         _CACHE[key] = build()
     return _CACHE[key][-1]
+
+
+def _property(rr, name: str, values: dict):
+    """The recording property ``name`` holding ``values`` (str, int or float each).
+
+    Each value goes to ``rr.AnyValues`` as a one-element batch: a bare scalar
+    is parsed by first failing to read it as a sequence, ~0.1 ms a value.
+    """
+    batches = {k: [v] if isinstance(v, str) else np.atleast_1d(v) for k, v in values.items()}
+    return rr.chunk.Chunk.from_property(name, rr.AnyValues(**batches))
 
 
 def _static(rr, path: str, archetype, instances: int, **fields):
