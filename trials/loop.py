@@ -46,13 +46,15 @@ class Recorder(Protocol):
 
     ``chunk`` and ``end`` get :meth:`LogView.views`: the trial arrays of the
     rows so far, plus ``lateral (n,)``, the signed lateral error (m) that the
-    metrics use too, computed once per row.
+    metrics use too, computed once per row.  ``chunk(..., last=True)`` comes
+    once the trial has ended, before the metrics: a recorder sends its rest
+    then, so that writing it overlaps the metrics.
     """
 
     chunk_steps: int
 
     def begin(self, info: dict, track: Track, reference: Reference | None, controller) -> None: ...
-    def chunk(self, log: dict, k0: int, k1: int) -> None: ...
+    def chunk(self, log: dict, k0: int, k1: int, last: bool = False) -> None: ...
     def end(self, log: dict, metrics: dict | None, complete: bool) -> None: ...
 
 
@@ -207,8 +209,8 @@ def _simulate(buf, device, human_force, robot_force, goal, dt, record, log_view)
             break
         step()
     n = log_view.rows
-    if chunk and n > flushed:
-        record.chunk(log_view.views(n), flushed, n)
+    if chunk:
+        record.chunk(log_view.views(n), flushed, n, last=True)
     return n
 
 

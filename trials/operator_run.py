@@ -136,7 +136,7 @@ class TrialRun:
         """
         k = self.k
         if self.record is not None and k > self._flushed and (self.done or k - self._flushed >= self.record.chunk_steps):
-            self.pending.append((self.record.chunk, self.view.views(k), self._flushed, k))
+            self.pending.append((self.record.chunk, self.view.views(k), self._flushed, k, self.done))
             self._flushed = k
 
     def dispatch(self) -> None:

@@ -335,17 +335,19 @@ class Recorder:
             rerun_streams.release_closed_streams()
             raise
 
-    def chunk(self, log: dict, k0: int, k1: int) -> None:
+    def chunk(self, log: dict, k0: int, k1: int, last: bool = False) -> None:
         """New rows ``k0:k1``: send every row not yet sent, unless they are few and recent.
 
         Rows are held back while fewer than ``batch_steps`` wait and the last send
         is less than ``max_wait`` s ago: a scripted trial (hundreds of times faster
         than real time) then goes out in a few large batches, which costs far less
         than many small ones, while a real-time session sends every chunk.
+        ``last=True`` (the trial has ended) sends the rest at once.
         """
         if self._rec is None or k1 <= self.rows_sent:
             return
-        if k1 - self.rows_sent >= self.batch_steps or time.monotonic() - self._last_send >= self.max_wait:
+        if (last or k1 - self.rows_sent >= self.batch_steps
+                or time.monotonic() - self._last_send >= self.max_wait):
             self._send_rows(log, self.rows_sent, k1)
 
     def _send_rows(self, log: dict, k0: int, k1: int) -> None:
@@ -393,20 +395,15 @@ class Recorder:
         (entity, component descriptor, flat values, instances per row)."""
         pa = self._pa
         n = ticks.shape[0]
-        arrays = [pa.array((ticks * self._dt_ns).astype("timedelta64[ns]"), type=pa.duration("ns")),
+        arrays = [pa.array(ticks * self._dt_ns, type=pa.int64()).view(pa.duration("ns")),
                   pa.array(ticks, type=pa.int64())]
-        fields = [pa.field("sim_time", pa.duration("ns")), pa.field("tick", pa.int64())]
+        fields = _timeline_fields()
         for path, descriptor, values, width in columns:
             key = (width, n)
             if key not in self._offsets:
                 self._offsets[key] = pa.array(np.arange(0, width * n + 1, width, dtype=np.int32))
-            array = pa.ListArray.from_arrays(self._offsets[key], values)
-            arrays.append(array)
-            fields.append(pa.field(f"{path}:{descriptor.component}", array.type,
-                                   metadata={"rerun:kind": "data", "rerun:entity_path": path,
-                                             "rerun:archetype": descriptor.archetype,
-                                             "rerun:component": descriptor.component,
-                                             "rerun:component_type": descriptor.component_type}))
+            arrays.append(pa.ListArray.from_arrays(self._offsets[key], values))
+            fields.append(_component_field(path, descriptor, values.type))
         return pa.RecordBatch.from_arrays(arrays, schema=pa.schema(fields))
 
     def end(self, log: dict, metrics: dict | None, complete: bool) -> None:
@@ -538,6 +535,34 @@ class Recorder:
         if self._var is not None:
             paths += ["/signals/var/pos", "/signals/var/vel", "/signals/var/force"]
         return paths
+
+
+# -- record-batch fields, built once per process ---------------------------------------
+
+_FIELDS: dict = {}
+
+
+def _timeline_fields() -> list:
+    """The ``sim_time`` (duration, ns) and ``tick`` (int64) fields."""
+    if "timelines" not in _FIELDS:
+        import pyarrow as pa
+
+        _FIELDS["timelines"] = (pa.field("sim_time", pa.duration("ns")), pa.field("tick", pa.int64()))
+    return list(_FIELDS["timelines"])
+
+
+def _component_field(path: str, descriptor, value_type):
+    """The list field of one component column, with the ``rerun:*`` metadata naming its entity."""
+    key = (path, descriptor.component, value_type)
+    if key not in _FIELDS:
+        import pyarrow as pa
+
+        _FIELDS[key] = pa.field(f"{path}:{descriptor.component}", pa.list_(value_type),
+                                metadata={"rerun:kind": "data", "rerun:entity_path": path,
+                                          "rerun:archetype": descriptor.archetype,
+                                          "rerun:component": descriptor.component,
+                                          "rerun:component_type": descriptor.component_type})
+    return _FIELDS[key]
 
 
 # -- static chunks, cached: a study records many trials of one track and a few references --

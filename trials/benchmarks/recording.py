@@ -1,8 +1,9 @@
 """Cost of the Rerun recording, as a ratio of the trial's own run time, in one process.
 
 The same trial (same controller, reference and seed) runs with and without a
-:class:`trials.recording.Recorder`, alternately; the best of each is kept, so a
-loaded machine slows both alike.  The overhead includes opening and closing
+:class:`trials.recording.Recorder`, alternately; the best of each is compared,
+so a loaded machine slows both alike, and the median over the pairs is shown
+beside it.  The overhead includes opening and closing
 the file (the footer) and waiting for the background writer at the end.
 """
 
@@ -50,21 +51,29 @@ def _timed(controller, reference, record) -> tuple[float, float, int]:
 
 
 def overhead(controller: str, reference, repeats: int, folder: Path) -> dict:
-    """Best wall and CPU times of the trial with and without recording."""
-    best = {"plain": [np.inf, np.inf], "recorded": [np.inf, np.inf]}
+    """Wall and CPU times of the trial with and without recording, run in alternation.
+
+    ``wall_ratio`` compares the best of each (the target's measure: a loaded
+    machine only ever adds time); ``paired_ratio`` is the median over the
+    back-to-back pairs, which shows how much the best-of figure can be trusted.
+    """
+    times = {"plain": [], "recorded": []}
     steps = size = 0
     _timed(controller, reference, None)  # warm up (imports, first file)
     _timed(controller, reference, Recorder(folder / "warm.rrd"))
     for i in range(repeats):
-        for kind in ("plain", "recorded"):
+        # alternate which runs first, so that neither always follows the other
+        for kind in (("plain", "recorded") if i % 2 == 0 else ("recorded", "plain")):
             record = Recorder(folder / f"{controller}-{i}.rrd") if kind == "recorded" else None
             wall, cpu, steps = _timed(controller, reference, record)
-            best[kind] = [min(best[kind][0], wall), min(best[kind][1], cpu)]
+            times[kind].append((wall, cpu))
             if record is not None:
                 size = record.path.stat().st_size
-    (pw, pc), (rw, rc) = best["plain"], best["recorded"]
+    plain, recorded = np.array(times["plain"]), np.array(times["recorded"])
+    (pw, pc), (rw, rc) = plain.min(axis=0), recorded.min(axis=0)
     return {"steps": steps, "plain": pw, "recorded": rw, "wall_ratio": (rw - pw) / pw,
-            "cpu_ratio": (rc - pc) / pc, "bytes": size}
+            "cpu_ratio": (rc - pc) / pc, "bytes": size,
+            "paired_ratio": float(np.median((recorded[:, 0] - plain[:, 0]) / plain[:, 0]))}
 
 
 def fixed_cost(reference, repeats: int, folder: Path) -> float:
@@ -89,7 +98,7 @@ def fixed_cost(reference, repeats: int, folder: Path) -> float:
 
 
 def run(quick: bool = False) -> list[Row]:
-    repeats = 1 if quick else 10
+    repeats = 1 if quick else 15
     rows = []
     with tempfile.TemporaryDirectory(prefix="assistlab-bench-rrd-") as tmp:
         cases = (("none", None, "unassisted, no reference"),
@@ -104,6 +113,7 @@ def run(quick: bool = False) -> list[Row]:
                 Row(f"{label}: trial with recording", m["recorded"] * 1e3, "ms"),
                 Row(f"{label}: recording overhead (wall)", m["wall_ratio"] * 100, "%",
                     f"<= {TARGET * 100:g}", ok),
+                Row(f"{label}: recording overhead (wall, median of {repeats} pairs)", m["paired_ratio"] * 100, "%"),
                 Row(f"{label}: recording overhead (CPU, all threads)", m["cpu_ratio"] * 100, "%"),
                 Row(f"{label}: of which per file (open, scene, properties, blueprint, close)", fixed * 1e3, "ms"),
                 Row(f"{label}: of which per 1 kHz step (signals and world)", per_step * 1e6, "us"),
