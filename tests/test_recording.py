@@ -358,3 +358,20 @@ def test_recordings_do_not_leave_threads_behind(tmp_path):
         run_trial("none", seed=i, time_limit=0.05, record=Recorder(tmp_path / f"{i}.rrd", app_id="assistlab-leak"))
     # one kept blueprint stream for the new app id (2 threads); without the release: +48
     assert threads() - before <= 2
+
+
+def _record_in_fork(folder):
+    path = folder / "child.rrd"
+    run_trial("none", seed=2, time_limit=0.2, record=Recorder(path))
+    return read_recording(path).complete
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="fork start method")
+def test_a_forked_child_records_after_its_parent_did(tmp_path):
+    """The parent's blueprint stream cannot be freed in a forked child (every flush there fails);
+    the child makes its own and leaves its closed streams be, instead of failing the trial."""
+    import multiprocessing
+
+    run_trial("none", seed=1, time_limit=0.2, record=Recorder(tmp_path / "parent.rrd"))
+    with multiprocessing.get_context("fork").Pool(1) as pool:
+        assert pool.apply(_record_in_fork, (tmp_path,)) is True

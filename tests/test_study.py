@@ -194,10 +194,16 @@ def test_resume_after_a_crash_equals_uninterrupted(finished, tmp_path):
 
 
 def test_workers_give_identical_results(finished, tmp_path):
+    """Recorded, in two spawned workers (after the parent recorded the acquisition)."""
+    from trials.rrd import read_recording
+
     study = Path(finished).parent / "study.toml"
     out = tmp_path / "out"
-    assert main(["study", str(study), "--out", str(out), "--no-record", "--workers", "2"]) == 0
+    assert main(["study", str(study), "--out", str(out), "--workers", "2"]) == 0
     _same_results(finished, out)
+    recordings = sorted(out.rglob("*.rrd"))
+    assert len(recordings) == len(rows(out))
+    assert all(read_recording(path).complete for path in recordings)
 
 
 @pytest.mark.slow

@@ -22,6 +22,7 @@ blueprint store against rerun's own path and that threads do not pile up.
 
 from __future__ import annotations
 
+import os
 import tempfile
 from pathlib import Path
 
@@ -91,8 +92,30 @@ def open_stream(app_id: str, recording_id: str, sinks: list, blueprint_key, buil
     return rec
 
 
+#: False in a process forked from one that had blueprint streams: rerun cannot free those
+#: (their in-memory sink refers back to them), and every flush in the child then fails with
+#: "Fork detected during flush", so such a child leaves its closed streams be
+_CAN_RELEASE = True
+
+
+def _after_fork_in_child() -> None:
+    global _CAN_RELEASE
+    if _STREAMS or not _CAN_RELEASE:
+        _CAN_RELEASE = False
+    _STREAMS.clear()   # the parent's: this process makes its own
+
+
+os.register_at_fork(after_in_child=_after_fork_in_child)
+
+
 def release_closed_streams() -> None:
-    """Let rerun free the threads of recording streams nothing refers to any more."""
+    """Let rerun free the threads of recording streams nothing refers to any more.
+
+    Does nothing in a process forked after blueprint streams were made (see
+    ``_CAN_RELEASE``); ``assistlab study --workers`` therefore spawns its workers.
+    """
+    if not _CAN_RELEASE:
+        return
     from rerun import bindings
 
     bindings.flush_and_cleanup_orphaned_recordings()

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import multiprocessing
 import platform
 import shutil
 import signal
@@ -291,7 +292,10 @@ class _Pool:
             except (OSError, TimeoutError, ValueError) as exc:
                 raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
         elif workers > 1:
-            self.executor = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
+            # spawned, not forked: a forked child inherits rerun's recording streams, which it
+            # can neither use nor free (trials.rerun_streams)
+            self.executor = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint,
+                                                mp_context=multiprocessing.get_context("spawn"))
 
     @property
     def parallel(self) -> bool:
