@@ -337,3 +337,72 @@ def test_play_without_a_video_driver_exits_2(monkeypatch, capsys):
     assert main(["play", "--frames", "3"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--headless" in err
+
+
+# -- play --theta: the signed theta goes to the controller of its sign, the others keep theirs --
+@pytest.fixture
+def ref_file(tmp_path):
+    path = tmp_path / "ref.npz"
+    track_reference(Track()).save(path)
+    return path
+
+
+def _keys_1_to_4(window, theta):
+    """Press 1-4 in free play with ``--theta``: {controller: theta it plans with}."""
+    from trials.commands.play import FreePlay
+    pg = window.pg
+    loop = OperatorLoop(window, MouseInput(), SimulatedClock())
+    args = argparse.Namespace(theta=theta, out=None, time_limit=10.0)
+    play = FreePlay(loop, window.track, track_reference(window.track), "none", args)
+    planned = {}
+    for digit, key in ((1, pg.K_1), (2, pg.K_2), (3, pg.K_3), (4, pg.K_4)):
+        assert play.on_event(pg.event.Event(pg.KEYDOWN, key=key, mod=0, unicode=str(digit))) == "switch", \
+            loop.message
+        planned[play._switch_to] = play.controller(play._switch_to).theta_
+    return planned
+
+
+@pytest.mark.parametrize("theta", [-1e-3, 2e-3])
+def test_play_theta_goes_to_the_controller_of_its_sign_and_every_key_still_switches(window, theta):
+    planned = _keys_1_to_4(window, theta)
+    # the other of (c), (d) keeps beta="auto": half the closed-form bound 1 / (R sigma_F^2),
+    # R = 1 N^-2 and the track reference's force variance 4 N^2 on both axes
+    auto = 0.5 / (1.0 * 4.0)
+    expected = {"lqr": 0.0, "risk-neutral": 0.0,
+                "risk-averse": theta if theta < 0 else -auto, "risk-seeking": theta if theta > 0 else auto}
+    assert planned == pytest.approx(expected, rel=1e-12, abs=0)
+
+
+def test_play_plans_the_theta_controller_before_the_window(ref_file):
+    from trials.cli import build_parser
+    from trials.commands.play import _check
+    args = build_parser().parse_args(["play", "--reference", str(ref_file), "--controller", "b", "--theta=-1e-3"])
+    name, _, planned = _check(args)
+    assert name == "risk-neutral" and sorted(planned) == ["risk-averse", "risk-neutral"]
+    assert planned["risk-averse"].theta_ == -1e-3 and planned["risk-neutral"].theta_ == 0.0
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--controller", "c", "--theta=1e-3"],
+     "--controller c: risk-averse (c) needs theta < 0, got --theta=0.001 (a positive theta goes to risk-seeking (d))"),
+    (["--controller", "risk-seeking", "--theta=-1e-3"],
+     "--controller risk-seeking: risk-seeking (d) needs theta > 0, got --theta=-0.001 "
+     "(a negative theta goes to risk-averse (c))"),
+    (["--theta=0"], "--theta=0 changes nothing: lqr (a) and risk-neutral (b) have theta = 0 already; "
+                    "give theta < 0 for risk-averse (c) or theta > 0 for risk-seeking (d)"),
+    (["--theta=nan"], "--theta must be a finite number, got nan"),
+    (["--no-reference", "--theta=-1e-3"], "--theta goes to risk-averse (c), which needs a reference (--reference REF.npz)"),
+    # (c) is planned at start although play starts with none: the track reference's exact bound
+    # is below the closed-form -1/(R sigma_F^2) = -0.25, and -5 is far beyond either
+    (["--theta=-5"], "theta=-5 breaks down at step"),
+])
+def test_play_bad_theta_exits_2_before_any_window_opens(ref_file, tmp_path, monkeypatch, capsys, argv, message):
+    # a window would fail on this driver with another message, and --out would be made
+    monkeypatch.setenv("SDL_VIDEODRIVER", "nonexistent")
+    ref = [] if "--no-reference" in argv else ["--reference", str(ref_file)]
+    argv = [a for a in argv if a != "--no-reference"]
+    out = tmp_path / "runs"
+    assert main(["play", *ref, *argv, "--out", str(out), "--frames", "3"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("assistlab play: " + message) and err.count("\n") == 1
+    assert not out.exists()

@@ -8,11 +8,19 @@ Headless (``--headless``, SDL's dummy video driver): ``--autopilot PROFILE``
 drives the window through the real input path, ``--frames N`` frames are
 drawn on a simulated 60 Hz clock (``--realtime`` locks them to the wall clock),
 and ``--screenshot FILE.png`` keeps the last one.
+
+``--theta X`` is the signed theta of eq. (10)-(13), as in ``gains`` and
+``trial``; here it goes to the one controller of its sign, risk-averse (c) for
+X < 0 or risk-seeking (d) for X > 0, and the others keep their defaults (a, b:
+0; the other of c, d: the plugin's -beta / +beta), so that every key still
+switches.  A theta of the wrong sign for ``--controller``, 0, or one without
+``--reference`` exits 2 before any window opens.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import uuid
 from pathlib import Path
@@ -25,6 +33,8 @@ HELP = "free play at the operator window (keys 1-4 switch controllers a-d, R res
 #: keys 1-4 -> controller aliases a-d; 0 -> none
 SLOTS = {1: "a", 2: "b", 3: "c", 4: "d", 0: "none"}
 PLAY_TIME_LIMIT = 120.0   #: s per run of free play
+#: the controllers a signed --theta can go to (by its sign): alias, the sign each needs
+THETA_TARGETS = {"risk-averse": ("c", "< 0"), "risk-seeking": ("d", "> 0")}
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -40,7 +50,9 @@ def _size(text: str) -> tuple[int, int]:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", default="none", help="controller to start with (default: none)")
     p.add_argument("--reference", type=Path, help="reference.npz the controllers a-d track")
-    p.add_argument("--theta", type=float, help="theta for the risk-sensitive controllers (default: each plugin's)")
+    p.add_argument("--theta", type=float,
+                   help="signed theta of eq. (10)-(13), N^-2, for the controller of its sign: < 0 risk-averse (c), "
+                        "> 0 risk-seeking (d); the others keep their defaults")
     p.add_argument("--input", choices=("mouse", "gamepad", "keyboard"), default="mouse",
                    help="how you push: mouse drag (virtual coupling), gamepad stick, arrow keys (default: mouse)")
     p.add_argument("--headless", action="store_true", help="no window: SDL's dummy video driver (needs --frames)")
@@ -84,15 +96,44 @@ def _check(args):
     reference = Reference.load(args.reference) if args.reference else None
     if reference is None and controllers.get(name).needs_reference:
         raise InputError(f"--controller {args.controller}: it needs a reference (--reference REF.npz)")
+    target = _theta_target(args, name, reference)
     from trials.operator_run import plan_controller
-    # plan the first controller now: a bad reference or theta exits 2 before any window opens
-    planned = plan_controller(name, reference, _params(name, args.theta))
+    # plan the first controller and the one --theta goes to now: a bad reference or a theta
+    # past breakdown exits 2 before any window opens, not at a key press
+    names = [name] if target in (None, name) else [name, target]
+    planned = {n: plan_controller(n, reference, _params(n, args.theta)) for n in names}
     return name, reference, planned
 
 
+def _target_of(theta: float) -> str:
+    return "risk-averse" if theta < 0 else "risk-seeking"
+
+
+def _theta_target(args, name: str, reference) -> str | None:
+    """The controller ``--theta`` goes to (None without ``--theta``); InputError if it fits none."""
+    theta = args.theta
+    if theta is None:
+        return None
+    if not math.isfinite(theta):
+        raise InputError(f"--theta must be a finite number, got {theta:g}")
+    if theta == 0:
+        raise InputError("--theta=0 changes nothing: lqr (a) and risk-neutral (b) have theta = 0 already; "
+                         "give theta < 0 for risk-averse (c) or theta > 0 for risk-seeking (d)")
+    target = _target_of(theta)
+    if name in THETA_TARGETS and name != target:
+        alias, sign = THETA_TARGETS[name]
+        raise InputError(f"--controller {args.controller}: {name} ({alias}) needs theta {sign}, got "
+                         f"--theta={theta:g} (a {'negative' if theta < 0 else 'positive'} theta goes to "
+                         f"{target} ({THETA_TARGETS[target][0]}))")
+    if reference is None:
+        raise InputError(f"--theta goes to {target} ({THETA_TARGETS[target][0]}), which needs a reference "
+                         "(--reference REF.npz)")
+    return target
+
+
 def _params(name: str, theta) -> dict:
-    """Plugin parameters: ``--theta`` for the risk-sensitive plugins."""
-    if theta is not None and name in ("risk-neutral", "risk-averse", "risk-seeking"):
+    """Plugin parameters of controller ``name``: ``{"theta": theta}`` if it is the one of theta's sign."""
+    if theta is not None and theta != 0 and name == _target_of(theta):
         return {"theta": theta}
     return {}
 
@@ -109,7 +150,7 @@ def run(args) -> int:
         return _play(args, name, reference, planned)
 
 
-def _play(args, name, reference, planned) -> int:
+def _play(args, name, reference, planned: dict) -> int:
     if args.headless:
         os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
         os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
@@ -141,7 +182,7 @@ def _play(args, name, reference, planned) -> int:
         loop = OperatorLoop(window, inp, clock, autopilot=autopilot, frames=not args.no_frames)
         loop.max_frames = args.frames
         session = FreePlay(loop, track, reference, name, args)
-        session._planned[name] = planned
+        session._planned.update(planned)
         session.play()
         if args.screenshot is not None:
             window.save(args.screenshot)
