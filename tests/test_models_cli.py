@@ -81,3 +81,37 @@ def test_bad_options_exit_2(tmp_path, capsys, args):
     assert rc == 2
     assert capsys.readouterr().err.count("\n") == 1
     assert not (tmp_path / "m.npz").exists()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--steps", "500"], "--steps 500 sets the length of the reference: it needs --reference REF.npz or "
+                         "--plot FIG.png (the model file has no length)"),
+    (["--steps", "0", "--reference", "r.npz"], "--steps must be at least 2 (one control step and the end), got 0"),
+    (["--steps", "-3", "--plot", "f.png"], "--steps must be at least 2 (one control step and the end), got -3"),
+    (["--steps", "1", "--reference", "r.npz"], "--steps must be at least 2 (one control step and the end), got 1"),
+    # the longest trial is 3600 s: 3600 / 0.001 + 1 steps, 3600 / 0.003 + 1 at 3 ms
+    (["--steps", "3600002", "--reference", "r.npz"],
+     "--steps 3600002 at --dt 0.001 s is longer than the longest trial (3600 s): at most 3600001 steps"),
+    (["--steps", "1200002", "--dt", "0.003", "--reference", "r.npz"],
+     "--steps 1200002 at --dt 0.003 s is longer than the longest trial (3600 s): at most 1200001 steps"),
+])
+def test_bad_steps_exit_2_before_reading_the_demonstrations(tmp_path, capsys, monkeypatch, args, message):
+    monkeypatch.chdir(tmp_path)
+    # the demonstration does not exist: a check after loading would name it instead
+    rc = main(["model", "fit", "absent.npz", "--out", "m.npz", *args])
+    assert (rc, capsys.readouterr().err) == (2, f"assistlab model: {message}\n")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_steps_at_the_bounds_are_accepted(tmp_path, capsys):
+    from types import SimpleNamespace
+
+    from trials.commands.model import _check_steps
+    for steps, dt in ((2, 1e-3), (3600001, 1e-3), (1200001, 3e-3)):
+        _check_steps(SimpleNamespace(steps=steps, dt=dt, reference=tmp_path / "r.npz", plot=None))
+    good = _write_demo(tmp_path / "good.npz")
+    ref = tmp_path / "r.npz"
+    assert main(["model", "fit", str(good), "--states", "12", "--out", str(tmp_path / "m.npz"),
+                 "--reference", str(ref), "--steps", "2"]) == 0
+    r = Reference.load(ref)
+    assert r.T == 2 and r.t.tolist() == [0.0, 1e-3]

@@ -45,7 +45,8 @@ def add_arguments(p):
                      help="resample demonstrations to this rate for fitting (default 50; 0 = every sample)")
     fit.add_argument("--dt", type=float, default=1e-3, help="control period of the reference, s (default 0.001)")
     fit.add_argument("--steps", type=int, metavar="T",
-                     help="reference length in control steps (default: mean demonstration duration)")
+                     help="with --reference or --plot: reference length in control steps, at least 2 "
+                          "(default: mean demonstration duration)")
     fit.add_argument("--mat-height", type=float, default=0.2, metavar="M",
                      help=".mat letters: height after scaling, m (default 0.2)")
     fit.add_argument("--mat-duration", type=_duration, default=10.0, metavar="S",
@@ -64,6 +65,7 @@ def _run_fit(args) -> int:
         raise InputError(f"--dt must be a positive number of seconds, got {args.dt}")
     if not (args.mat_height > 0):
         raise InputError(f"--mat-height must be positive, got {args.mat_height}")
+    _check_steps(args)
     outputs = [p for p in (args.out, args.reference, args.plot) if p is not None]
     for p in outputs:
         if any(p.resolve() == d.resolve() for d in args.demos):
@@ -106,6 +108,25 @@ def _run_fit(args) -> int:
         atomic_write_bytes(args.plot, png)
         print(f"wrote figure      {args.plot}")
     return 0
+
+
+def _check_steps(args) -> None:
+    """``--steps`` only shapes the reference: checked before the fit, which takes seconds."""
+    if args.steps is None:
+        return
+    if not (args.reference or args.plot):
+        raise InputError(f"--steps {args.steps} sets the length of the reference: it needs "
+                         "--reference REF.npz or --plot FIG.png (the model file has no length)")
+    if args.steps < 2:
+        raise InputError(f"--steps must be at least 2 (one control step and the end), got {args.steps}")
+    from trials.loop import MAX_TIME_LIMIT
+
+    # no trial runs longer, so the steps beyond are never used; they would cost ~340 B each in
+    # the GMR alone (10^9 steps: a MemoryError after the fit, or the machine's memory)
+    longest = int(MAX_TIME_LIMIT / args.dt * (1.0 + 1e-12)) + 1
+    if args.steps > longest:
+        raise InputError(f"--steps {args.steps} at --dt {args.dt:g} s is longer than the longest trial "
+                         f"({MAX_TIME_LIMIT:g} s): at most {longest} steps")
 
 
 def run(args) -> int:
