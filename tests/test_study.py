@@ -273,3 +273,27 @@ def test_resume_after_sigkill_equals_uninterrupted(finished, tmp_path):
     assert 5 <= len(rows(out)) < 14
     assert main(["study", str(study), "--out", str(out), "--no-record"]) == 0
     _same_results(finished, out)
+
+
+def test_workers_above_4_per_cpu_exit_2_before_anything_is_written(tmp_path, capsys):
+    from trials.cli import build_parser
+    cpus = len(os.sched_getaffinity(0))
+    study, out = write(tmp_path, STUDY), tmp_path / "out"
+    assert build_parser().parse_args(["study", str(study), "--out", str(out), "--workers", str(4 * cpus)]).workers \
+        == 4 * cpus
+    assert main(["study", str(study), "--out", str(out), "--workers", str(4 * cpus + 1)]) == 2
+    assert capsys.readouterr().err == (f"assistlab study: error: argument --workers: at most {4 * cpus} "
+                                       f"(4 per CPU, {cpus} CPU{'' if cpus == 1 else 's'} here), "
+                                       f"got '{4 * cpus + 1}'\n")
+    assert not out.exists()
+
+
+def test_workers_limit_follows_the_cpus_the_process_may_use(tmp_path):
+    # a process pinned to one CPU (as under taskset or a batch scheduler) may start 4 workers
+    code = ("import os, sys; os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]}); "
+            "from trials.cli import main; sys.exit(main(sys.argv[1:]))")
+    study = write(tmp_path, STUDY)
+    proc = subprocess.run([sys.executable, "-c", code, "study", str(study), "--out", str(tmp_path / "out"),
+                           "--workers", "5"], capture_output=True, text=True, timeout=120)
+    assert (proc.returncode, proc.stderr) == \
+        (2, "assistlab study: error: argument --workers: at most 4 (4 per CPU, 1 CPU here), got '5'\n")

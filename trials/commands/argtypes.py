@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 
 
 def _int_at_least(text: str, minimum: int, expected: str) -> int:
@@ -20,6 +21,35 @@ def _int_at_least(text: str, minimum: int, expected: str) -> int:
 def positive_int(text: str) -> int:
     """argparse type: an integer >= 1."""
     return _int_at_least(text, 1, "must be a positive integer")
+
+
+#: ``--workers`` may ask for this many processes per CPU at most.  Trials are CPU-bound and each
+#: worker is a spawned interpreter with its own imports, so beyond a few per CPU they only queue
+#: and take memory; more is refused rather than clamped, so that a typo (80 for 8) is seen
+WORKERS_PER_CPU = 4
+
+
+def usable_cpus() -> int:
+    """CPUs this process may run on (its affinity mask where the OS has one), at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:      # macOS, Windows
+        return os.cpu_count() or 1
+
+
+def max_workers() -> int:
+    """The largest ``--workers``: ``WORKERS_PER_CPU`` x :func:`usable_cpus`."""
+    return WORKERS_PER_CPU * usable_cpus()
+
+
+def worker_count(text: str) -> int:
+    """argparse type: a number of local worker processes, 1 to :func:`max_workers`."""
+    value = positive_int(text)
+    cpus = usable_cpus()
+    if value > WORKERS_PER_CPU * cpus:
+        raise argparse.ArgumentTypeError(f"at most {WORKERS_PER_CPU * cpus} ({WORKERS_PER_CPU} per CPU, "
+                                         f"{cpus} CPU{'' if cpus == 1 else 's'} here), got '{text}'")
+    return value
 
 
 def seed_type(text: str) -> int:

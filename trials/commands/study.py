@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from models.errors import InputError
-from trials.commands.argtypes import positive_int
+from trials.commands.argtypes import WORKERS_PER_CPU, max_workers, worker_count
 from trials.humans import profile_params
 from trials.study_spec import load_study
 
@@ -15,7 +15,8 @@ HELP = "run (or resume) a study: acquisition, practice and evaluation trials, in
 def add_arguments(p):
     p.add_argument("study", type=Path, help="the study file (TOML; see README, 'Study file')")
     p.add_argument("--out", type=Path, required=True, help="output folder; re-run the same command to resume")
-    p.add_argument("--workers", type=positive_int, default=1, help="local worker processes (default: 1)")
+    p.add_argument("--workers", type=worker_count, default=1,
+                   help=f"local worker processes, at most {WORKERS_PER_CPU} per CPU ({max_workers()} here; default: 1)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run trials on a Dask distributed scheduler, e.g. tcp://host:8786 "
                         "(needs the 'dask' extra and an output folder the workers share)")
