@@ -68,8 +68,8 @@ BATCH_STEPS = 5000
 MAX_WAIT = 0.5
 #: display rate of the world entities, Hz
 DISPLAY_RATE = 60.0
-#: length of a force arrow per newton, m/N (100 N, the sensor limit, is 5 cm)
-ARROW_SCALE = 5e-4
+#: length of a force arrow per newton, m/N (10 N is 1 cm; 100 N, the sensor limit, is 10 cm)
+ARROW_SCALE = 1e-3
 #: radius of the drawn object, m
 MASS_RADIUS = 0.004
 #: application id of recordings outside a study
@@ -79,8 +79,8 @@ APP_ID = "assistlab"
 SIGNALS = {
     "/signals/pos": (("x", "y"), "m"),
     "/signals/vel": (("x", "y"), "m/s"),
-    "/signals/force/human": (("x", "y"), "N"),
-    "/signals/force/robot": (("x", "y"), "N"),
+    "/signals/force/human": (("human x", "human y"), "N"),
+    "/signals/force/robot": (("robot x", "robot y"), "N"),
     "/signals/error": (("lateral",), "m"),
     "/signals/ref/pos": (("x", "y"), "m"),
     "/signals/ref/vel": (("x", "y"), "m/s"),
@@ -95,10 +95,13 @@ SIGNALS = {
 _GAIN_POS = ([0, 1, 0, 1], [0, 1, 1, 0])
 _GAIN_VEL = ([0, 1, 0, 1], [2, 3, 3, 2])
 
+# the forces view holds human and robot together: their own names and hues, those of the
+# operator window's arrows (app.window.COLORS), x full and y lighter
+_HUMAN = (64, 214, 230)
+_ROBOT = (255, 122, 72)
 _COLORS = {"x": (31, 119, 180), "y": (214, 39, 40), "xy": (150, 150, 150), "yx": (90, 90, 90),
-           "lateral": (44, 160, 44)}
-_HUMAN = (255, 140, 0)
-_ROBOT = (30, 144, 255)
+           "lateral": (44, 160, 44), "human x": _HUMAN, "human y": (170, 240, 248),
+           "robot x": _ROBOT, "robot y": (255, 190, 160)}
 
 #: trial properties taken from run_trial's info (``trial`` is an alias of ``trial_index``)
 PROPERTY_KEYS = ("participant", "condition", "controller", "theta", "seed", "trial_index", "human",
@@ -604,7 +607,8 @@ def _scene_chunks(rr, track) -> list:
                     colors=[(120, 120, 120)], radii=[0.0004]),
             _static(rr, "/world/corridor", rr.LineStrips2D, 2, strips=[left, right],
                     colors=[(60, 60, 60)] * 2, radii=[0.0003] * 2),
-            _static(rr, "/world/mass", rr.Points2D, 1, radii=[MASS_RADIUS], colors=[(20, 20, 20)]),
+            # light: the viewer's background is dark
+            _static(rr, "/world/mass", rr.Points2D, 1, radii=[MASS_RADIUS], colors=[(235, 235, 235)]),
             _static(rr, "/world/force/human", rr.Arrows2D, 1, colors=[_HUMAN], radii=[0.0006]),
             _static(rr, "/world/force/robot", rr.Arrows2D, 1, colors=[_ROBOT], radii=[0.0006]),
         ])

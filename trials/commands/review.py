@@ -20,6 +20,11 @@ def add_arguments(p) -> None:
                         "complete or not) without a viewer")
     p.add_argument("--print-command", action="store_true",
                    help="print the viewer command instead of running it")
+    p.add_argument("--screenshot", type=Path, metavar="PNG",
+                   help="save the viewer's picture of one recording (default layout, 1920x1080) into PNG, "
+                        "without a display (needs a GPU or a software rasterizer)")
+    p.add_argument("--at", type=float, metavar="SECONDS",
+                   help="with --screenshot: sim_time of the time cursor (default: the last row)")
 
 
 def recordings(target: Path) -> list[Path]:
@@ -53,6 +58,18 @@ def run(args) -> int:
     from trials.rrd import read_recording
 
     files = recordings(args.target)
+    if args.at is not None and args.screenshot is None:
+        raise InputError("--at needs --screenshot")
+    if args.screenshot is not None:
+        if args.target.is_dir():
+            raise InputError(f"--screenshot takes one recording, not a folder ({args.target})")
+        if args.screenshot.suffix.lower() != ".png":
+            raise InputError(f"--screenshot {args.screenshot}: the picture is a PNG (name ending in .png)")
+        from trials.viewer_shot import screenshot
+
+        shown = screenshot(files[0], args.screenshot, args.at)
+        print(f"wrote {args.screenshot} ({files[0]} at sim_time {shown:.3f} s)")
+        return 0
     if args.summary:
         if len(files) == 1 and not args.target.is_dir():
             print("\n".join(read_recording(files[0]).summary_lines()))

@@ -1,0 +1,85 @@
+"""`assistlab review FILE.rrd --screenshot PNG`: the real Rerun viewer, headless.
+
+The picture needs a graphics adapter (a GPU, or Mesa's lavapipe: Debian's
+``mesa-vulkan-drivers``); where the viewer cannot start, the picture tests are
+skipped and the bad-input tests still run.
+"""
+
+import numpy as np
+import pytest
+
+from trials.benchmarks.recording import track_reference
+from trials.cli import main
+from trials.loop import run_trial
+from trials.recording import Recorder
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("shot")
+    path = folder / "trial.rrd"
+    run_trial("risk-averse", human="leader", reference=track_reference(duration=4.0), seed=1,
+              time_limit=3.0, record=Recorder(path))
+    return path
+
+
+@pytest.fixture(scope="module")
+def viewer(recorded):
+    """Skip unless the headless viewer can take a picture here."""
+    from models.errors import InputError
+    from trials.viewer_shot import screenshot
+
+    try:
+        screenshot(recorded, recorded.parent / "probe.png", 0.0)
+    except InputError as exc:
+        pytest.skip(f"no headless Rerun viewer here: {exc}")
+    return recorded
+
+
+def _pixels(path):
+    import pygame
+
+    return pygame.surfarray.array3d(pygame.image.load(str(path))).astype(int)
+
+
+def _changed(a, b) -> int:
+    """Pixels of the views (not the menu bar, not the selection panel with file times)
+    whose colour differs visibly between two pictures."""
+    views = (slice(0, 1600), slice(50, 1080))
+    return int(np.count_nonzero(np.abs(a[views] - b[views]).sum(axis=2) > 60))
+
+
+@pytest.mark.slow
+def test_screenshot_shows_the_recording_at_the_asked_time(viewer, capsys):
+    shots = {name: viewer.parent / f"{name}.png" for name in ("early", "early_again", "late")}
+    assert main(["review", str(viewer), "--screenshot", str(shots["early"]), "--at", "0.5"]) == 0
+    assert "sim_time 0.500 s" in capsys.readouterr().out
+    assert main(["review", str(viewer), "--screenshot", str(shots["early_again"]), "--at", "0.5"]) == 0
+    assert main(["review", str(viewer), "--screenshot", str(shots["late"])]) == 0   # default: the last row
+    early, again, late = (_pixels(shots[k]) for k in ("early", "early_again", "late"))
+    assert early.shape == late.shape == (1920, 1080, 3)
+    assert len(np.unique(early.reshape(-1, 3), axis=0)) > 200       # drawn, not a blank frame
+    # the same moment twice is the same picture (a paused cursor, not a playing one) ...
+    assert _changed(early, again) < 200
+    # ... and another moment moves the mass, the arrows and the time cursors
+    assert _changed(early, late) > 2000
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--screenshot", "{dir}/x.png", "--at", "99"], "outside the recording"),
+    (["--at", "1"], "--at needs --screenshot"),
+    (["--screenshot", "{dir}/x.jpg"], "is a PNG"),
+    (["--screenshot", "{dir}/missing/x.png"], "does not exist"),
+])
+def test_screenshot_bad_input_exits_2_and_writes_nothing(recorded, argv, message, capsys):
+    folder = recorded.parent
+    argv = [a.format(dir=folder) for a in argv]
+    before = set(folder.iterdir())
+    assert main(["review", str(recorded), *argv]) == 2
+    assert message in capsys.readouterr().err
+    assert set(folder.iterdir()) == before
+
+
+def test_screenshot_takes_one_recording_not_a_folder(recorded, capsys):
+    assert main(["review", str(recorded.parent), "--screenshot", str(recorded.parent / "x.png")]) == 2
+    assert "takes one recording" in capsys.readouterr().err
