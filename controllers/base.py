@@ -101,7 +101,7 @@ class Controller:
         * axis-diagonal gains (x error drives only the x force, as with
           diagonal covariances) and no feed-forward: :meth:`_force_diag`, four
           flat lists, half the multiply-adds;
-        * otherwise :meth:`_force_rows`, one 8-float row per step, or
+        * otherwise :meth:`_force_rows`, the eight entries of K[k] from eight flat lists, or
           :meth:`_force_ff` with the feed-forward.
 
         Unless a subclass overrides :meth:`force`, the instance's ``force`` is

@@ -254,6 +254,30 @@ def test_recording_id_tells_controller_parameters_apart(tmp_path):
         default_recording_id("assistlab", info, Track(), ref, ff)
 
 
+def test_recording_id_sees_the_plan_and_not_memory_addresses():
+    """A plugin whose plan depends on a private attribute still gets its own id (the schedule's
+    CRC-32 is part of it), and an object-valued parameter does not make the id differ between
+    two runs of the same trial (no repr with a memory address)."""
+    from trials.recording import default_recording_id
+    import controllers
+    from app.world import discrete_model
+
+    ref = refs.random_reference(300, seed=4)
+    A, B = discrete_model(dt=ref.dt)
+    info = {"controller": "lqr", "seed": 0}
+    a = controllers.get("lqr").plan(A, B, ref.dt, ref)
+    b = controllers.get("lqr").plan(A, B, ref.dt, ref)
+    assert default_recording_id("assistlab", info, Track(), ref, a) == \
+        default_recording_id("assistlab", info, Track(), ref, b)
+    b.K_ = b.K_ * 1.5            # what a hidden parameter would do to the plan
+    assert default_recording_id("assistlab", info, Track(), ref, a) != \
+        default_recording_id("assistlab", info, Track(), ref, b)
+    b.K_ = a.K_.copy()
+    a.helper, b.helper = object(), object()   # same kind of value, different addresses
+    assert default_recording_id("assistlab", info, Track(), ref, a) == \
+        default_recording_id("assistlab", info, Track(), ref, b)
+
+
 # -- 7. results files get the umask's mode, not mkstemp's 0600 -------------------------
 @pytest.mark.parametrize("umask", [0o022, 0o027, 0o002])
 def test_atomic_writes_follow_the_umask(tmp_path, umask):

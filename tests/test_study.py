@@ -204,6 +204,14 @@ def test_workers_give_identical_results(finished, tmp_path):
     recordings = sorted(out.rglob("*.rrd"))
     assert len(recordings) == len(rows(out))
     assert all(read_recording(path).complete for path in recordings)
+    # spawned, not forked (trials.rerun_streams: a forked worker could not release its streams)
+    from trials.study import _Pool
+
+    pool = _Pool(2, None)
+    try:
+        assert pool.executor._mp_context.get_start_method() == "spawn"
+    finally:
+        pool.close()
 
 
 @pytest.mark.slow
@@ -297,3 +305,25 @@ def test_workers_limit_follows_the_cpus_the_process_may_use(tmp_path):
                            "--workers", "5"], capture_output=True, text=True, timeout=120)
     assert (proc.returncode, proc.stderr) == \
         (2, "assistlab study: error: argument --workers: at most 4 (4 per CPU, 1 CPU here), got '5'\n")
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="finds the workers through /proc")
+def test_ctrl_c_while_spawned_workers_start_stops_cleanly(finished, tmp_path):
+    """Ctrl-C to the whole process group (as a terminal sends it) just after the workers were
+    spawned, while they still import: the study stops as interrupted, no worker traceback."""
+    study = Path(finished).parent / "study.toml"
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "trials.cli", "study", str(study), "--out", str(out),
+                             "--no-record", "--workers", "2"], stderr=subprocess.PIPE, stdout=subprocess.PIPE,
+                            start_new_session=True)
+    children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
+    deadline = time.time() + 60
+    while time.time() < deadline and proc.poll() is None:
+        if len(children.read_text().split()) >= 2:   # the resource tracker and a worker at least
+            break
+        time.sleep(0.01)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    err = err.decode()
+    assert proc.returncode == 130 and "interrupted" in err, err
+    assert "Traceback" not in err and "internal error" not in err, err

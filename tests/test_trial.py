@@ -149,19 +149,32 @@ def test_metrics_on_a_hand_made_log():
     assert m["completion_time"] == pytest.approx(1.0)
 
 
+class _CountingTrack(Track):
+    """A Track that counts the points it projects."""
+
+    projected = 0
+
+    def project(self, p):
+        self.projected += int(np.prod(np.shape(p)[:-1]))
+        return super().project(p)
+
+
 def test_lateral_error_projected_once_per_row_matches_whole_log(tmp_path):
-    """The loop projects each row once, chunk by chunk (LogView.lateral); the recorder and the
-    metrics share it.  It must equal one projection of the whole saved log, and the metrics
-    must equal those recomputed from the saved arrays alone."""
+    """The loop projects each row once, when the recorder sends it (LogView.lateral); the
+    recorder and the metrics share it.  It must equal one projection of the whole saved log,
+    and the metrics must equal those recomputed from the saved arrays alone."""
     from trials.loop import LOG_COLUMNS, LogView
     from trials.recording import Recorder
 
-    r = run_trial("none", human="disagreeing", seed=3, record=Recorder(tmp_path / "t.rrd"))
+    track = _CountingTrack()
+    r = run_trial("none", human="disagreeing", seed=3, record=Recorder(tmp_path / "t.rrd"), track=track)
     n = len(r.log["t"])
+    # each row once: nothing else in a recorded trial projects points
+    assert track.projected == n
     buf = np.column_stack([r.log["t"], r.log["pos"], r.log["vel"], r.log["force_human"], r.log["force_robot"]])
     assert buf.shape[1] == len(LOG_COLUMNS)
     view = LogView(buf, Track())
-    for k in (1, 999, 1000, 4321, n):   # uneven chunks, each row projected once
+    for k in (1, 999, 1000, 4321, n):   # uneven chunks
         view.lateral(k)
     np.testing.assert_array_equal(view.lateral(n), Track().project(r.log["pos"])[1])
     recomputed = trial_metrics(r.log, Track(), DT, bool(r.metrics["reached_goal"]),

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -231,6 +232,8 @@ class LogView:
         self.rows = 0
         self._lateral = np.empty(buf.shape[0])
         self._projected = 0
+        # an operator session's recorder thread and its frame loop may both ask
+        self._lock = threading.Lock()
 
     def lateral(self, n: int) -> np.ndarray:
         """Signed lateral error to the centre line of rows < n, shape (n,), m.
@@ -238,10 +241,11 @@ class LogView:
         Each row is projected once, when first asked for (the recorder asks
         chunk by chunk during the trial, the metrics for all rows after it).
         """
-        if n > self._projected:
-            k0 = self._projected
-            self._lateral[k0:n] = self.track.project(self.buf[k0:n, 1:3])[1]
-            self._projected = n
+        with self._lock:
+            if n > self._projected:
+                k0 = self._projected
+                self._lateral[k0:n] = self.track.project(self.buf[k0:n, 1:3])[1]
+                self._projected = n
         return self._lateral[:n]
 
     def arrays(self, n: int) -> dict:
@@ -262,7 +266,8 @@ class Rows(dict):
 
     A recorder holds rows back and sends them in batches: the lateral error is
     projected only for the rows it sends, in a few large calls (a projection
-    per 1000-row chunk would cost more than one of the whole log).
+    per 1000-row chunk would cost more than one of the whole log).  Read it as
+    ``rows["lateral"]``: ``get``, ``in`` and ``dict(rows)`` see it only after that.
     """
 
     def __init__(self, view: LogView, n: int, **arrays):

@@ -45,6 +45,8 @@ def trial_metrics(log: dict, track: Track, dt: float, reached_goal: bool, limits
     fr_norm = np.linalg.norm(fr, axis=1)
     if lateral is None:
         _, lateral = track.project(pos)
+    elif np.shape(lateral) != (len(pos),):
+        raise ValueError(f"lateral has shape {np.shape(lateral)}, the log {len(pos)} rows")
     outside = np.abs(lateral) > 0.5 * track.width
     # disagreement: the component of the human force that opposes the robot force
     pushing = fr_norm > DISAGREEMENT_MIN_ROBOT_FORCE

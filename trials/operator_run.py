@@ -203,8 +203,12 @@ class TrialRun:
             self.info["realtime"] = dict(self.realtime)
         if self.record is not None:
             record, self.record = self.record, None
-            self.dispatch()
-            self.worker.close()
+            try:
+                self.dispatch()
+                self.worker.close()   # re-raises a recording job's error
+            except BaseException:
+                record.end(self.view.views(n), None, complete=False)
+                raise
             record.end(self.view.views(n), metrics if complete else None, complete=complete)
         return TrialResult(log=log, metrics=metrics, info=dict(self.info))
 

@@ -53,6 +53,7 @@ import re
 import sys
 import time
 import uuid
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -171,9 +172,10 @@ def default_recording_id(app_id: str, info: dict, track=None, reference=None, co
     The description is the canonical JSON (sorted keys) of the app id, the
     trial's ``info`` (controller, theta, human and its parameters, seed, dt,
     properties such as participant and trial index), the track's parameters,
-    the SHA-256 digest of the reference's arrays (once per reference) and the
-    controller's class and parameters (:func:`controller_config`), which with
-    the reference and dt determine its plan.  Identical trials get one id, so
+    the SHA-256 digest of the reference's arrays (once per reference), the
+    controller's class and parameters (:func:`controller_config`) and CRC-32s
+    of its planned schedule (``K_``, ``mean_``, ``ff_``).  A value JSON cannot
+    hold stands as its type's name, never as a ``repr`` with a memory address.  Identical trials get one id, so
     re-running a trial yields the same recording id; trials that differ in any
     of these get different ids, so the viewer never merges them.
 
@@ -203,7 +205,11 @@ def default_recording_id(app_id: str, info: dict, track=None, reference=None, co
             reference.t, reference.mean, reference.cov, reference.force_mean, reference.force_cov)))
     if controller is not None:
         doc["controller"] = controller_config(controller)
-    text = json.dumps(doc, default=_json_default, sort_keys=True, separators=(",", ":"))
+        # CRC-32 of the schedule (~0.3 ms, a seventh of SHA-256 here): plans that differ by
+        # something the parameters do not show (a private attribute, the plant) still differ
+        doc["plan_crc32"] = [None if a is None else (a.shape, zlib.crc32(np.ascontiguousarray(a)))
+                             for a in (getattr(controller, k, None) for k in ("K_", "mean_", "ff_"))]
+    text = json.dumps(doc, default=_id_json, sort_keys=True, separators=(",", ":"))
     return uuid.uuid5(_ID_NAMESPACE, text).hex
 
 
@@ -662,6 +668,14 @@ def reference_tube(reference, track, every: int = 10) -> tuple[np.ndarray, list[
     S = reference.cov[idx, 0:2, 0:2]
     half = 2.0 * np.sqrt(np.maximum(np.einsum("ki,kij,kj->k", n, S, n), 0.0))
     return mean, [mean + half[:, None] * n, mean - half[:, None] * n]
+
+
+def _id_json(value):
+    """JSON for a recording id: like :func:`_json_default`, but the same in every process."""
+    if isinstance(value, (np.ndarray, np.generic)):
+        return _json_default(value)
+    cls = type(value)
+    return f"<{cls.__module__}.{cls.__qualname__}>"
 
 
 def _json_default(value):

@@ -14,10 +14,13 @@ So one blueprint stream per (application id, layout) lives for the process;
 before each recording it receives the blueprint's chunks again (stored once,
 from a saved ``.rbl``) into a fresh in-memory sink, which becomes the new
 recording's default blueprint.  Sending stored chunks also replaces about 25
-``rr.log`` calls a file (~2.5 ms).  This needs four functions of
-``rerun_bindings`` that the public API does not expose; the project pins
-``rerun-sdk==0.41.*``, and ``tests/test_recording.py`` checks the written
-blueprint store against rerun's own path and that threads do not pile up.
+``rr.log`` calls a file (~2.5 ms).  Every recording of a process therefore holds
+the same blueprint store id and rows, as it holds the same layout; the viewer keeps
+one blueprint per application id anyway.  This needs four functions of
+``rerun_bindings`` and ``RecordingStream._from_native``, which the public API does
+not expose; the project pins ``rerun-sdk==0.41.*``, and ``tests/test_recording.py``
+checks the written blueprint store against rerun's own path and that threads do not
+pile up.
 """
 
 from __future__ import annotations

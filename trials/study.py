@@ -17,6 +17,7 @@ uninterrupted run.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import multiprocessing
@@ -273,7 +274,31 @@ def check_conditions(study: Study, index: int, out: Path) -> None:
 
 
 def _ignore_sigint():
+    """Worker initializer: the parent alone decides when a study stops."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        # spawned with SIGINT blocked (_sigint_blocked): a Ctrl-C pending since is dropped here
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+@contextlib.contextmanager
+def _sigint_blocked():
+    """SIGINT blocked while a local worker may be spawned (a ``submit``).
+
+    A spawned worker imports for 1-2 s before its initializer ignores SIGINT; it
+    inherits the blocked signal mask, so a Ctrl-C to the process group in that
+    time stays pending in it (and is dropped by the initializer) instead of
+    killing it and breaking the pool.  In the parent the Ctrl-C is only delayed
+    to the end of the submit, then stops the study as usual (:class:`_StopRequest`).
+    """
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 class _Pool:
@@ -304,7 +329,8 @@ class _Pool:
     def submit(self, fn, *args, **kwargs):
         if self.client is not None:
             return self.client.submit(fn, *args, pure=False, **kwargs)
-        return self.executor.submit(fn, *args, **kwargs)
+        with _sigint_blocked():
+            return self.executor.submit(fn, *args, **kwargs)
 
     def as_completed(self, futures):
         """Yield futures as they finish."""
@@ -377,7 +403,9 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
     Scripted participants run first (in ``workers`` processes or on the Dask
     ``scheduler``), then operator participants, one trial after another at one
     window opened with ``operator`` (the keyword arguments of
-    :func:`trials.operator.open_session`).
+    :func:`trials.operator.open_session`).  Local workers are spawned, not
+    forked: a script that calls this with ``workers > 1`` needs the usual
+    ``if __name__ == "__main__":`` guard.
 
     Returns
     -------

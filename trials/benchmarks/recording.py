@@ -115,7 +115,7 @@ def run(quick: bool = False) -> list[Row]:
                     f"<= {TARGET * 100:g}", ok),
                 Row(f"{label}: recording overhead (wall, median of {repeats} pairs)", m["paired_ratio"] * 100, "%"),
                 Row(f"{label}: recording overhead (CPU, all threads)", m["cpu_ratio"] * 100, "%"),
-                Row(f"{label}: of which per file (open, scene, properties, blueprint, close)", fixed * 1e3, "ms"),
+                Row(f"{label}: of which per file (open, blueprint, scene, properties, footer, release)", fixed * 1e3, "ms"),
                 Row(f"{label}: of which per 1 kHz step (signals and world)", per_step * 1e6, "us"),
                 Row(f"{label}: file size", m["bytes"] / 1e6, "MB"),
             ]
