@@ -47,8 +47,12 @@ def test_no_record_writes_no_rrd(tmp_path):
 
 def test_live_without_display_is_refused_before_writing(tmp_path, no_display, capsys):
     out = tmp_path / "live"
+    from trials.recording import viewer_listening
+
+    if viewer_listening():
+        pytest.skip("a Rerun viewer listens on port 9876 here: --live would stream to it")
     assert main(["trial", "--out", str(out), "--live"]) == 2
-    assert "needs a display" in capsys.readouterr().err
+    assert "--live needs a Rerun viewer" in capsys.readouterr().err
     assert not out.exists()
 
 

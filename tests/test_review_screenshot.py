@@ -5,6 +5,8 @@ The picture needs a graphics adapter (a GPU, or Mesa's lavapipe: Debian's
 skipped and the bad-input tests still run.
 """
 
+import time
+
 import numpy as np
 import pytest
 
@@ -83,3 +85,32 @@ def test_screenshot_bad_input_exits_2_and_writes_nothing(recorded, argv, message
 def test_screenshot_takes_one_recording_not_a_folder(recorded, capsys):
     assert main(["review", str(recorded.parent), "--screenshot", str(recorded.parent / "x.png")]) == 2
     assert "takes one recording" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_live_streams_a_trial_into_a_running_viewer(viewer, tmp_path):
+    """`--live` without a display: the trial streams to the (headless) viewer on port 9876,
+    which then holds the recording with both timelines, up to the trial's last step."""
+    from rerun.experimental import ViewerClient
+
+    from trials.recording import VIEWER_PORT, viewer_listening
+    from trials.viewer_shot import _quiet_viewer_env, viewer_executable
+
+    if viewer_listening():
+        pytest.skip(f"port {VIEWER_PORT} is taken here")
+    with _quiet_viewer_env():
+        client = ViewerClient.spawn(headless=True, port=VIEWER_PORT, hide_welcome_screen=True,
+                                    executable_path=viewer_executable())
+        try:
+            result = run_trial("none", seed=4, time_limit=1.5, record=Recorder(tmp_path / "live.rrd", live=True))
+            last_ns = int(round(result.log["t"][-1] * 1e9))
+            seen = {}
+            for _ in range(50):
+                seen = {t.name: t for r in client.get_state().recordings for t in r.timelines}
+                if "sim_time" in seen and seen["sim_time"].end == last_ns:
+                    break
+                time.sleep(0.1)
+            assert seen["sim_time"].end == last_ns
+            assert seen["tick"].end == len(result.log["t"]) - 1
+        finally:
+            client.quit()

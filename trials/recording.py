@@ -128,6 +128,30 @@ def display_available() -> bool:
     return True
 
 
+#: the port rerun's viewers and ``rr.GrpcSink()`` use by default
+VIEWER_PORT = 9876
+
+
+def viewer_listening(port: int = VIEWER_PORT) -> bool:
+    """Whether something accepts connections on ``127.0.0.1:port`` (a running Rerun viewer)."""
+    import socket
+
+    try:
+        with socket.create_connection(("127.0.0.1", port), timeout=0.2):
+            return True
+    except OSError:
+        return False
+
+
+def check_live() -> None:
+    """Raise InputError unless ``--live`` can stream: to a viewer listening on the default port,
+    or to one it spawns, which needs a display."""
+    if not viewer_listening() and not display_available():
+        raise InputError(f"--live needs a Rerun viewer: none listens on port {VIEWER_PORT}, and "
+                         "without a display (DISPLAY and WAYLAND_DISPLAY are unset) none can be opened; "
+                         "start one elsewhere (e.g. rerun --headless) or drop --live")
+
+
 def default_blueprint(window: bool = False):
     """The world view beside Fig. 7-style time series (gains, variances, forces, error).
 
@@ -241,8 +265,8 @@ class Recorder:
         what makes the trial (:func:`default_recording_id`), so the same trial
         run twice gets the same id, and another trial another one.
     live : bool
-        Also stream to a Rerun viewer (spawned if none listens on the default port).
-        Needs a display; never in CI.
+        Also stream to the Rerun viewer listening on port ``VIEWER_PORT``, or to
+        one spawned there (which needs a display).
     chunk_steps : int
         Rows between the loop's calls of :meth:`chunk`.
     batch_steps, max_wait : int, float
@@ -282,8 +306,8 @@ class Recorder:
                 raise InputError(f"{name} must be a positive integer, got {value!r}")
         if not (isinstance(max_wait, (int, float)) and max_wait >= 0):
             raise InputError(f"max_wait must be a non-negative number of seconds, got {max_wait!r}")
-        if live and not display_available():
-            raise InputError("--live needs a display for the viewer (DISPLAY and WAYLAND_DISPLAY are unset)")
+        if live:
+            check_live()
         self.app_id = app_id
         #: None until :meth:`begin` derives it, unless given
         self.recording_id = recording_id or None
@@ -313,7 +337,8 @@ class Recorder:
             self.recording_id = default_recording_id(self.app_id, self.info, track, reference, controller)
         sinks = [rr.FileSink(self.path)]
         if self.live:
-            rr.spawn(connect=False)
+            if not viewer_listening():
+                rr.spawn(connect=False, port=VIEWER_PORT)
             sinks.append(rr.GrpcSink())
         window = self.window_view
         rec = rerun_streams.open_stream(self.app_id, self.recording_id, sinks, ("window", window),

@@ -28,7 +28,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=Path("trial-out"), help="output folder (default: trial-out)")
     p.add_argument("--no-record", action="store_true", help="do not write the Rerun recording trial.rrd")
     p.add_argument("--live", action="store_true",
-                   help="also stream the recording to a Rerun viewer (spawned if needed; needs a display)")
+                   help="also stream the recording to the Rerun viewer on port 9876 (opened if none "
+                        "listens there, which needs a display)")
 
 
 def run(args) -> int:
@@ -39,10 +40,9 @@ def run(args) -> int:
     if args.live and args.no_record:
         raise InputError("--live streams the recording: it cannot be combined with --no-record")
     if args.live:
-        from trials.recording import display_available
+        from trials.recording import check_live
 
-        if not display_available():
-            raise InputError("--live needs a display for the viewer (DISPLAY and WAYLAND_DISPLAY are unset)")
+        check_live()
     params = {} if args.theta is None else {"theta": args.theta}
     # run_trial plans the controller: a theta past breakdown or a reference of another dt is
     # found there, after the folder exists; output_dir then removes the folder if it made it
