@@ -486,16 +486,26 @@ class Recorder:
 
     # -- helpers ----------------------------------------------------------------
     def _plan_arrays(self, reference, controller) -> None:
-        """Keep the schedules that the 1 kHz signals index (held past their end like the loop)."""
+        """The plan's 1 kHz signals as contiguous ``(T, w)`` arrays, built once per trial.
+
+        They do not depend on the trial's motion; each batch then sends slices of
+        them without copying (past their end the last row is held, as the loop does).
+        """
         K = getattr(controller, "K_", None)
         mean = getattr(controller, "mean_", None)
-        self._K = K if K is not None and K.shape[0] else None
-        self._mean = mean if mean is not None and mean.shape[0] else None
+        plan = {}
+        if mean is not None and mean.shape[0]:
+            plan["/signals/ref/pos"] = mean[:, 0:2]
+            plan["/signals/ref/vel"] = mean[:, 2:4]
+        if K is not None and K.shape[0]:
+            plan["/signals/gain/pos"] = K[:, _GAIN_POS[0], _GAIN_POS[1]]
+            plan["/signals/gain/vel"] = K[:, _GAIN_VEL[0], _GAIN_VEL[1]]
         if reference is not None:
-            self._var = (np.ascontiguousarray(np.diagonal(reference.cov, axis1=1, axis2=2)),
-                         np.ascontiguousarray(np.diagonal(reference.force_cov, axis1=1, axis2=2)))
-        else:
-            self._var = None
+            state = np.diagonal(reference.cov, axis1=1, axis2=2)
+            plan["/signals/var/pos"] = state[:, 0:2]
+            plan["/signals/var/vel"] = state[:, 2:4]
+            plan["/signals/var/force"] = np.diagonal(reference.force_cov, axis1=1, axis2=2)
+        self._plan = {path: np.ascontiguousarray(a, dtype=np.float64) for path, a in plan.items()}
 
     def _signal_blocks(self, log, k0, k1, pos):
         yield "/signals/pos", pos
@@ -503,22 +513,11 @@ class Recorder:
         yield "/signals/force/human", log["force_human"][k0:k1]
         yield "/signals/force/robot", log["force_robot"][k0:k1]
         yield "/signals/error", log["lateral"][k0:k1]
-        ticks = np.arange(k0, k1)
-        if self._mean is not None:
-            m = self._mean[np.minimum(ticks, self._mean.shape[0] - 1)]
-            yield "/signals/ref/pos", m[:, 0:2]
-            yield "/signals/ref/vel", m[:, 2:4]
-        if self._K is not None:
-            K = self._K[np.minimum(ticks, self._K.shape[0] - 1)]
-            yield "/signals/gain/pos", K[:, _GAIN_POS[0], _GAIN_POS[1]]
-            yield "/signals/gain/vel", K[:, _GAIN_VEL[0], _GAIN_VEL[1]]
-        if self._var is not None:
-            state, force = self._var
-            idx = np.minimum(ticks, state.shape[0] - 1)
-            s = state[idx]
-            yield "/signals/var/pos", s[:, 0:2]
-            yield "/signals/var/vel", s[:, 2:4]
-            yield "/signals/var/force", force[idx]
+        for path, a in self._plan.items():
+            if k1 <= a.shape[0]:
+                yield path, a[k0:k1]
+            else:
+                yield path, a[np.minimum(np.arange(k0, k1), a.shape[0] - 1)]
 
     def _send_properties(self) -> None:
         rr, rec, info = self._rr, self._rec, self.info
@@ -561,14 +560,8 @@ class Recorder:
 
     def signal_paths(self) -> list[str]:
         """The ``/signals/...`` entities this trial records (known after :meth:`begin`)."""
-        paths = ["/signals/pos", "/signals/vel", "/signals/force/human", "/signals/force/robot", "/signals/error"]
-        if self._mean is not None:
-            paths += ["/signals/ref/pos", "/signals/ref/vel"]
-        if self._K is not None:
-            paths += ["/signals/gain/pos", "/signals/gain/vel"]
-        if self._var is not None:
-            paths += ["/signals/var/pos", "/signals/var/vel", "/signals/var/force"]
-        return paths
+        return ["/signals/pos", "/signals/vel", "/signals/force/human", "/signals/force/robot",
+                "/signals/error", *self._plan]
 
 
 # -- record-batch fields, built once per process ---------------------------------------
