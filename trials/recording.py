@@ -486,26 +486,27 @@ class Recorder:
 
     # -- helpers ----------------------------------------------------------------
     def _plan_arrays(self, reference, controller) -> None:
-        """The plan's 1 kHz signals as contiguous ``(T, w)`` arrays, built once per trial.
+        """Where the plan's 1 kHz signals come from: ``path -> (source, take)``.
 
-        They do not depend on the trial's motion; each batch then sends slices of
-        them without copying (past their end the last row is held, as the loop does).
+        They do not depend on the trial's motion; each batch takes its rows of
+        the source (a view, no copy) and ``take`` picks the signal's columns.
+        Past the source's end the last row is held, as the loop does.
         """
         K = getattr(controller, "K_", None)
         mean = getattr(controller, "mean_", None)
         plan = {}
         if mean is not None and mean.shape[0]:
-            plan["/signals/ref/pos"] = mean[:, 0:2]
-            plan["/signals/ref/vel"] = mean[:, 2:4]
+            plan["/signals/ref/pos"] = (mean, lambda m: m[:, 0:2])
+            plan["/signals/ref/vel"] = (mean, lambda m: m[:, 2:4])
         if K is not None and K.shape[0]:
-            plan["/signals/gain/pos"] = K[:, _GAIN_POS[0], _GAIN_POS[1]]
-            plan["/signals/gain/vel"] = K[:, _GAIN_VEL[0], _GAIN_VEL[1]]
+            plan["/signals/gain/pos"] = (K, lambda g: g[:, _GAIN_POS[0], _GAIN_POS[1]])
+            plan["/signals/gain/vel"] = (K, lambda g: g[:, _GAIN_VEL[0], _GAIN_VEL[1]])
         if reference is not None:
-            state = np.diagonal(reference.cov, axis1=1, axis2=2)
-            plan["/signals/var/pos"] = state[:, 0:2]
-            plan["/signals/var/vel"] = state[:, 2:4]
-            plan["/signals/var/force"] = np.diagonal(reference.force_cov, axis1=1, axis2=2)
-        self._plan = {path: np.ascontiguousarray(a, dtype=np.float64) for path, a in plan.items()}
+            state = np.diagonal(reference.cov, axis1=1, axis2=2)          # views, not copies
+            plan["/signals/var/pos"] = (state, lambda v: v[:, 0:2])
+            plan["/signals/var/vel"] = (state, lambda v: v[:, 2:4])
+            plan["/signals/var/force"] = (np.diagonal(reference.force_cov, axis1=1, axis2=2), lambda v: v)
+        self._plan = plan
 
     def _signal_blocks(self, log, k0, k1, pos):
         yield "/signals/pos", pos
@@ -513,11 +514,10 @@ class Recorder:
         yield "/signals/force/human", log["force_human"][k0:k1]
         yield "/signals/force/robot", log["force_robot"][k0:k1]
         yield "/signals/error", log["lateral"][k0:k1]
-        for path, a in self._plan.items():
-            if k1 <= a.shape[0]:
-                yield path, a[k0:k1]
-            else:
-                yield path, a[np.minimum(np.arange(k0, k1), a.shape[0] - 1)]
+        for path, (source, take) in self._plan.items():
+            n = source.shape[0]
+            rows = source[k0:k1] if k1 <= n else source[np.minimum(np.arange(k0, k1), n - 1)]
+            yield path, take(rows)
 
     def _send_properties(self) -> None:
         rr, rec, info = self._rr, self._rec, self.info
