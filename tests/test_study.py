@@ -327,3 +327,12 @@ def test_ctrl_c_while_spawned_workers_start_stops_cleanly(finished, tmp_path):
     err = err.decode()
     assert proc.returncode == 130 and "interrupted" in err, err
     assert "Traceback" not in err and "internal error" not in err, err
+
+
+def test_workers_with_a_scheduler_exit_2(finished, tmp_path, capsys):
+    """--workers would be ignored on a Dask cluster: refused before anything is written."""
+    study = Path(finished).parent / "study.toml"
+    out = tmp_path / "out"
+    assert main(["study", str(study), "--out", str(out), "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"]) == 2
+    assert "--workers and --scheduler: give one" in capsys.readouterr().err
+    assert not out.exists()

@@ -36,6 +36,8 @@ def run(args) -> int:
     from trials.study import run_study  # heavy (matplotlib, scipy.stats, hmmlearn): only when run
 
     study = load_study(args.study)
+    if args.scheduler and args.workers != 1:
+        raise InputError("--workers and --scheduler: give one (the Dask cluster decides how many workers run)")
     if args.headless and not args.autopilot:
         raise InputError("--headless needs --autopilot PROFILE: nobody can move the object without a screen")
     if args.autopilot:
