@@ -72,9 +72,12 @@ def test_screenshot_shows_the_recording_at_the_asked_time(viewer, capsys):
     (["--at", "1"], "--at needs --screenshot"),
     (["--screenshot", "{dir}/x.jpg"], "is a PNG"),
     (["--screenshot", "{dir}/missing/x.png"], "does not exist"),
+    (["--screenshot", "{dir}/x.png", "--summary"], "in another call"),
+    (["--screenshot", "{dir}/folder.png"], "is a folder"),
 ])
 def test_screenshot_bad_input_exits_2_and_writes_nothing(recorded, argv, message, capsys):
     folder = recorded.parent
+    (folder / "folder.png").mkdir(exist_ok=True)   # a folder where the picture would go
     argv = [a.format(dir=folder) for a in argv]
     before = set(folder.iterdir())
     assert main(["review", str(recorded), *argv]) == 2
@@ -114,3 +117,16 @@ def test_live_streams_a_trial_into_a_running_viewer(viewer, tmp_path):
             assert seen["tick"].end == len(result.log["t"]) - 1
         finally:
             client.quit()
+
+
+def test_screenshot_of_a_recording_cut_inside_a_message(viewer, tmp_path, capsys):
+    """A writer killed inside a message leaves a partial tail that the viewer refuses: the
+    picture is taken of the complete messages, as `review --summary` reads them."""
+    data = viewer.read_bytes()
+    cut = tmp_path / "cut.rrd"
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    assert main(["review", str(cut), "--summary"]) == 0
+    assert "INCOMPLETE" in capsys.readouterr().out
+    out = tmp_path / "cut.png"
+    assert main(["review", str(cut), "--screenshot", str(out)]) == 0
+    assert out.stat().st_size > 10_000 and cut.read_bytes() == data[: int(len(data) * 0.6)]

@@ -333,6 +333,7 @@ def test_workers_with_a_scheduler_exit_2(finished, tmp_path, capsys):
     """--workers would be ignored on a Dask cluster: refused before anything is written."""
     study = Path(finished).parent / "study.toml"
     out = tmp_path / "out"
-    assert main(["study", str(study), "--out", str(out), "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"]) == 2
-    assert "--workers and --scheduler: give one" in capsys.readouterr().err
-    assert not out.exists()
+    for n in ("2", "1"):   # an explicit 1 too: it would be ignored all the same
+        assert main(["study", str(study), "--out", str(out), "--workers", n, "--scheduler", "tcp://127.0.0.1:1"]) == 2
+        assert "--workers and --scheduler: give one" in capsys.readouterr().err
+        assert not out.exists()

@@ -69,8 +69,9 @@ BATCH_STEPS = 5000
 MAX_WAIT = 0.5
 #: display rate of the world entities, Hz
 DISPLAY_RATE = 60.0
-#: length of a force arrow per newton, m/N (10 N is 1 cm; 100 N, the sensor limit, is 10 cm)
-ARROW_SCALE = 1e-3
+#: length of a force arrow per newton, m/N (as in the window: a typical 4 N is 8 mm, twice the
+#: object's radius; 100 N, the sensor limit, is 20 cm)
+ARROW_SCALE = 2e-3
 #: radius of the drawn object, m
 MASS_RADIUS = 0.004
 #: application id of recordings outside a study
@@ -149,7 +150,7 @@ def check_live() -> None:
     if not viewer_listening() and not display_available():
         raise InputError(f"--live needs a Rerun viewer: none listens on port {VIEWER_PORT}, and "
                          "without a display (DISPLAY and WAYLAND_DISPLAY are unset) none can be opened; "
-                         "start one elsewhere (e.g. rerun --headless) or drop --live")
+                         "start one elsewhere (e.g. python -m rerun_cli --headless) or drop --live")
 
 
 def default_blueprint(window: bool = False):
@@ -338,7 +339,13 @@ class Recorder:
         sinks = [rr.FileSink(self.path)]
         if self.live:
             if not viewer_listening():
-                rr.spawn(connect=False, port=VIEWER_PORT)
+                # before the sink connects (what it sends to no listener is lost); rr.spawn does
+                # nothing without an enabled recording, and this project never makes a global
+                # one (rr.init): a throwaway stream stands in (released with the others)
+                from trials.viewer_shot import viewer_executable
+
+                rr.spawn(connect=False, port=VIEWER_PORT, recording=rr.RecordingStream(self.app_id),
+                         executable_path=viewer_executable())
             sinks.append(rr.GrpcSink())
         window = self.window_view
         rec = rerun_streams.open_stream(self.app_id, self.recording_id, sinks, ("window", window),

@@ -61,6 +61,8 @@ def run(args) -> int:
     if args.at is not None and args.screenshot is None:
         raise InputError("--at needs --screenshot")
     if args.screenshot is not None:
+        if args.summary or args.print_command:
+            raise InputError("--screenshot takes a picture; give --summary or --print-command in another call")
         if args.target.is_dir():
             raise InputError(f"--screenshot takes one recording, not a folder ({args.target})")
         if args.screenshot.suffix.lower() != ".png":

@@ -15,7 +15,7 @@ HELP = "run (or resume) a study: acquisition, practice and evaluation trials, in
 def add_arguments(p):
     p.add_argument("study", type=Path, help="the study file (TOML; see README, 'Study file')")
     p.add_argument("--out", type=Path, required=True, help="output folder; re-run the same command to resume")
-    p.add_argument("--workers", type=worker_count, default=1,
+    p.add_argument("--workers", type=worker_count, default=None,
                    help=f"local worker processes, at most {WORKERS_PER_CPU} per CPU ({max_workers()} here; default: 1)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run trials on a Dask distributed scheduler, e.g. tcp://host:8786 "
@@ -36,7 +36,7 @@ def run(args) -> int:
     from trials.study import run_study  # heavy (matplotlib, scipy.stats, hmmlearn): only when run
 
     study = load_study(args.study)
-    if args.scheduler and args.workers != 1:
+    if args.scheduler and args.workers is not None:
         raise InputError("--workers and --scheduler: give one (the Dask cluster decides how many workers run)")
     if args.headless and not args.autopilot:
         raise InputError("--headless needs --autopilot PROFILE: nobody can move the object without a screen")
@@ -44,7 +44,7 @@ def run(args) -> int:
         profile_params(args.autopilot)
     operator = {"input_name": args.input, "headless": args.headless, "autopilot": args.autopilot,
                 "frames": not args.no_frames}
-    summary = run_study(study, args.out, workers=args.workers, scheduler=args.scheduler,
+    summary = run_study(study, args.out, workers=args.workers or 1, scheduler=args.scheduler,
                         restart=args.restart, record=not args.no_record, operator=operator)
     print(f"study {study.name}: {summary['ran']} trials run, {summary['skipped']} already finished, "
           f"{summary['total']} in all -> {args.out / 'trials.csv'}")
