@@ -186,22 +186,11 @@ class Controller:
                 -(self._ky[kk] * (y - self._my[km]) + self._kvy[kk] * (vy - self._mvy[km])))
 
     def _force_ff(self, k: int, x: float, y: float, vx: float, vy: float) -> tuple[float, float]:
-        """Robot force with feed-forward, ``-K[k] (xi[k] - mean[k]) - ff[k]`` in N."""
+        """Robot force with feed-forward, ``-K[k] (xi[k] - mean[k]) - ff[k]`` in N (none past the plan)."""
+        fx, fy = self._force_rows(k, x, y, vx, vy)
         if k < self._nK:
-            kk = k
-            fx, fy = self._ff_cols[0][k], self._ff_cols[1][k]
-        else:
-            kk = self._nK - 1
-            fx = fy = 0.0
-        km = k if k < self._nM else self._nM - 1
-        g0, g1, g2, g3, g4, g5, g6, g7 = self._K_cols
-        mx, my, mvx, mvy = self._mean_cols
-        ex = x - mx[km]
-        ey = y - my[km]
-        evx = vx - mvx[km]
-        evy = vy - mvy[km]
-        return (-(g0[kk] * ex + g1[kk] * ey + g2[kk] * evx + g3[kk] * evy) - fx,
-                -(g4[kk] * ex + g5[kk] * ey + g6[kk] * evx + g7[kk] * evy) - fy)
+            return fx - self._ff_cols[0][k], fy - self._ff_cols[1][k]
+        return fx, fy
 
 
 class NoAssist(Controller):
