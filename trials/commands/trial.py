@@ -39,10 +39,6 @@ def run(args) -> int:
     reference = Reference.load(args.reference) if args.reference else None
     if args.live and args.no_record:
         raise InputError("--live streams the recording: it cannot be combined with --no-record")
-    if args.live:
-        from trials.recording import check_live
-
-        check_live()
     params = {} if args.theta is None else {"theta": args.theta}
     # run_trial plans the controller: a theta past breakdown or a reference of another dt is
     # found there, after the folder exists; output_dir then removes the folder if it made it
