@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import numpy as np
@@ -182,6 +183,7 @@ KILLED = textwrap.dedent("""
     import os, signal, sys, time
     sys.path.insert(0, {root!r})
     from tests.test_recording import FailingHuman
+    from trials import recorder_service
     from trials.loop import run_trial
     from trials.recording import Recorder
 
@@ -189,6 +191,8 @@ KILLED = textwrap.dedent("""
         def force(self, k, x, y, vx, vy):
             if k == self.stop:
                 time.sleep(1.0)       # a real-time trial spends 1 s per chunk; let the writer finish
+                if {both!r}:
+                    os.kill(recorder_service.get().proc.pid, signal.SIGKILL)
                 os.kill(os.getpid(), signal.SIGKILL)
             return super().force(k, x, y, vx, vy)
 
@@ -196,19 +200,30 @@ KILLED = textwrap.dedent("""
 """)
 
 
+@pytest.mark.parametrize("both", [False, True], ids=["trial-killed", "trial-and-recorder-killed"])
 @pytest.mark.parametrize("options", [{}, {"batch_steps": 10**6, "max_wait": 0.0}],
                          ids=["batched", "real-time"])
-def test_killed_process_leaves_a_readable_incomplete_recording(tmp_path, options):
-    """Killed after the chunk at 5000 rows: rows sent in batches of 5000 (a fast scripted
-    trial) or at every chunk (a real-time session) are all in the file."""
+def test_killed_process_leaves_a_readable_incomplete_recording(tmp_path, options, both):
+    """Killed after the chunk at 5000 rows: rows handed over in batches of 5000 (a fast scripted
+    trial) or at every chunk (a real-time session) are all in the file.  The recorder process
+    outlives a killed trial and closes the file as interrupted, with its footer; killed too
+    (say by ``kill -9`` on both), it leaves the file without footer, still marked running."""
     stop = 5 * CHUNK_STEPS + 300
     path = tmp_path / "trial.rrd"
-    script = KILLED.format(root=str(ROOT), stop=stop, path=str(path), options=options)
+    script = KILLED.format(root=str(ROOT), stop=stop, path=str(path), options=options, both=both)
     proc = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, timeout=120)
     assert proc.returncode == -signal.SIGKILL, proc.stderr.decode()[-2000:]
+    if not both:   # the recorder closes the file once it notices that the trial is gone
+        for _ in range(100):
+            if read_recording(path).footer:
+                break
+            time.sleep(0.1)
     rec = read_recording(path)
-    assert not rec.footer and rec.status == "running" and not rec.complete
-    assert rec.rows == 5 * CHUNK_STEPS    # every chunk sent before the kill
+    if both:
+        assert not rec.footer and rec.status == "running" and not rec.complete
+    else:
+        assert rec.footer and rec.status == "interrupted" and not rec.complete
+    assert rec.rows == 5 * CHUNK_STEPS    # every chunk handed over before the kill
     full = run_trial("none", human=FailingHuman(-1, None), seed=0).log
     log = rec.trial_log()
     for key in ("pos", "vel", "force_human", "force_robot"):
@@ -346,32 +361,47 @@ def test_stored_blueprint_writes_the_same_blueprint_store(tmp_path):
 @pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="counts threads through /proc")
 def test_recordings_do_not_leave_threads_behind(tmp_path):
     """rerun-sdk 0.41 keeps 2 threads per dropped stream and per default blueprint unless the
-    recorder releases them: 12 recorded trials must not add threads."""
+    recorder releases them: 12 recorded trials must not add threads to the recorder process,
+    and the trial's own process runs no Rerun threads at all."""
     import os
+
+    from trials import recorder_service
 
     def threads():
         return len(os.listdir("/proc/self/task"))
 
     run_trial("none", seed=1, time_limit=0.05, record=Recorder(tmp_path / "warm.rrd"))
-    before = threads()
+    recorder = recorder_service.get()
+    before, recorder_before = threads(), recorder.ping()[1]
     for i in range(12):
         run_trial("none", seed=i, time_limit=0.05, record=Recorder(tmp_path / f"{i}.rrd", app_id="assistlab-leak"))
-    # one kept blueprint stream for the new app id (2 threads); without the release: +48
-    assert threads() - before <= 2
+    assert recorder_service.get() is recorder
+    # one kept blueprint stream for the new app id (2 threads); without the release: +24 or more
+    assert recorder.ping()[1] - recorder_before <= 2
+    assert threads() == before
 
 
 def _record_in_fork(folder):
+    from trials import recorder_service
+
     path = folder / "child.rrd"
     run_trial("none", seed=2, time_limit=0.2, record=Recorder(path))
-    return read_recording(path).complete
+    return read_recording(path).complete, recorder_service.get().proc.pid
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="fork start method")
-def test_a_forked_child_records_after_its_parent_did(tmp_path):
-    """The parent's blueprint stream cannot be freed in a forked child (every flush there fails);
-    the child makes its own and leaves its closed streams be, instead of failing the trial."""
+def test_a_forked_child_records_through_its_own_recorder(tmp_path):
+    """A forked child must not write into its parent's recorder socket: it starts its own
+    recorder process, and the parent's keeps working after the child has gone."""
     import multiprocessing
 
+    from trials import recorder_service
+
     run_trial("none", seed=1, time_limit=0.2, record=Recorder(tmp_path / "parent.rrd"))
+    parent_recorder = recorder_service.get().proc.pid
     with multiprocessing.get_context("fork").Pool(1) as pool:
-        assert pool.apply(_record_in_fork, (tmp_path,)) is True
+        complete, child_recorder = pool.apply(_record_in_fork, (tmp_path,))
+    assert complete and child_recorder != parent_recorder
+    run_trial("none", seed=3, time_limit=0.2, record=Recorder(tmp_path / "again.rrd"))
+    assert recorder_service.get().proc.pid == parent_recorder
+    assert read_recording(tmp_path / "again.rrd").complete

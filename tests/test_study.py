@@ -204,7 +204,7 @@ def test_workers_give_identical_results(finished, tmp_path):
     recordings = sorted(out.rglob("*.rrd"))
     assert len(recordings) == len(rows(out))
     assert all(read_recording(path).complete for path in recordings)
-    # spawned, not forked (trials.rerun_streams: a forked worker could not release its streams)
+    # spawned, not forked (trials.study._Pool: each worker starts clean, with its own recorder process)
     from trials.study import _Pool
 
     pool = _Pool(2, None)

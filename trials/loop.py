@@ -47,9 +47,10 @@ class Recorder(Protocol):
 
     ``chunk`` and ``end`` get :meth:`LogView.views`: the trial arrays of the
     rows so far, plus ``lateral (n,)``, the signed lateral error (m) that the
-    metrics use too, computed once per row.  ``chunk(..., last=True)`` comes
-    once the trial has ended, before the metrics: a recorder sends its rest
-    then, so that writing it overlaps the metrics.
+    metrics use too, computed once per row when asked for (trials.recording
+    does not: its recorder process projects the rows itself, beside the trial).
+    ``chunk(..., last=True)`` comes once the trial has ended, before the
+    metrics: a recorder sends its rest then, so that writing it overlaps the metrics.
     """
 
     chunk_steps: int

@@ -34,15 +34,25 @@ at the end, ``metrics``.  ``status`` is ``"running"`` from :meth:`Recorder.begin
 ``"complete"`` after a finished trial and ``"interrupted"`` after an exception or
 Ctrl-C; a killed process leaves ``"running"`` and a file without footer.
 
-Cost and safety: the loop hands over the log every ``chunk_steps`` rows; the
-rows go out as columns (per-row ``rr.log`` would cost more than the trial
-itself), all signals of a batch in one Arrow record batch, once ``batch_steps``
-rows wait or ``max_wait`` s have passed since the last send.  Rerun writes them
-to the file in the background, so a killed process keeps every batch sent
-before it died (``trials.rrd`` also reads a file cut inside a message); an
-exception or Ctrl-C reaches :meth:`Recorder.end`, which sends the rest, marks
-the trial ``interrupted`` and closes the file.  ``trials.benchmarks.recording``
-measures the overhead.
+Where the work happens: this module is the trial's side and never imports
+``rerun``.  The loop hands the log over every ``chunk_steps`` rows; the
+Recorder copies the rows into shared memory once ``batch_steps`` rows wait or
+``max_wait`` s have passed since the last hand-over, and tells this process's
+recorder process (:mod:`trials.recorder_service`, started with the first
+Recorder), which writes them with :mod:`trials.rerun_writer` on another core:
+all 1 kHz signals of a batch as one Arrow record batch (per-row ``rr.log``
+would cost more than the trial itself).  The trial pays for the copy and, at
+the end, for the wait until the file's last rows and footer are written
+(``trials.benchmarks.recording`` measures it).
+
+Faults: an exception or Ctrl-C reaches :meth:`Recorder.end`, which hands over
+the rest, marks the trial ``interrupted`` and waits for the file to be closed.
+A killed trial process loses only the rows not yet handed over: the recorder
+process notices, closes the file as ``interrupted`` and writes its footer.  If
+both are killed, the file keeps every batch written before (``trials.rrd`` also
+reads a file cut inside a message), still marked ``running``, without footer.
+A failure in the recorder process (it died, or Rerun refused something) is
+raised in the trial as :class:`trials.recorder_service.RecordingError`.
 """
 
 from __future__ import annotations
@@ -59,7 +69,7 @@ from pathlib import Path
 import numpy as np
 
 from models.errors import InputError
-from trials import rerun_streams
+from trials import recorder_service
 
 #: rows between the loop's calls of :meth:`Recorder.chunk` (1 s at 1 kHz)
 CHUNK_STEPS = 1000
@@ -97,13 +107,18 @@ SIGNALS = {
 _GAIN_POS = ([0, 1, 0, 1], [0, 1, 1, 0])
 _GAIN_VEL = ([0, 1, 0, 1], [2, 3, 3, 2])
 
-# the forces view holds human and robot together: their own names and hues, those of the
-# operator window's arrows (app.window.COLORS), x full and y lighter
-_HUMAN = (64, 214, 230)
-_ROBOT = (255, 122, 72)
-_COLORS = {"x": (31, 119, 180), "y": (214, 39, 40), "xy": (150, 150, 150), "yx": (90, 90, 90),
-           "lateral": (44, 160, 44), "human x": _HUMAN, "human y": (170, 240, 248),
-           "robot x": _ROBOT, "robot y": (255, 190, 160)}
+#: the plan's 1 kHz signals: entity -> (schedule, its columns), from the schedules ``mean``
+#: (the controller's ``mean_``, (T, 4)), ``K`` (``K_`` flattened row-major, (T-1, 8)),
+#: ``state_var`` and ``force_var`` (the diagonals of the reference's ``cov`` and ``force_cov``)
+PLAN_SIGNALS = {
+    "/signals/ref/pos": ("mean", [0, 1]),
+    "/signals/ref/vel": ("mean", [2, 3]),
+    "/signals/gain/pos": ("K", [4 * r + c for r, c in zip(*_GAIN_POS)]),
+    "/signals/gain/vel": ("K", [4 * r + c for r, c in zip(*_GAIN_VEL)]),
+    "/signals/var/pos": ("state_var", [0, 1]),
+    "/signals/var/vel": ("state_var", [2, 3]),
+    "/signals/var/force": ("force_var", [0, 1]),
+}
 
 #: trial properties taken from run_trial's info (``trial`` is an alias of ``trial_index``)
 PROPERTY_KEYS = ("participant", "condition", "controller", "theta", "seed", "trial_index", "human",
@@ -209,25 +224,12 @@ def default_recording_id(app_id: str, info: dict, track=None, reference=None, co
     str
         32 hex digits.
     """
-    import hashlib
-
-    def digest(*arrays) -> str | None:
-        present = [np.ascontiguousarray(a) for a in arrays if a is not None]
-        if not present:
-            return None
-        h = hashlib.sha256()
-        for a in present:
-            h.update(str((a.dtype.str, a.shape)).encode())
-            h.update(a.tobytes())
-        return h.hexdigest()
-
     doc = {"app_id": app_id, "info": info}
     if track is not None:
         doc["track"] = {k: getattr(track, k) for k in ("stem", "radius", "tail", "width", "duration")}
     if reference is not None:
         # a study records many trials of one reference: hash its ~3 MB once
-        doc["reference"] = _cached(("digest", id(reference)), lambda: (reference, digest(
-            reference.t, reference.mean, reference.cov, reference.force_mean, reference.force_cov)))
+        doc["reference"] = _reference_digest(reference)
     if controller is not None:
         doc["controller"] = controller_config(controller)
         # CRC-32 of the schedule (~0.3 ms, a seventh of SHA-256 here): plans that differ by
@@ -255,6 +257,10 @@ def controller_config(controller) -> dict:
 class Recorder:
     """Write one trial into a Rerun ``.rrd`` while it runs (the ``trials.loop.Recorder`` protocol).
 
+    The rows go to this process's recorder process (:mod:`trials.recorder_service`),
+    which writes the file beside the trial; :meth:`end` returns once the file is
+    closed, with its footer.
+
     Parameters
     ----------
     path : path-like
@@ -271,9 +277,9 @@ class Recorder:
     chunk_steps : int
         Rows between the loop's calls of :meth:`chunk`.
     batch_steps, max_wait : int, float
-        Rows are sent once ``batch_steps`` of them wait or ``max_wait`` s have
-        passed since the last send (checked at every chunk), so a killed process
-        loses at most ``batch_steps`` rows, and in a real-time session at most
+        Rows are handed over once ``batch_steps`` of them wait or ``max_wait`` s
+        have passed since the last hand-over (checked at every chunk), so a killed
+        trial loses at most ``batch_steps`` rows, and a real-time session at most
         about ``chunk_steps`` rows.
     properties : dict, optional
         Extra trial properties (participant, condition, trial_index, ...); they
@@ -283,7 +289,8 @@ class Recorder:
     ----------
     path : Path
     rows_sent : int
-        Rows of the trial log written so far.
+        Rows of the trial log handed to the recorder so far (after :meth:`end`:
+        the rows in the file).
     status : str
         ``"new"``, ``"running"``, ``"complete"`` or ``"interrupted"``.
     """
@@ -320,214 +327,131 @@ class Recorder:
         self.properties = dict(properties or {})
         self.rows_sent = 0
         self.status = "new"
-        self._rec = None
+        self._token = None
+        # started now, so that it starts up while the controller plans
+        self._service = recorder_service.get()
 
     # -- protocol ---------------------------------------------------------------
     def begin(self, info: dict, track, reference, controller) -> None:
-        """Open the file and write the static scene, the properties and the series styles."""
-        import rerun as rr
-
-        self._rr = rr
+        """Open the file: the static scene, the properties and the series styles go first."""
         self.info = dict(info)
         self.info.update(self.properties)
         self.track = track
-        self.dt = float(self.info.get("dt", 1e-3))
-        self._dt_ns = int(round(self.dt * 1e9))
-        self._stride = max(1, int(round(1.0 / (DISPLAY_RATE * self.dt))))
+        dt = float(self.info.get("dt", 1e-3))
         if self.recording_id is None:
             self.recording_id = default_recording_id(self.app_id, self.info, track, reference, controller)
-        sinks = [rr.FileSink(self.path)]
-        if self.live:
-            if not viewer_listening():
-                # before the sink connects (what it sends to no listener is lost); rr.spawn does
-                # nothing without an enabled recording, and this project never makes a global
-                # one (rr.init): a throwaway stream stands in (released with the others)
-                from trials.viewer_shot import viewer_executable
-
-                rr.spawn(connect=False, port=VIEWER_PORT, recording=rr.RecordingStream(self.app_id),
-                         executable_path=viewer_executable())
-            sinks.append(rr.GrpcSink())
-        window = self.window_view
-        rec = rerun_streams.open_stream(self.app_id, self.recording_id, sinks, ("window", window),
-                                        lambda: default_blueprint(window=window))
-        self._rec = rec
+        track_params = {k: getattr(track, k) for k in ("stem", "radius", "tail", "width", "duration")}
+        tube_key = tube = None
+        if reference is not None:
+            tube_key = (_reference_digest(reference), tuple(sorted(track_params.items())))
+            tube = _cached(("tube", id(reference), track), lambda: (reference, reference_tube(reference, track)))
+        plan = self._plan_arrays(reference, controller)
+        self._plan_paths = tuple(path for path, (source, _) in PLAN_SIGNALS.items() if source in plan)
+        properties, name = self._properties()
+        spec = {"path": str(self.path), "app_id": self.app_id, "recording_id": self.recording_id,
+                "live": self.live, "window_view": self.window_view, "dt": dt, "properties": properties,
+                "name": name, "track": track_params, "tube_key": tube_key, "tube": tube,
+                "plan_paths": self._plan_paths}
+        self._service = recorder_service.get()
+        self._token = self._service.open(spec, plan)
         self._last_send = time.monotonic()
         self.rows_sent = 0
         self.status = "running"
-        import pyarrow as pa
-
-        self._pa = pa
-        self._scalars = rr.Scalars.descriptor_scalars()
-        self._positions = rr.Points2D.descriptor_positions()
-        self._origins = rr.Arrows2D.descriptor_origins()
-        self._vectors = rr.Arrows2D.descriptor_vectors()
-        self._vec2_type = rr.components.Position2DBatch([[0.0, 0.0]]).as_arrow_array().type
-        self._offsets = {}
-
-        try:
-            self._plan_arrays(reference, controller)
-            self._send_properties()
-            self._send_static(track, reference)
-        except BaseException:
-            # the loop calls end() only once the trial runs: close the file here
-            self._rec = None
-            rec.disconnect()
-            del rec
-            rerun_streams.release_closed_streams()
-            raise
 
     def chunk(self, log: dict, k0: int, k1: int, last: bool = False) -> None:
-        """New rows ``k0:k1``: send every row not yet sent, unless they are few and recent.
+        """New rows ``k0:k1``: hand over every row not yet handed over, unless they are few and recent.
 
-        Rows are held back while fewer than ``batch_steps`` wait and the last send
-        is less than ``max_wait`` s ago: a scripted trial (hundreds of times faster
-        than real time) then goes out in a few large batches, which costs far less
-        than many small ones, while a real-time session sends every chunk.
-        ``last=True`` (the trial has ended) sends the rest at once.
+        Rows are held back while fewer than ``batch_steps`` wait and the last
+        hand-over is less than ``max_wait`` s ago: a scripted trial (hundreds of
+        times faster than real time) then goes out in a few large batches, which
+        cost Rerun far less than many small ones, while a real-time session sends
+        every chunk.  ``last=True`` (the trial has ended) hands over the rest at once.
+        A failure of the recorder so far is raised here (RecordingError).
         """
-        if self._rec is None or k1 <= self.rows_sent:
+        if self._token is None or k1 <= self.rows_sent:
             return
         if (last or k1 - self.rows_sent >= self.batch_steps
                 or time.monotonic() - self._last_send >= self.max_wait):
-            self._send_rows(log, self.rows_sent, k1)
+            try:
+                message = self._service.error(self._token)
+                if message is None:
+                    self._hand_over(log, self.rows_sent, k1)
+            except recorder_service.RecordingError as exc:
+                message = str(exc)
+            if message is not None:
+                raise recorder_service.RecordingError(f"{self.path}: {message}")
 
-    def _send_rows(self, log: dict, k0: int, k1: int) -> None:
-        """Send rows ``k0:k1`` of the log (every signal, and the world at display rate).
-
-        One Arrow record batch carries all 1 kHz signals of the chunk and one the
-        world entities: Rerun splits each into one chunk per entity (the
-        ``rerun:*`` field metadata name entity, archetype and component), at a
-        fraction of the cost of one ``send_columns`` call per entity.
-        """
-        if self._rec is None or k1 <= k0:
-            return
-        pa, rec = self._pa, self._rec
-        ticks = np.arange(k0, k1, dtype=np.int64)
-        pos = log["pos"][k0:k1]
-        columns = []
-        for path, block in self._signal_blocks(log, k0, k1, pos):
-            block = np.ascontiguousarray(block, dtype=np.float64)
-            width = 1 if block.ndim == 1 else block.shape[1]
-            columns.append((path, self._scalars, pa.array(block.reshape(-1), type=pa.float64()), width))
-        rec.send_record_batch(self._batch(ticks, columns), index=["sim_time", "tick"])
-        # world entities at display rate: the rows k with k % stride == 0
-        first = -(-k0 // self._stride) * self._stride
-        if first < k1:
-            rows = np.arange(first, k1, self._stride)
-            sel = rows - k0
-            p = self._vec2(pos[sel])
-            columns = [("/world/mass", self._positions, p, 1), ("/world/force/human", self._origins, p, 1),
-                       ("/world/force/robot", self._origins, p, 1)]
-            for name, key in (("human", "force_human"), ("robot", "force_robot")):
-                vectors = self._vec2(ARROW_SCALE * log[key][k0:k1][sel])
-                columns.append((f"/world/force/{name}", self._vectors, vectors, 1))
-            rec.send_record_batch(self._batch(rows, columns), index=["sim_time", "tick"])
-        self.rows_sent = k1
+    def _hand_over(self, log: dict, k0: int, k1: int) -> None:
+        if k1 > k0:
+            self._service.rows(self._token, k0, k1, log)
+            self.rows_sent = k1
         self._last_send = time.monotonic()
 
-    def _vec2(self, xy: np.ndarray):
-        """(n, 2) -> the arrow array of n Vec2D (float32, as the viewer stores positions)."""
-        pa = self._pa
-        flat = pa.array(np.ascontiguousarray(xy, dtype=np.float32).reshape(-1), type=pa.float32())
-        return pa.FixedSizeListArray.from_arrays(flat, type=self._vec2_type)
-
-    def _batch(self, ticks: np.ndarray, columns):
-        """A record batch: the ``sim_time`` (int ns) and ``tick`` timelines, then one list column per
-        (entity, component descriptor, flat values, instances per row)."""
-        pa = self._pa
-        n = ticks.shape[0]
-        arrays = [pa.array(ticks * self._dt_ns, type=pa.int64()).view(pa.duration("ns")),
-                  pa.array(ticks, type=pa.int64())]
-        fields = _timeline_fields()
-        for path, descriptor, values, width in columns:
-            key = (width, n)
-            if key not in self._offsets:
-                self._offsets[key] = pa.array(np.arange(0, width * n + 1, width, dtype=np.int32))
-            arrays.append(pa.ListArray.from_arrays(self._offsets[key], values))
-            fields.append(_component_field(path, descriptor, values.type))
-        return pa.RecordBatch.from_arrays(arrays, schema=pa.schema(fields))
-
     def end(self, log: dict, metrics: dict | None, complete: bool) -> None:
-        """Send the rows not yet sent, the final status and the metrics; close the file.
+        """Hand over the rows not yet handed over, the final status and the metrics; wait until
+        the file is closed.
 
         Never raises on behalf of the recording when the trial itself failed: the
         trial's exception is the one that matters.
         """
-        if self._rec is None:
+        if self._token is None:
             return
-        rec = self._rec
+        token, self._token = self._token, None
+        status = "complete" if complete else "interrupted"
         try:
             n = int(log["t"].shape[0])
-            if n > self.rows_sent:
-                self._send_rows(log, self.rows_sent, n)
-            self.status = "complete" if complete else "interrupted"
-            rr = self._rr
-            chunks = [_property(rr, "trial", {"status": self.status, "rows": np.int64(self.rows_sent)})]
-            if metrics:
-                chunks.append(_property(rr, "metrics", {k: float(v) for k, v in metrics.items()}))
-            rec.send_chunks(chunks)
+            self._token = token
+            try:
+                if n > self.rows_sent:
+                    self._hand_over(log, self.rows_sent, n)
+            finally:
+                self._token = None
+            self.status = status
+            self.rows_sent = self._service.close(token, status, metrics)
+        except recorder_service.RecordingError as exc:
+            self.status = "interrupted"
+            if complete:
+                raise recorder_service.RecordingError(f"{self.path}: {exc}") from None
         except Exception:
+            self.status = "interrupted"
             if complete:
                 raise
-        finally:
-            self._rec = None
-            rec.disconnect()
-            del rec
-            rerun_streams.release_closed_streams()
 
     def send_jpeg(self, entity: str, k: int, jpeg: bytes) -> bool:
         """Log one JPEG image (``rr.EncodedImage``) under ``entity`` at step ``k``.
 
         At ``sim_time = k dt`` and ``tick = k``, beside the signals.  Sends nothing
         and returns False while the file is not open (before :meth:`begin`, after
-        :meth:`end`); returns True once sent.
+        :meth:`end`); returns True once handed over.
         """
-        if self._rec is None:
+        token = self._token
+        if token is None:
             return False
-        rr = self._rr
-        ticks = np.array([k], dtype=np.int64)
-        index = [rr.TimeColumn("sim_time", duration=(ticks * self._dt_ns).astype("timedelta64[ns]")),
-                 rr.TimeColumn("tick", sequence=ticks)]
-        self._rec.send_columns(entity, index, rr.EncodedImage.columns(blob=[jpeg], media_type=["image/jpeg"]))
+        self._service.send(("jpeg", token, entity, int(k), bytes(jpeg)))
         return True
 
     # -- helpers ----------------------------------------------------------------
-    def _plan_arrays(self, reference, controller) -> None:
-        """Where the plan's 1 kHz signals come from: ``path -> (source, take)``.
+    def _plan_arrays(self, reference, controller) -> dict:
+        """The schedules of the plan's 1 kHz signals (``PLAN_SIGNALS``): name -> (T, width) array.
 
-        They do not depend on the trial's motion; each batch takes its rows of
-        the source (a view, no copy) and ``take`` picks the signal's columns.
-        Past the source's end the last row is held, as the loop does.
+        They do not depend on the trial's motion; the recorder takes each
+        batch's rows from them, holding the last row past the end, as the loop does.
         """
         K = getattr(controller, "K_", None)
         mean = getattr(controller, "mean_", None)
         plan = {}
         if mean is not None and mean.shape[0]:
-            plan["/signals/ref/pos"] = (mean, lambda m: m[:, 0:2])
-            plan["/signals/ref/vel"] = (mean, lambda m: m[:, 2:4])
+            plan["mean"] = mean
         if K is not None and K.shape[0]:
-            plan["/signals/gain/pos"] = (K, lambda g: g[:, _GAIN_POS[0], _GAIN_POS[1]])
-            plan["/signals/gain/vel"] = (K, lambda g: g[:, _GAIN_VEL[0], _GAIN_VEL[1]])
+            plan["K"] = K.reshape(K.shape[0], -1)
         if reference is not None:
-            state = np.diagonal(reference.cov, axis1=1, axis2=2)          # views, not copies
-            plan["/signals/var/pos"] = (state, lambda v: v[:, 0:2])
-            plan["/signals/var/vel"] = (state, lambda v: v[:, 2:4])
-            plan["/signals/var/force"] = (np.diagonal(reference.force_cov, axis1=1, axis2=2), lambda v: v)
-        self._plan = plan
+            plan["state_var"] = np.diagonal(reference.cov, axis1=1, axis2=2)
+            plan["force_var"] = np.diagonal(reference.force_cov, axis1=1, axis2=2)
+        return plan
 
-    def _signal_blocks(self, log, k0, k1, pos):
-        yield "/signals/pos", pos
-        yield "/signals/vel", log["vel"][k0:k1]
-        yield "/signals/force/human", log["force_human"][k0:k1]
-        yield "/signals/force/robot", log["force_robot"][k0:k1]
-        yield "/signals/error", log["lateral"][k0:k1]
-        for path, (source, take) in self._plan.items():
-            n = source.shape[0]
-            rows = source[k0:k1] if k1 <= n else source[np.minimum(np.arange(k0, k1), n - 1)]
-            yield path, take(rows)
-
-    def _send_properties(self) -> None:
-        rr, rec, info = self._rr, self._rec, self.info
+    def _properties(self) -> tuple[dict, str]:
+        """The ``trial`` property's values (str, int64 or float64 each) and the recording's name."""
+        info = self.info
         props = {}
         if "trial_index" not in info and "trial" in info:
             info["trial_index"] = info["trial"]
@@ -546,66 +470,27 @@ class Recorder:
             props[key] = value
         props["status"] = "running"
         props["info_json"] = json.dumps(info, default=_json_default, sort_keys=True)
-        t = self.track
-        # as chunks: they take the record batches' direct path to the file, so they come first
-        rec.send_chunks([_property(rr, "trial", props),
-                         _property(rr, "track", {k: getattr(t, k) for k in ("stem", "radius", "tail", "width",
-                                                                             "duration")})])
         name = " ".join(str(info[k]) for k in ("participant", "condition") if info.get(k) is not None)
         label = f"{name} {info['controller']}".strip()
         if info.get("trial_index") is not None:
             label += f" #{info['trial_index']}"
-        rec.send_recording_name(f"{label} seed {info.get('seed', '?')}")
-
-    def _send_static(self, track, reference) -> None:
-        """The scene and the series styles, as static chunks (built once per track and reference)."""
-        chunks = _scene_chunks(self._rr, track)
-        if reference is not None:
-            chunks = chunks + _reference_chunks(self._rr, reference, track)
-        chunks = chunks + _style_chunks(self._rr, tuple(self.signal_paths()))
-        self._rec.send_chunks(chunks)
+        return props, f"{label} seed {info.get('seed', '?')}"
 
     def signal_paths(self) -> list[str]:
         """The ``/signals/...`` entities this trial records (known after :meth:`begin`)."""
         return ["/signals/pos", "/signals/vel", "/signals/force/human", "/signals/force/robot",
-                "/signals/error", *self._plan]
+                "/signals/error", *self._plan_paths]
 
 
-# -- record-batch fields, built once per process ---------------------------------------
-
-_FIELDS: dict = {}
-
-
-def _timeline_fields() -> list:
-    """The ``sim_time`` (duration, ns) and ``tick`` (int64) fields."""
-    if "timelines" not in _FIELDS:
-        import pyarrow as pa
-
-        _FIELDS["timelines"] = (pa.field("sim_time", pa.duration("ns")), pa.field("tick", pa.int64()))
-    return list(_FIELDS["timelines"])
-
-
-def _component_field(path: str, descriptor, value_type):
-    """The list field of one component column, with the ``rerun:*`` metadata naming its entity."""
-    key = (path, descriptor.component, value_type)
-    if key not in _FIELDS:
-        import pyarrow as pa
-
-        _FIELDS[key] = pa.field(f"{path}:{descriptor.component}", pa.list_(value_type),
-                                metadata={"rerun:kind": "data", "rerun:entity_path": path,
-                                          "rerun:archetype": descriptor.archetype,
-                                          "rerun:component": descriptor.component,
-                                          "rerun:component_type": descriptor.component_type})
-    return _FIELDS[key]
-
-
-# -- static chunks, cached: a study records many trials of one track and a few references --
+# -- cached per reference: a study records many trials of one track and a few references --
 
 _CACHE: dict = {}
 _CACHE_SIZE = 16
 
 
 def _cached(key, build):
+    """``build()`` returns a tuple whose last item is the value; the rest keeps keyed objects alive
+    (so that an ``id()`` in a key is not reused while cached)."""
     if key not in _CACHE:
         if len(_CACHE) >= _CACHE_SIZE:
             _CACHE.pop(next(iter(_CACHE)))
@@ -613,61 +498,18 @@ def _cached(key, build):
     return _CACHE[key][-1]
 
 
-def _property(rr, name: str, values: dict):
-    """The recording property ``name`` holding ``values`` (str, int or float each).
+def _reference_digest(reference) -> str:
+    """SHA-256 over the reference's arrays (dtype, shape, bytes), once per reference."""
+    import hashlib
 
-    Each value goes to ``rr.AnyValues`` as a one-element batch: a bare scalar
-    is parsed by first failing to read it as a sequence, ~0.1 ms a value.
-    """
-    batches = {k: [v] if isinstance(v, str) else np.atleast_1d(v) for k, v in values.items()}
-    return rr.chunk.Chunk.from_property(name, rr.AnyValues(**batches))
-
-
-def _static(rr, path: str, archetype, instances: int, **fields):
-    """One static row of ``archetype`` at ``path`` holding ``instances`` instances."""
-    return rr.chunk.Chunk.from_columns(path, [], archetype.columns(**fields).partition([instances]))
-
-
-def _scene_chunks(rr, track) -> list:
-    def build():
-        left, right = track.corridor()
-        return (track, [
-            # the 2D view draws y downwards; mirror the world so that the 'p' stands upright
-            _static(rr, "/world", rr.Transform3D, 1, scale=[[1.0, -1.0, 1.0]]),
-            _static(rr, "/world/track", rr.LineStrips2D, 1, strips=[track.polyline()],
-                    colors=[(120, 120, 120)], radii=[0.0004]),
-            _static(rr, "/world/corridor", rr.LineStrips2D, 2, strips=[left, right],
-                    colors=[(60, 60, 60)] * 2, radii=[0.0003] * 2),
-            # light: the viewer's background is dark
-            _static(rr, "/world/mass", rr.Points2D, 1, radii=[MASS_RADIUS], colors=[(235, 235, 235)]),
-            _static(rr, "/world/force/human", rr.Arrows2D, 1, colors=[_HUMAN], radii=[0.0006]),
-            _static(rr, "/world/force/robot", rr.Arrows2D, 1, colors=[_ROBOT], radii=[0.0006]),
-        ])
-    return _cached(("scene", track), build)
-
-
-def _reference_chunks(rr, reference, track) -> list:
-    def build():
-        mean, tube = reference_tube(reference, track)
-        # the cache holds the reference itself, so that its id is not reused while cached
-        return (reference, track, [
-            _static(rr, "/world/reference/mean", rr.LineStrips2D, 1, strips=[mean],
-                    colors=[(148, 103, 189)], radii=[0.0003]),
-            _static(rr, "/world/reference/tube", rr.LineStrips2D, 2, strips=tube,
-                    colors=[(197, 176, 213)] * 2, radii=[0.0002] * 2),
-        ])
-    return _cached(("reference", id(reference), track), build)
-
-
-def _style_chunks(rr, paths: tuple) -> list:
-    def build():
-        out = []
-        for path in paths:
-            names = SIGNALS[path][0]
-            out.append(_static(rr, path, rr.SeriesLines, len(names), names=list(names),
-                               colors=[_COLORS[n] for n in names]))
-        return (out,)
-    return _cached(("styles", paths), build)
+    def digest():
+        h = hashlib.sha256()
+        for a in (reference.t, reference.mean, reference.cov, reference.force_mean, reference.force_cov):
+            a = np.ascontiguousarray(a)
+            h.update(str((a.dtype.str, a.shape)).encode())
+            h.update(a.tobytes())
+        return reference, h.hexdigest()
+    return _cached(("digest", id(reference)), digest)
 
 
 def reference_tube(reference, track, every: int = 10) -> tuple[np.ndarray, list[np.ndarray]]:

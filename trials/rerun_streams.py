@@ -1,5 +1,8 @@
 """Opening and closing one Rerun recording stream per trial, without leaks (rerun-sdk 0.41).
 
+Used by the recorder process (:mod:`trials.recorder_service`), which writes every
+recording of its trial process and lives as long as that process.
+
 Two things in rerun-sdk 0.41 make the plain path (``rec.set_sinks(FileSink(path),
 default_blueprint=bp)`` per trial, then ``rec.disconnect()``) unfit for a study
 of hundreds of trials, both measured here:

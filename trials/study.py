@@ -317,8 +317,8 @@ class _Pool:
             except (OSError, TimeoutError, ValueError) as exc:
                 raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
         elif workers > 1:
-            # spawned, not forked: a forked child inherits rerun's recording streams, which it
-            # can neither use nor free (trials.rerun_streams)
+            # spawned, not forked: a worker starts clean, with its own recorder process
+            # (trials.recorder_service), and no copy of the parent's sockets and threads
             self.executor = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint,
                                                 mp_context=multiprocessing.get_context("spawn"))
 

@@ -3,8 +3,11 @@
 The same trial (same controller, reference and seed) runs with and without a
 :class:`trials.recording.Recorder`, alternately; the best of each is compared,
 so a loaded machine slows both alike, and the median over the pairs is shown
-beside it.  The overhead includes opening and closing
-the file (the footer) and waiting for the background writer at the end.
+beside it.  The recording is written by the recorder process
+(:mod:`trials.recorder_service`) beside the trial; the overhead is what the
+trial's process spends on it (the copy of its rows, the plan, the recording id)
+plus its wait at the end for the file's last rows and footer.  The recorder's
+own CPU time per trial and its start-up (once per process) are shown too.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from app.world import DAMPING, DT, MASS
 from models.reference import Reference
 from trials.benchmarks import Row
 from trials.loop import run_trial
+from trials import recorder_service
 from trials.recording import Recorder
 
 TITLE = "Rerun recording (overhead on the trial)"
@@ -55,12 +59,15 @@ def overhead(controller: str, reference, repeats: int, folder: Path) -> dict:
 
     ``wall_ratio`` compares the best of each (the target's measure: a loaded
     machine only ever adds time); ``paired_ratio`` is the median over the
-    back-to-back pairs, which shows how much the best-of figure can be trusted.
+    back-to-back pairs, which shows how much the best-of figure can be trusted;
+    ``recorder_cpu`` is the recorder process's CPU time per recorded trial (s).
     """
     times = {"plain": [], "recorded": []}
     steps = size = 0
     _timed(controller, reference, None)  # warm up (imports, first file)
     _timed(controller, reference, Recorder(folder / "warm.rrd"))
+    recorder = recorder_service.get()
+    cpu0 = recorder.ping()[0]
     for i in range(repeats):
         # alternate which runs first, so that neither always follows the other
         for kind in (("plain", "recorded") if i % 2 == 0 else ("recorded", "plain")):
@@ -69,31 +76,23 @@ def overhead(controller: str, reference, repeats: int, folder: Path) -> dict:
             times[kind].append((wall, cpu))
             if record is not None:
                 size = record.path.stat().st_size
+    recorder_cpu = (recorder.ping()[0] - cpu0) / repeats
     plain, recorded = np.array(times["plain"]), np.array(times["recorded"])
     (pw, pc), (rw, rc) = plain.min(axis=0), recorded.min(axis=0)
     return {"steps": steps, "plain": pw, "recorded": rw, "wall_ratio": (rw - pw) / pw,
-            "cpu_ratio": (rc - pc) / pc, "bytes": size,
+            "cpu_ratio": (rc - pc) / pc, "recorder_cpu": recorder_cpu, "plain_cpu": pc, "bytes": size,
             "paired_ratio": float(np.median((recorded[:, 0] - plain[:, 0]) / plain[:, 0]))}
 
 
-def fixed_cost(reference, repeats: int, folder: Path) -> float:
-    """Best time of a recording without rows: open, properties, scene, blueprint, close (s)."""
-    import controllers
-    from app.world import World
-
-    ctrl = controllers.get("risk-averse" if reference is not None else "none")
-    A, B = World().model()
-    ctrl.plan(A, B, DT, reference)
-    info = {"controller": ctrl.name, "theta": ctrl.theta_, "seed": 0, "dt": DT}
-    empty = {"t": np.zeros(0)}
+def start_up(repeats: int = 3) -> float:
+    """Best time from starting a recorder process to its first answer (s): once per process."""
     best = np.inf
-    for i in range(repeats + 1):
-        rec = Recorder(folder / f"empty-{i}.rrd")
+    for _ in range(repeats):
         t0 = time.perf_counter()
-        rec.begin(info, Track(), reference, ctrl)
-        rec.end(empty, None, complete=True)
-        if i:  # the first one warms up
-            best = min(best, time.perf_counter() - t0)
+        process = recorder_service.RecorderProcess()
+        process.ping()
+        best = min(best, time.perf_counter() - t0)
+        process.shutdown()
     return best
 
 
@@ -105,8 +104,6 @@ def run(quick: bool = False) -> list[Row]:
                  ("risk-averse", track_reference(), "risk-averse with reference (every signal)"))
         for controller, reference, label in cases:
             m = overhead(controller, reference, repeats, Path(tmp))
-            fixed = fixed_cost(reference, repeats, Path(tmp))
-            per_step = (m["recorded"] - m["plain"] - fixed) / m["steps"]
             ok = m["wall_ratio"] <= TARGET
             rows += [
                 Row(f"{label}: trial without recording ({m['steps']} steps)", m["plain"] * 1e3, "ms"),
@@ -114,9 +111,10 @@ def run(quick: bool = False) -> list[Row]:
                 Row(f"{label}: recording overhead (wall)", m["wall_ratio"] * 100, "%",
                     f"<= {TARGET * 100:g}", ok),
                 Row(f"{label}: recording overhead (wall, median of {repeats} pairs)", m["paired_ratio"] * 100, "%"),
-                Row(f"{label}: recording overhead (CPU, all threads)", m["cpu_ratio"] * 100, "%"),
-                Row(f"{label}: of which per file (open, blueprint, scene, properties, footer, release)", fixed * 1e3, "ms"),
-                Row(f"{label}: of which per 1 kHz step (signals and world)", per_step * 1e6, "us"),
+                Row(f"{label}: recording overhead (CPU, trial process)", m["cpu_ratio"] * 100, "%"),
+                Row(f"{label}: recorder process CPU per trial (beside the trial)", m["recorder_cpu"] * 1e3, "ms"),
+                Row(f"{label}: recorder process CPU / trial CPU", m["recorder_cpu"] / m["plain_cpu"] * 100, "%"),
                 Row(f"{label}: file size", m["bytes"] / 1e6, "MB"),
             ]
+        rows.append(Row("recorder process start-up (once per process)", start_up() * 1e3, "ms"))
     return rows

@@ -1,0 +1,162 @@
+"""The recorder process (trials.recorder_service): recordings written beside the trial.
+
+Real trials, a real recorder process, files read back with ``rerun.chunk``.
+"""
+
+import os
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+import rerun as rr
+
+from tests.test_recording import FailingHuman
+from trials import recorder_service
+from trials.humans import ScriptedHuman
+from trials.loop import run_trial
+from trials.recorder_service import SEGMENT_ROWS, RecordingError
+from trials.recording import Recorder
+from trials.rrd import read_recording
+
+LOG_KEYS = ("t", "pos", "vel", "force_human", "force_robot")
+
+
+@pytest.fixture(autouse=True)
+def strict():
+    rr.set_strict_mode(True)
+    yield
+
+
+def assert_same_log(path, log):
+    back = read_recording(path).trial_log()
+    for key in LOG_KEYS:
+        assert np.array_equal(back[key], log[key]), key
+
+
+def test_the_trial_process_runs_no_rerun_stream(tmp_path):
+    """The trial's process only copies rows: rerun's threads live in the recorder process."""
+    run_trial("none", seed=1, time_limit=0.2, record=Recorder(tmp_path / "a.rrd"))
+    recorder = recorder_service.get()
+    assert recorder.proc.poll() is None and recorder.proc.pid != os.getpid()
+    assert recorder.ping()[1] > 1
+    assert read_recording(tmp_path / "a.rrd").complete
+
+
+def test_a_trial_longer_than_one_shared_segment_reads_back_bit_exact(tmp_path):
+    """Rows past SEGMENT_ROWS go to a second shared file; the recording holds every row."""
+    path = tmp_path / "long.rrd"
+    result = run_trial("none", seed=4, human_params={"duration": 40.0}, record=Recorder(path))
+    n = result.log["t"].shape[0]
+    assert n > SEGMENT_ROWS + 1000
+    rec = read_recording(path)
+    assert rec.complete and rec.rows == n
+    assert_same_log(path, result.log)
+    # and the next, short trial reuses the files and is right too
+    again = run_trial("none", seed=5, record=Recorder(tmp_path / "short.rrd"))
+    assert_same_log(tmp_path / "short.rrd", again.log)
+
+
+class _Meeting(FailingHuman):
+    """The leader, who waits at step ``stop`` until the other trial's human has got there too."""
+
+    def __init__(self, stop, barrier, seed):
+        super().__init__(stop, None, seed=seed)
+        self.barrier, self.leases = barrier, None
+
+    def force(self, k, x, y, vx, vy):
+        if k == self.stop:
+            self.barrier.wait(30)
+            self.leases = {t: tuple(lease.files()) for t, lease in recorder_service.get()._leases.items()}
+            self.barrier.wait(30)
+        return ScriptedHuman.force(self, k, x, y, vx, vy)
+
+
+def test_recordings_in_two_threads_at_once_each_hold_their_own_trial(tmp_path):
+    """A Dask worker runs tasks in threads: two recordings open at once must not share rows."""
+    run_trial("none", seed=1, time_limit=0.5, record=Recorder(tmp_path / "warm.rrd"))   # a lease in the pool
+    barrier = threading.Barrier(2)
+    humans = {seed: _Meeting(2500, barrier, seed) for seed in (11, 12)}
+    results = {}
+
+    def trial(seed):
+        results[seed] = run_trial("none", human=humans[seed], seed=seed,
+                                  record=Recorder(tmp_path / f"{seed}.rrd", batch_steps=1000))
+
+    threads = [threading.Thread(target=trial, args=(seed,)) for seed in humans]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    leases = humans[11].leases
+    assert len(leases) == 2 and len(set(leases.values())) == 2     # both open, each with its own files
+    assert not set.intersection(*(set(files) for files in leases.values()))
+    assert not np.array_equal(results[11].log["pos"][:2000], results[12].log["pos"][:2000])
+    for seed, result in results.items():
+        assert read_recording(tmp_path / f"{seed}.rrd").complete
+        assert_same_log(tmp_path / f"{seed}.rrd", result.log)
+
+
+class _KillRecorder(FailingHuman):
+    """The leader, who kills the recorder process when asked for the force of step ``stop``."""
+
+    def force(self, k, x, y, vx, vy):
+        if k == self.stop:
+            recorder = recorder_service.get()
+            os.kill(recorder.proc.pid, signal.SIGKILL)
+            recorder.proc.wait(10)
+        return ScriptedHuman.force(self, k, x, y, vx, vy)
+
+
+def test_a_dead_recorder_fails_the_trial_in_one_line_and_the_next_one_starts_afresh(tmp_path):
+    with pytest.raises(RecordingError) as err:
+        run_trial("none", human=_KillRecorder(3000, None), seed=0, record=Recorder(tmp_path / "dead.rrd",
+                                                                              batch_steps=1000))
+    message = str(err.value)
+    assert "\n" not in message and "recorder process" in message and "dead.rrd" in message
+    assert "-9" in message or "not answering" in message
+    result = run_trial("none", seed=1, record=Recorder(tmp_path / "next.rrd"))
+    assert read_recording(tmp_path / "next.rrd").complete
+    assert_same_log(tmp_path / "next.rrd", result.log)
+
+
+def test_a_recording_error_reaches_the_trial(tmp_path):
+    """An error inside the recorder process (here: the file's folder disappears before it is
+    opened there) comes back as RecordingError, not as a warning on the recorder's stderr."""
+    folder = tmp_path / "gone"
+    folder.mkdir()
+    rec = Recorder(folder / "trial.rrd")
+    recorder_service.get().ping()   # started, so that the open happens now
+    folder.rmdir()
+    with pytest.raises(RecordingError, match="trial.rrd"):
+        run_trial("none", seed=1, time_limit=2.0, record=rec)
+    # the recorder itself lives on
+    run_trial("none", seed=1, time_limit=0.2, record=Recorder(tmp_path / "ok.rrd"))
+    assert read_recording(tmp_path / "ok.rrd").complete
+
+
+def test_shared_files_are_removed_when_the_process_exits(tmp_path):
+    """Shared files of a process that exits normally do not stay behind in /dev/shm."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    script = (f"import sys; sys.path.insert(0, {str(root)!r})\n"
+              "from trials import recorder_service\n"
+              "from trials.loop import run_trial\n"
+              "from trials.recording import Recorder\n"
+              f"run_trial('none', seed=1, time_limit=1.0, record=Recorder({str(tmp_path / 'x.rrd')!r}))\n"
+              "p = recorder_service.get()\n"
+              "print(' '.join(p._free[0].files()), p.proc.pid)\n")
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, cwd=root)
+    assert out.returncode == 0, out.stderr
+    *files, pid = out.stdout.split()
+    assert files and all("assistlab-rec-" in f for f in files)
+    for _ in range(50):   # the recorder exits once its trial process has gone
+        if not Path(f"/proc/{pid}").exists():
+            break
+        time.sleep(0.1)
+    assert not any(os.path.exists(f) for f in files)
+    assert read_recording(tmp_path / "x.rrd").complete
