@@ -160,3 +160,89 @@ def test_shared_files_are_removed_when_the_process_exits(tmp_path):
         time.sleep(0.1)
     assert not any(os.path.exists(f) for f in files)
     assert read_recording(tmp_path / "x.rrd").complete
+
+
+def _script(root, body: str) -> str:
+    return f"import sys; sys.path.insert(0, {str(root)!r})\n" + body
+
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+
+
+def test_a_module_in_the_current_folder_does_not_shadow_the_recorders(tmp_path):
+    """The recorder process is started with -P: a random.py where the user works must not
+    replace the standard library's in it (it did: every recording failed)."""
+    import subprocess
+    import sys
+
+    (tmp_path / "random.py").write_text("raise ImportError('the random.py of the current folder')\n")
+    script = _script(ROOT, "from trials.loop import run_trial\nfrom trials.recording import Recorder\n"
+                     "run_trial('none', seed=1, time_limit=0.5, record=Recorder('t.rrd'))\n")
+    out = subprocess.run([sys.executable, "-P", "-c", script], cwd=tmp_path, capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert read_recording(tmp_path / "t.rrd").complete
+
+
+def test_a_stuck_recorder_is_replaced(tmp_path, monkeypatch):
+    """A recorder that stops answering fails the trial after CLOSE_TIMEOUT, once; it is killed and
+    the next trial gets a new one."""
+    run_trial("none", seed=1, time_limit=0.2, record=Recorder(tmp_path / "warm.rrd"))
+    stuck = recorder_service.get()
+    monkeypatch.setattr(recorder_service, "CLOSE_TIMEOUT", 2.0)
+    os.kill(stuck.proc.pid, signal.SIGSTOP)
+    try:
+        with pytest.raises(RecordingError, match="did not answer within 2 s"):
+            run_trial("none", seed=1, time_limit=0.5, record=Recorder(tmp_path / "stuck.rrd"))
+    finally:
+        if stuck.proc.poll() is None:
+            os.kill(stuck.proc.pid, signal.SIGCONT)
+    assert stuck.broken and stuck.proc.wait(10) is not None
+    result = run_trial("none", seed=2, time_limit=0.5, record=Recorder(tmp_path / "fresh.rrd"))
+    assert recorder_service.get() is not stuck
+    assert_same_log(tmp_path / "fresh.rrd", result.log)
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/fdinfo"), reason="reads fd flags through /proc")
+def test_the_recorders_socket_is_not_inherited_by_what_it_starts(tmp_path):
+    """A viewer that the recorder starts (--live) must not hold its socket: the trial process
+    would then not notice the recorder's death."""
+    run_trial("none", seed=1, time_limit=0.2, record=Recorder(tmp_path / "a.rrd"))
+    proc = recorder_service.get().proc
+    fd = int(proc.args[4])
+    flags = next(int(line.split()[1], 8) for line in open(f"/proc/{proc.pid}/fdinfo/{fd}")
+                 if line.startswith("flags:"))
+    assert flags & os.O_CLOEXEC
+
+
+def test_no_room_for_shared_memory_is_one_line(tmp_path):
+    """Where the shared files cannot get their blocks (full /dev/shm; here a file-size limit),
+    the trial says so in one line: no SIGBUS at the first write."""
+    import subprocess
+    import sys
+
+    script = _script(ROOT, "import resource, signal\n"
+                     "signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
+                     "resource.setrlimit(resource.RLIMIT_FSIZE, (100_000, 100_000))\n"
+                     "from trials.cli import main\n"
+                     f"sys.exit(main(['trial', '--controller', 'none', '--time-limit', '0.5', "
+                     f"'--out', {str(tmp_path / 'out')!r}]))\n")
+    out = subprocess.run([sys.executable, "-P", "-c", script], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 1, out.stderr[-2000:]
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "recording failed: no room for" in lines[0] and "shared memory" in lines[0]
+
+
+def test_threads_that_start_together_share_one_recorder():
+    import subprocess
+    import sys
+
+    script = _script(ROOT, "import threading\nfrom trials import recorder_service\n"
+                     "pids = []\n"
+                     "def go(): pids.append(recorder_service.get().proc.pid)\n"
+                     "ts = [threading.Thread(target=go) for _ in range(4)]\n"
+                     "[t.start() for t in ts]; [t.join() for t in ts]\n"
+                     "print(len(set(pids)))\n")
+    out = subprocess.run([sys.executable, "-P", "-c", script], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["1"]

@@ -210,6 +210,8 @@ def test_killed_process_leaves_a_readable_incomplete_recording(tmp_path, options
     (say by ``kill -9`` on both), it leaves the file without footer, still marked running."""
     stop = 5 * CHUNK_STEPS + 300
     path = tmp_path / "trial.rrd"
+    shared = Path("/dev/shm")
+    before = set(shared.glob("assistlab-rec-*"))
     script = KILLED.format(root=str(ROOT), stop=stop, path=str(path), options=options, both=both)
     proc = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, timeout=120)
     assert proc.returncode == -signal.SIGKILL, proc.stderr.decode()[-2000:]
@@ -224,6 +226,8 @@ def test_killed_process_leaves_a_readable_incomplete_recording(tmp_path, options
     else:
         assert rec.footer and rec.status == "interrupted" and not rec.complete
     assert rec.rows == 5 * CHUNK_STEPS    # every chunk handed over before the kill
+    # the recorder unlinks the shared files once it has mapped them: none is left behind
+    assert set(shared.glob("assistlab-rec-*")) <= before
     full = run_trial("none", human=FailingHuman(-1, None), seed=0).log
     log = rec.trial_log()
     for key in ("pos", "vel", "force_human", "force_robot"):

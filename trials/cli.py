@@ -17,6 +17,7 @@ import os
 import sys
 
 from models.errors import InputError
+from trials.recorder_service import RecordingError
 
 #: verb name -> module under trials.commands, in the order ``--help`` lists them
 VERBS = {
@@ -70,6 +71,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"assistlab {args.verb}: interrupted", file=sys.stderr)
         return 130
+    except RecordingError as exc:   # the recorder process died or refused (disk full, ...)
+        print(f"assistlab {args.verb}: recording failed: {exc}", file=sys.stderr)
+        return 1
     except (FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError) as exc:
         print(f"assistlab {args.verb}: {exc.filename or ''}: {exc.strerror}", file=sys.stderr)
         return 2

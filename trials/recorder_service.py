@@ -69,12 +69,25 @@ def _map(path: str, shape, mode: str) -> np.ndarray:
 
 
 def _new_shared(n_values: int) -> tuple[str, np.ndarray]:
-    """A new shared file of ``n_values`` float64, mapped read-write."""
-    fd, path = tempfile.mkstemp(prefix="assistlab-rec-", suffix=".f64", dir=_shared_dir())
+    """A new shared file of ``n_values`` float64, mapped read-write.
+
+    Its blocks are allocated now: a sparse file in a full ``/dev/shm`` would
+    end the process with SIGBUS at the first write that does not fit.
+    """
+    folder = _shared_dir()
+    size = 8 * max(n_values, 1)
+    fd, path = tempfile.mkstemp(prefix="assistlab-rec-", suffix=".f64", dir=folder)
     try:
-        os.ftruncate(fd, 8 * max(n_values, 1))
-    finally:
+        if hasattr(os, "posix_fallocate"):
+            os.posix_fallocate(fd, 0, size)
+        else:   # macOS: no posix_fallocate; its temp folder is on disk, where truncate allocates lazily
+            os.ftruncate(fd, size)
+    except OSError as exc:
         os.close(fd)
+        _remove(path)
+        raise RecordingError(f"no room for {size / 1e6:.1f} MB of shared memory in "
+                             f"{folder or tempfile.gettempdir()} ({exc.strerror})") from None
+    os.close(fd)
     return path, _map(path, (max(n_values, 1),), "r+")
 
 
@@ -105,7 +118,8 @@ class RecorderProcess:
         package_root = str(Path(__file__).resolve().parents[1])
         boot = ("import sys; sys.path.insert(0, sys.argv[2]); "
                 "from trials.recorder_service import serve; serve(int(sys.argv[1]))")
-        self.proc = subprocess.Popen([sys.executable, "-c", boot, str(theirs.fileno()), package_root],
+        # -P: not the current folder first on sys.path (a random.py there would replace the stdlib's)
+        self.proc = subprocess.Popen([sys.executable, "-P", "-c", boot, str(theirs.fileno()), package_root],
                                      pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL,
                                      start_new_session=True)
         theirs.close()
@@ -116,17 +130,27 @@ class RecorderProcess:
         self._tokens = itertools.count(1)
         self._leases: dict[int, _Lease] = {}      # open recordings
         self._free: list[_Lease] = []
-        self._abandoned: list[_Lease] = []        # a close whose wait was cut short: never reused
+        self._abandoned: dict[int, _Lease] = {}   # closes whose wait was cut short (Ctrl-C)
         self._errors: dict[int, str] = {}
         self._replies: dict[int, object] = {}
+        #: set when the socket may hold half a message (a send or receive cut short) or the
+        #: recorder stopped answering: :func:`get` then starts a new recorder process
+        self.broken = False
+        self._killed = False   # by us, in _break
 
     # -- sending ----------------------------------------------------------------
     def send(self, message: tuple) -> None:
         with self._send_lock:
+            if self.broken:
+                raise RecordingError(self._gone())
             try:
                 self.conn.send(message)
             except OSError:
+                self._break()
                 raise RecordingError(self._gone()) from None
+            except BaseException:   # Ctrl-C inside a send: half a message may be out
+                self._break()
+                raise
 
     def open(self, spec: dict, plan: dict) -> int:
         """Start a recording; ``plan`` maps name -> schedule (T, width), copied to shared memory.
@@ -169,10 +193,14 @@ class RecorderProcess:
 
     # -- replies ----------------------------------------------------------------
     def error(self, token: int) -> str | None:
-        """The recorder's error for ``token`` so far, without waiting."""
-        with self._recv_lock:
-            while self._poll(0.0):
-                pass
+        """The recorder's error for ``token`` so far, without waiting (if another thread is
+        reading replies, it files this one's errors too)."""
+        if self._recv_lock.acquire(blocking=False):
+            try:
+                while self._poll(0.0):
+                    pass
+            finally:
+                self._recv_lock.release()
         return self._errors.get(token)
 
     def close(self, token: int, status: str, metrics: dict | None) -> int:
@@ -185,7 +213,8 @@ class RecorderProcess:
             self.send(("close", token, status, metrics))
             rows = self._wait(token)
         except BaseException:
-            self._abandoned.append(lease)
+            # its files stay untouched until the recorder says it is done with them
+            self._abandoned[token] = lease
             raise
         # the recorder is done with the lease's files: the next recording may overwrite them
         while len(lease.segments) > 1:   # a long trial's extra segments are not kept
@@ -212,29 +241,54 @@ class RecorderProcess:
                 if token in self._replies:
                     return self._replies.pop(token)
                 left = deadline - time.monotonic()
-                if left <= 0:
-                    raise RecordingError(f"the recorder process did not answer within {CLOSE_TIMEOUT:g} s")
+                if left <= 0 or self.proc.poll() is not None:
+                    # dead, or stuck (a viewer it started may hold its socket open)
+                    self._break()
+                    raise RecordingError(self._gone(f"did not answer within {CLOSE_TIMEOUT:g} s"))
                 # short polls: another thread's reply may be what arrives
                 self._poll(min(left, 0.05))
 
     def _poll(self, timeout: float) -> bool:
         """Read one reply if one comes within ``timeout`` s (``_recv_lock`` held)."""
+        if self.broken:
+            raise RecordingError(self._gone())
         try:
             if not self.conn.poll(timeout):
                 return False
+        except (EOFError, OSError):
+            self._break()
+            raise RecordingError(self._gone()) from None
+        try:
             reply = self.conn.recv()
         except (EOFError, OSError):
+            self._break()
             raise RecordingError(self._gone()) from None
+        except BaseException:   # Ctrl-C inside a receive: the rest of the reply is still to come
+            self._break()
+            raise
         kind, token = reply[0], reply[1]
         if kind == "error":
             self._errors.setdefault(token, reply[2])
+        elif token in self._abandoned:   # a close nobody waits for any more: its files are free
+            self._errors.pop(token, None)
+            self._free.append(self._abandoned.pop(token))
         else:   # "closed" (rows) or "pong" (cpu, threads)
             self._replies[token] = reply[2] if kind == "closed" else tuple(reply[2:])
         return True
 
-    def _gone(self) -> str:
-        code = self.proc.poll()
-        state = "is not answering" if code is None else f"exited with code {code}"
+    def _break(self) -> None:
+        """Give up on this recorder process: it is killed, and :func:`get` starts another."""
+        self.broken = True
+        if self.proc.poll() is None:
+            self._killed = True
+            self.proc.kill()
+
+    def _gone(self, stuck: str = "is not answering") -> str:
+        try:
+            code = self.proc.wait(0.5)   # reap it, for its exit code
+        except subprocess.TimeoutExpired:
+            code = None
+        state = stuck if code is None or self._killed else f"exited with code {code}"
         return f"the recorder process (pid {self.proc.pid}) {state}"
 
     # -- shutdown -----------------------------------------------------------------
@@ -247,9 +301,9 @@ class RecorderProcess:
             self.proc.wait(timeout)
         except (OSError, subprocess.TimeoutExpired):
             self.proc.kill()
-        for lease in [*self._free, *self._abandoned, *self._leases.values()]:
+        for lease in [*self._free, *self._abandoned.values(), *self._leases.values()]:
             for path in lease.files():
-                _remove(path)
+                _remove(path)   # most are gone already: the recorder unlinks what it has mapped
 
 
 def _remove(path: str) -> None:
@@ -260,15 +314,20 @@ def _remove(path: str) -> None:
 
 
 _PROCESS: RecorderProcess | None = None
+_GET_LOCK = threading.Lock()
 
 
 def get() -> RecorderProcess:
-    """This process's recorder process, started on first use."""
+    """This process's recorder process, started on first use (and again if it died or broke)."""
     global _PROCESS
-    if _PROCESS is None or _PROCESS.pid != os.getpid() or _PROCESS.proc.poll() is not None:
-        _PROCESS = RecorderProcess()
-        atexit.register(_PROCESS.shutdown)
-    return _PROCESS
+    with _GET_LOCK:   # a Dask worker's first tasks start together
+        old = _PROCESS
+        if old is None or old.pid != os.getpid() or old.broken or old.proc.poll() is not None:
+            if old is not None and old.pid == os.getpid():
+                old.shutdown(timeout=1.0)
+            _PROCESS = RecorderProcess()
+            atexit.register(_PROCESS.shutdown)
+        return _PROCESS
 
 
 def _after_fork_in_child() -> None:
@@ -293,6 +352,7 @@ os.register_at_fork(after_in_child=_after_fork_in_child)
 def serve(fd: int) -> None:
     """The recorder process's loop: write what the trial process sends until it goes away."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    os.set_inheritable(fd, False)   # a viewer started for --live must not keep our socket open
     conn = Connection(fd)
     try:
         import rerun as rr
@@ -306,9 +366,12 @@ def serve(fd: int) -> None:
     maps: dict[str, np.ndarray] = {}        # shared file -> its mapping
     open_: dict[int, tuple] = {}            # token -> (writer, segment paths, plan)
 
-    def mapped(path, shape=None):
+    def mapped(path):
         if path not in maps:
-            maps[path] = _map(path, shape or (os.path.getsize(path) // 8,), "r")
+            maps[path] = _map(path, (os.path.getsize(path) // 8,), "r")
+            # both sides hold a mapping now, which outlives the name: nothing is left behind
+            # in /dev/shm however either process ends
+            _remove(path)
         return maps[path]
 
     def reply(message):
@@ -328,15 +391,15 @@ def serve(fd: int) -> None:
                 spec, segments, plan_path, layout = message[2:]
                 flat = mapped(plan_path)
                 plan = {name: flat[o:o + int(np.prod(shape))].reshape(shape) for name, (o, shape) in layout.items()}
-                open_[token] = (RecordingWriter(spec), list(segments), plan)
+                views = [mapped(p).reshape(SEGMENT_ROWS, len(ROW_COLUMNS)) for p in segments]
+                open_[token] = (RecordingWriter(spec), views, plan)
             elif kind == "segment":
                 if token in open_:
-                    open_[token][1].append(message[2])
+                    open_[token][1].append(mapped(message[2]).reshape(SEGMENT_ROWS, len(ROW_COLUMNS)))
             elif kind == "rows":
                 if token in open_:
-                    writer, segments, plan = open_[token]
+                    writer, views, plan = open_[token]
                     k0, k1 = message[2], message[3]
-                    views = [mapped(p).reshape(SEGMENT_ROWS, len(ROW_COLUMNS)) for p in segments]
                     writer.rows(k0, k1, _rows(views, k0, k1), plan)
             elif kind == "jpeg":
                 if token in open_:
@@ -361,8 +424,6 @@ def serve(fd: int) -> None:
     # the trial process is gone (it exited, or was killed): keep what it handed over
     for writer, _, _ in open_.values():
         _close_quietly(writer, "interrupted")
-    for path in maps:
-        _remove(path)
 
 
 def _rows(segments: list, k0: int, k1: int) -> dict:

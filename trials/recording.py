@@ -31,8 +31,8 @@ Recording properties (``/__properties/...``): ``trial`` (participant, condition,
 controller, theta, seed, trial_index, human, dt, status, rows, info_json),
 ``track`` (the Track's parameters, so the centre line is rebuilt exactly) and,
 at the end, ``metrics``.  ``status`` is ``"running"`` from :meth:`Recorder.begin`,
-``"complete"`` after a finished trial and ``"interrupted"`` after an exception or
-Ctrl-C; a killed process leaves ``"running"`` and a file without footer.
+``"complete"`` after a finished trial and ``"interrupted"`` after an exception,
+Ctrl-C or the end of the trial's process (see Faults).
 
 Where the work happens: this module is the trial's side and never imports
 ``rerun``.  The loop hands the log over every ``chunk_steps`` rows; the
