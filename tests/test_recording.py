@@ -21,7 +21,7 @@ from app.world import DT
 from trials.benchmarks.recording import track_reference
 from trials.humans import ScriptedHuman, profile_params
 from trials.loop import EXTRA_TIME, run_trial
-from trials.recording import CHUNK_STEPS, Recorder
+from trials.recording import BATCH_STEPS, CHUNK_STEPS, Recorder
 from trials.rrd import read_recording
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -204,8 +204,8 @@ KILLED = textwrap.dedent("""
 @pytest.mark.parametrize("options", [{}, {"batch_steps": 10**6, "max_wait": 0.0}],
                          ids=["batched", "real-time"])
 def test_killed_process_leaves_a_readable_incomplete_recording(tmp_path, options, both):
-    """Killed after the chunk at 5000 rows: rows handed over in batches of 5000 (a fast scripted
-    trial) or at every chunk (a real-time session) are all in the file.  The recorder process
+    """Killed after the chunk at 5000 rows: rows handed over in batches of BATCH_STEPS (a fast
+    scripted trial) or at every chunk (a real-time session) are all in the file.  The recorder process
     outlives a killed trial and closes the file as interrupted, with its footer; killed too
     (say by ``kill -9`` on both), it leaves the file without footer, still marked running."""
     stop = 5 * CHUNK_STEPS + 300
@@ -225,7 +225,8 @@ def test_killed_process_leaves_a_readable_incomplete_recording(tmp_path, options
         assert not rec.footer and rec.status == "running" and not rec.complete
     else:
         assert rec.footer and rec.status == "interrupted" and not rec.complete
-    assert rec.rows == 5 * CHUNK_STEPS    # every chunk handed over before the kill
+    handed_over = 5 * CHUNK_STEPS if options else 5 * CHUNK_STEPS // BATCH_STEPS * BATCH_STEPS
+    assert rec.rows == handed_over    # every batch handed over before the kill
     # the recorder unlinks the shared files once it has mapped them: none is left behind
     assert set(shared.glob("assistlab-rec-*")) <= before
     full = run_trial("none", human=FailingHuman(-1, None), seed=0).log

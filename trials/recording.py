@@ -74,7 +74,7 @@ from trials import recorder_service
 #: rows between the loop's calls of :meth:`Recorder.chunk` (1 s at 1 kHz)
 CHUNK_STEPS = 1000
 #: rows held back at most before they are sent
-BATCH_STEPS = 5000
+BATCH_STEPS = 2000
 #: s; rows are sent at the next chunk once this long has passed since the last send
 MAX_WAIT = 0.5
 #: display rate of the world entities, Hz

@@ -1,7 +1,7 @@
 """Cost of the Rerun recording, as a ratio of the trial's own run time, in one process.
 
 The same trial (same controller, reference and seed) runs with and without a
-:class:`trials.recording.Recorder`, alternately; the best of each is compared,
+:class:`trials.recording.Recorder`, alternately (25 of each); the best of each is compared,
 so a loaded machine slows both alike, and the median over the pairs is shown
 beside it.  The recording is written by the recorder process
 (:mod:`trials.recorder_service`) beside the trial; the overhead is what the
@@ -48,6 +48,29 @@ def track_reference(track: Track | None = None, duration: float = 16.0, dt: floa
                      force_mean=MASS * acc + DAMPING * vel, force_cov=force_cov, source="track reference")
 
 
+class _TimedRecorder(Recorder):
+    """A Recorder that adds up the wall time the trial spends in its calls (begin, chunk, end)."""
+
+    def __init__(self, path):
+        super().__init__(path)
+        self.inside = 0.0
+
+    def begin(self, *args, **kwargs):
+        t0 = time.perf_counter()
+        super().begin(*args, **kwargs)
+        self.inside += time.perf_counter() - t0
+
+    def chunk(self, *args, **kwargs):
+        t0 = time.perf_counter()
+        super().chunk(*args, **kwargs)
+        self.inside += time.perf_counter() - t0
+
+    def end(self, *args, **kwargs):
+        t0 = time.perf_counter()
+        super().end(*args, **kwargs)
+        self.inside += time.perf_counter() - t0
+
+
 def _timed(controller, reference, record) -> tuple[float, float, int]:
     w0, c0 = time.perf_counter(), time.process_time()
     result = run_trial(controller, human="leader", reference=reference, seed=1, record=record)
@@ -60,9 +83,12 @@ def overhead(controller: str, reference, repeats: int, folder: Path) -> dict:
     ``wall_ratio`` compares the best of each (the target's measure: a loaded
     machine only ever adds time); ``paired_ratio`` is the median over the
     back-to-back pairs, which shows how much the best-of figure can be trusted;
-    ``recorder_cpu`` is the recorder process's CPU time per recorded trial (s).
+    ``recorder_cpu`` is the recorder process's CPU time per recorded trial (s);
+    ``inside`` the median wall time the trial spent in the Recorder's own calls (s):
+    the serial part of the overhead, without what sharing the machine adds.
     """
     times = {"plain": [], "recorded": []}
+    inside = []
     steps = size = 0
     _timed(controller, reference, None)  # warm up (imports, first file)
     _timed(controller, reference, Recorder(folder / "warm.rrd"))
@@ -71,16 +97,18 @@ def overhead(controller: str, reference, repeats: int, folder: Path) -> dict:
     for i in range(repeats):
         # alternate which runs first, so that neither always follows the other
         for kind in (("plain", "recorded") if i % 2 == 0 else ("recorded", "plain")):
-            record = Recorder(folder / f"{controller}-{i}.rrd") if kind == "recorded" else None
+            record = _TimedRecorder(folder / f"{controller}-{i}.rrd") if kind == "recorded" else None
             wall, cpu, steps = _timed(controller, reference, record)
             times[kind].append((wall, cpu))
             if record is not None:
                 size = record.path.stat().st_size
+                inside.append(record.inside)
     recorder_cpu = (recorder.ping()[0] - cpu0) / repeats
     plain, recorded = np.array(times["plain"]), np.array(times["recorded"])
     (pw, pc), (rw, rc) = plain.min(axis=0), recorded.min(axis=0)
     return {"steps": steps, "plain": pw, "recorded": rw, "wall_ratio": (rw - pw) / pw,
             "cpu_ratio": (rc - pc) / pc, "recorder_cpu": recorder_cpu, "plain_cpu": pc, "bytes": size,
+            "inside": float(np.median(inside)),
             "paired_ratio": float(np.median((recorded[:, 0] - plain[:, 0]) / plain[:, 0]))}
 
 
@@ -97,7 +125,7 @@ def start_up(repeats: int = 3) -> float:
 
 
 def run(quick: bool = False) -> list[Row]:
-    repeats = 1 if quick else 15
+    repeats = 1 if quick else 25
     rows = []
     with tempfile.TemporaryDirectory(prefix="assistlab-bench-rrd-") as tmp:
         cases = (("none", None, "unassisted, no reference"),
@@ -111,6 +139,9 @@ def run(quick: bool = False) -> list[Row]:
                 Row(f"{label}: recording overhead (wall)", m["wall_ratio"] * 100, "%",
                     f"<= {TARGET * 100:g}", ok),
                 Row(f"{label}: recording overhead (wall, median of {repeats} pairs)", m["paired_ratio"] * 100, "%"),
+                Row(f"{label}: time in the Recorder's calls (begin, hand-overs, end wait), median",
+                    m["inside"] * 1e3, "ms"),
+                Row(f"{label}: the same / trial without recording", m["inside"] / m["plain"] * 100, "%"),
                 Row(f"{label}: recording overhead (CPU, trial process)", m["cpu_ratio"] * 100, "%"),
                 Row(f"{label}: recorder process CPU per trial (beside the trial)", m["recorder_cpu"] * 1e3, "ms"),
                 Row(f"{label}: recorder process CPU / trial CPU", m["recorder_cpu"] / m["plain_cpu"] * 100, "%"),
