@@ -246,3 +246,27 @@ def test_threads_that_start_together_share_one_recorder():
     out = subprocess.run([sys.executable, "-P", "-c", script], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split() == ["1"]
+
+
+def test_a_stuck_recorder_does_not_block_the_trial_for_good(monkeypatch):
+    """Once the socket's buffer is full, window frames are dropped and any other message
+    fails after SEND_TIMEOUT (a stuck recorder used to block the trial's sends forever)."""
+    monkeypatch.setattr(recorder_service, "SEND_TIMEOUT", 1.0)
+    recorder_service.get()._break(kill=True)
+    recorder = recorder_service.get()   # a new one, with the 1 s send timeout
+    recorder.ping()
+    os.kill(recorder.proc.pid, signal.SIGSTOP)
+    try:
+        frame = ("jpeg", 999, "/window/frame", 0, b"\0" * 40_000)   # no such recording: ignored
+        sent = [recorder.send(frame, unless_full=True) for _ in range(40)]
+        assert sent[0] and not sent[-1]
+        t0 = time.monotonic()
+        with pytest.raises(RecordingError, match="took no message for 1 s"):
+            for _ in range(40):
+                recorder.send(frame)
+        assert time.monotonic() - t0 < 5
+    finally:
+        if recorder.proc.poll() is None:
+            os.kill(recorder.proc.pid, signal.SIGCONT)
+    assert recorder.broken and recorder.proc.wait(10) is not None
+    assert recorder_service.get() is not recorder

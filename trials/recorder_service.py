@@ -36,7 +36,9 @@ import atexit
 import itertools
 import os
 import signal
+import select
 import socket
+import struct
 import subprocess
 import sys
 import tempfile
@@ -53,6 +55,10 @@ SEGMENT_ROWS = 1 << 15
 ROW_COLUMNS = ("x", "y", "vx", "vy", "hx", "hy", "rx", "ry")
 #: s to wait for a recording's close before giving up on the recorder process
 CLOSE_TIMEOUT = 120.0
+#: s a message may wait for room in the socket (a healthy recorder drains it within ms)
+SEND_TIMEOUT = 10.0
+#: s a broken recorder gets to close its recordings (on the end of its socket) before it is killed
+GRACE = 5.0
 
 
 class RecordingError(RuntimeError):
@@ -115,6 +121,10 @@ class RecorderProcess:
 
     def __init__(self):
         mine, theirs = socket.socketpair()
+        # a stuck recorder must not block the trial for good once the socket's buffer is full
+        # (~200 kB: eight operator-window frames); a blocked send then raises, and breaks
+        mine.setsockopt(socket.SOL_SOCKET, socket.SO_SNDTIMEO,
+                        struct.pack("ll", int(SEND_TIMEOUT), int(SEND_TIMEOUT % 1 * 1e6)))
         package_root = str(Path(__file__).resolve().parents[1])
         boot = ("import sys; sys.path.insert(0, sys.argv[2]); "
                 "from trials.recorder_service import serve; serve(int(sys.argv[1]))")
@@ -139,18 +149,26 @@ class RecorderProcess:
         self._killed = False   # by us, in _break
 
     # -- sending ----------------------------------------------------------------
-    def send(self, message: tuple) -> None:
+    def send(self, message: tuple, *, unless_full: bool = False) -> bool:
+        """Send one message; with ``unless_full``, drop it (return False) if the socket has no room
+        (a window frame is not worth waiting for)."""
         with self._send_lock:
             if self.broken:
                 raise RecordingError(self._gone())
+            if unless_full and not select.select([], [self.conn.fileno()], [], 0)[1]:
+                return False
             try:
                 self.conn.send(message)
+            except BlockingIOError:   # no room for SEND_TIMEOUT s: the recorder is stuck
+                self._break(kill=True)
+                raise RecordingError(self._gone(f"took no message for {SEND_TIMEOUT:g} s")) from None
             except OSError:
                 self._break()
                 raise RecordingError(self._gone()) from None
             except BaseException:   # Ctrl-C inside a send: half a message may be out
                 self._break()
                 raise
+            return True
 
     def open(self, spec: dict, plan: dict) -> int:
         """Start a recording; ``plan`` maps name -> schedule (T, width), copied to shared memory.
@@ -243,7 +261,7 @@ class RecorderProcess:
                 left = deadline - time.monotonic()
                 if left <= 0 or self.proc.poll() is not None:
                     # dead, or stuck (a viewer it started may hold its socket open)
-                    self._break()
+                    self._break(kill=True)
                     raise RecordingError(self._gone(f"did not answer within {CLOSE_TIMEOUT:g} s"))
                 # short polls: another thread's reply may be what arrives
                 self._poll(min(left, 0.05))
@@ -276,10 +294,15 @@ class RecorderProcess:
             self._replies[token] = reply[2] if kind == "closed" else tuple(reply[2:])
         return True
 
-    def _break(self) -> None:
-        """Give up on this recorder process: it is killed, and :func:`get` starts another."""
+    def _break(self, kill: bool = False) -> None:
+        """Give up on this recorder process; :func:`get` starts another.
+
+        A stuck one (``kill``) is killed now.  Otherwise (it died, or a Ctrl-C cut a message
+        short) it gets the end of its socket when this handle shuts down, then closes its
+        recordings as interrupted, with their footers, within ``GRACE`` s.
+        """
         self.broken = True
-        if self.proc.poll() is None:
+        if kill and self.proc.poll() is None:
             self._killed = True
             self.proc.kill()
 
@@ -296,14 +319,25 @@ class RecorderProcess:
         """End the recorder process (it closes what is open) and remove the shared files."""
         if os.getpid() != self.pid:
             return   # a forked child's copy: the parent's recorder is not ours to stop
+        # not while another thread is inside a send or a receive
+        locks = [lock for lock in (self._send_lock, self._recv_lock) if lock.acquire(timeout=1.0)]
         try:
             self.conn.close()
+        except OSError:
+            pass
+        finally:
+            for lock in locks:
+                lock.release()
+        try:
             self.proc.wait(timeout)
-        except (OSError, subprocess.TimeoutExpired):
+        except subprocess.TimeoutExpired:
             self.proc.kill()
+            self.proc.wait()
         for lease in [*self._free, *self._abandoned.values(), *self._leases.values()]:
             for path in lease.files():
                 _remove(path)   # most are gone already: the recorder unlinks what it has mapped
+        # its mappings go with it
+        self._free, self._abandoned, self._leases = [], {}, {}
 
 
 def _remove(path: str) -> None:
@@ -324,7 +358,8 @@ def get() -> RecorderProcess:
         old = _PROCESS
         if old is None or old.pid != os.getpid() or old.broken or old.proc.poll() is not None:
             if old is not None and old.pid == os.getpid():
-                old.shutdown(timeout=1.0)
+                old.shutdown(timeout=GRACE)
+                atexit.unregister(old.shutdown)
             _PROCESS = RecorderProcess()
             atexit.register(_PROCESS.shutdown)
         return _PROCESS

@@ -404,6 +404,12 @@ class Recorder:
             try:
                 if n > self.rows_sent:
                     self._hand_over(log, self.rows_sent, n)
+            except Exception:
+                # the rest did not go over (no room for it, say): close with what did
+                status = "interrupted"
+                if complete:
+                    self._service.close(token, status, None)
+                    raise
             finally:
                 self._token = None
             self.status = status
@@ -422,13 +428,14 @@ class Recorder:
 
         At ``sim_time = k dt`` and ``tick = k``, beside the signals.  Sends nothing
         and returns False while the file is not open (before :meth:`begin`, after
-        :meth:`end`); returns True once handed over.
+        :meth:`end`) or the recorder has no room for it (it is behind); returns True once
+        handed over.
         """
         token = self._token
         if token is None:
             return False
-        self._service.send(("jpeg", token, entity, int(k), bytes(jpeg)))
-        return True
+        # dropped while the recorder is behind: a frame is not worth blocking the trial for
+        return self._service.send(("jpeg", token, entity, int(k), bytes(jpeg)), unless_full=True)
 
     # -- helpers ----------------------------------------------------------------
     def _plan_arrays(self, reference, controller) -> dict:
