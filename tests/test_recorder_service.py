@@ -5,8 +5,11 @@ Real trials, a real recorder process, files read back with ``rerun.chunk``.
 
 import os
 import signal
+import subprocess
+import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,6 +24,7 @@ from trials.recording import Recorder
 from trials.rrd import read_recording
 
 LOG_KEYS = ("t", "pos", "vel", "force_human", "force_robot")
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(autouse=True)
@@ -136,45 +140,26 @@ def test_a_recording_error_reaches_the_trial(tmp_path):
     assert read_recording(tmp_path / "ok.rrd").complete
 
 
-def test_shared_files_are_removed_when_the_process_exits(tmp_path):
-    """Shared files of a process that exits normally do not stay behind in /dev/shm."""
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parents[1]
-    script = (f"import sys; sys.path.insert(0, {str(root)!r})\n"
-              "from trials import recorder_service\n"
-              "from trials.loop import run_trial\n"
-              "from trials.recording import Recorder\n"
-              f"run_trial('none', seed=1, time_limit=1.0, record=Recorder({str(tmp_path / 'x.rrd')!r}))\n"
-              "p = recorder_service.get()\n"
-              "print(' '.join(p._free[0].files()), p.proc.pid)\n")
-    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, cwd=root)
-    assert out.returncode == 0, out.stderr
-    *files, pid = out.stdout.split()
+def test_no_shared_file_keeps_a_name_once_the_recorder_has_mapped_it(tmp_path):
+    """The recorder unlinks each shared file as soon as it has mapped it: nothing can stay
+    behind in /dev/shm, however the processes end; the files are still reused, by their mappings."""
+    result = run_trial("none", seed=1, human_params={"duration": 40.0}, record=Recorder(tmp_path / "a.rrd"))
+    recorder = recorder_service.get()
+    files = [path for lease in recorder._free for path in lease.files()]
     assert files and all("assistlab-rec-" in f for f in files)
-    for _ in range(50):   # the recorder exits once its trial process has gone
-        if not Path(f"/proc/{pid}").exists():
-            break
-        time.sleep(0.1)
     assert not any(os.path.exists(f) for f in files)
-    assert read_recording(tmp_path / "x.rrd").complete
+    assert_same_log(tmp_path / "a.rrd", result.log)
+    again = run_trial("none", seed=2, record=Recorder(tmp_path / "b.rrd"))
+    assert_same_log(tmp_path / "b.rrd", again.log)
 
 
 def _script(root, body: str) -> str:
     return f"import sys; sys.path.insert(0, {str(root)!r})\n" + body
 
 
-ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
-
-
 def test_a_module_in_the_current_folder_does_not_shadow_the_recorders(tmp_path):
     """The recorder process is started with -P: a random.py where the user works must not
     replace the standard library's in it (it did: every recording failed)."""
-    import subprocess
-    import sys
-
     (tmp_path / "random.py").write_text("raise ImportError('the random.py of the current folder')\n")
     script = _script(ROOT, "from trials.loop import run_trial\nfrom trials.recording import Recorder\n"
                      "run_trial('none', seed=1, time_limit=0.5, record=Recorder('t.rrd'))\n")
@@ -218,9 +203,6 @@ def test_the_recorders_socket_is_not_inherited_by_what_it_starts(tmp_path):
 def test_no_room_for_shared_memory_is_one_line(tmp_path):
     """Where the shared files cannot get their blocks (full /dev/shm; here a file-size limit),
     the trial says so in one line: no SIGBUS at the first write."""
-    import subprocess
-    import sys
-
     script = _script(ROOT, "import resource, signal\n"
                      "signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
                      "resource.setrlimit(resource.RLIMIT_FSIZE, (100_000, 100_000))\n"
@@ -234,9 +216,6 @@ def test_no_room_for_shared_memory_is_one_line(tmp_path):
 
 
 def test_threads_that_start_together_share_one_recorder():
-    import subprocess
-    import sys
-
     script = _script(ROOT, "import threading\nfrom trials import recorder_service\n"
                      "pids = []\n"
                      "def go(): pids.append(recorder_service.get().proc.pid)\n"

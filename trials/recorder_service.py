@@ -53,6 +53,8 @@ import numpy as np
 SEGMENT_ROWS = 1 << 15
 #: columns of a shared log row
 ROW_COLUMNS = ("x", "y", "vx", "vy", "hx", "hy", "rx", "ry")
+#: the trial-log arrays ((n, 2) each) and their columns in a shared row
+LOG_SLICES = {"pos": slice(0, 2), "vel": slice(2, 4), "force_human": slice(4, 6), "force_robot": slice(6, 8)}
 #: s to wait for a recording's close before giving up on the recorder process
 CLOSE_TIMEOUT = 120.0
 #: s a message may wait for room in the socket (a healthy recorder drains it within ms)
@@ -63,6 +65,12 @@ GRACE = 5.0
 
 class RecordingError(RuntimeError):
     """The recorder process failed to write a recording, or died."""
+
+
+def _pieces(k0: int, k1: int):
+    """Rows ``k0:k1`` by segment: ``(segment index, first, end)`` within that segment."""
+    for i in range(k0 // SEGMENT_ROWS, (k1 - 1) // SEGMENT_ROWS + 1):
+        yield i, max(k0, i * SEGMENT_ROWS) - i * SEGMENT_ROWS, min(k1, (i + 1) * SEGMENT_ROWS) - i * SEGMENT_ROWS
 
 
 def _shared_dir() -> str | None:
@@ -202,11 +210,10 @@ class RecorderProcess:
             path, flat = _new_shared(SEGMENT_ROWS * len(ROW_COLUMNS))
             lease.segments.append((path, flat.reshape(SEGMENT_ROWS, len(ROW_COLUMNS))))
             self.send(("segment", token, path))
-        for i in range(k0 // SEGMENT_ROWS, (k1 - 1) // SEGMENT_ROWS + 1):
-            lo, hi = max(k0, i * SEGMENT_ROWS), min(k1, (i + 1) * SEGMENT_ROWS)
-            seg = lease.segments[i][1][lo - i * SEGMENT_ROWS:hi - i * SEGMENT_ROWS]
-            for c, key in ((0, "pos"), (2, "vel"), (4, "force_human"), (6, "force_robot")):
-                seg[:, c:c + 2] = log[key][lo:hi]
+        for i, a, b in _pieces(k0, k1):
+            seg, rows = lease.segments[i][1][a:b], slice(i * SEGMENT_ROWS + a, i * SEGMENT_ROWS + b)
+            for key, cols in LOG_SLICES.items():
+                seg[:, cols] = log[key][rows]
         self.send(("rows", token, k0, k1))
 
     # -- replies ----------------------------------------------------------------
@@ -399,7 +406,7 @@ def serve(fd: int) -> None:
         sys.exit(1)
     rr.set_strict_mode(True)   # a logging problem is an error the trial process hears of, never a warning
     maps: dict[str, np.ndarray] = {}        # shared file -> its mapping
-    open_: dict[int, tuple] = {}            # token -> (writer, segment paths, plan)
+    open_: dict[int, tuple] = {}            # token -> (writer, segment views, plan)
 
     def mapped(path):
         if path not in maps:
@@ -463,13 +470,9 @@ def serve(fd: int) -> None:
 
 def _rows(segments: list, k0: int, k1: int) -> dict:
     """Rows ``k0:k1`` of the shared log as the writer's ``log`` dict (views where they can be)."""
-    parts = []
-    for i in range(k0 // SEGMENT_ROWS, (k1 - 1) // SEGMENT_ROWS + 1):
-        lo, hi = max(k0, i * SEGMENT_ROWS), min(k1, (i + 1) * SEGMENT_ROWS)
-        parts.append(segments[i][lo - i * SEGMENT_ROWS:hi - i * SEGMENT_ROWS])
+    parts = [segments[i][a:b] for i, a, b in _pieces(k0, k1)]
     block = parts[0] if len(parts) == 1 else np.concatenate(parts)
-    return {"pos": block[:, 0:2], "vel": block[:, 2:4], "force_human": block[:, 4:6],
-            "force_robot": block[:, 6:8]}
+    return {key: block[:, cols] for key, cols in LOG_SLICES.items()}
 
 
 def _close_quietly(writer, status: str) -> None:

@@ -344,7 +344,7 @@ class Recorder:
         tube_key = tube = None
         if reference is not None:
             tube_key = (_reference_digest(reference), tuple(sorted(track_params.items())))
-            tube = _cached(("tube", id(reference), track), lambda: (reference, reference_tube(reference, track)))
+            tube = cached(("tube", id(reference), track), lambda: (reference, reference_tube(reference, track)))
         plan = self._plan_arrays(reference, controller)
         self._plan_paths = tuple(path for path, (source, _) in PLAN_SIGNALS.items() if source in plan)
         properties, name = self._properties()
@@ -375,15 +375,15 @@ class Recorder:
             try:
                 message = self._service.error(self._token)
                 if message is None:
-                    self._hand_over(log, self.rows_sent, k1)
+                    self._hand_over(self._token, log, self.rows_sent, k1)
             except recorder_service.RecordingError as exc:
                 message = str(exc)
             if message is not None:
                 raise recorder_service.RecordingError(f"{self.path}: {message}")
 
-    def _hand_over(self, log: dict, k0: int, k1: int) -> None:
+    def _hand_over(self, token: int, log: dict, k0: int, k1: int) -> None:
         if k1 > k0:
-            self._service.rows(self._token, k0, k1, log)
+            self._service.rows(token, k0, k1, log)
             self.rows_sent = k1
         self._last_send = time.monotonic()
 
@@ -400,18 +400,15 @@ class Recorder:
         status = "complete" if complete else "interrupted"
         try:
             n = int(log["t"].shape[0])
-            self._token = token
             try:
                 if n > self.rows_sent:
-                    self._hand_over(log, self.rows_sent, n)
+                    self._hand_over(token, log, self.rows_sent, n)
             except Exception:
                 # the rest did not go over (no room for it, say): close with what did
                 status = "interrupted"
                 if complete:
                     self._service.close(token, status, None)
                     raise
-            finally:
-                self._token = None
             self.status = status
             self.rows_sent = self._service.close(token, status, metrics)
         except recorder_service.RecordingError as exc:
@@ -495,7 +492,7 @@ _CACHE: dict = {}
 _CACHE_SIZE = 16
 
 
-def _cached(key, build):
+def cached(key, build):
     """``build()`` returns a tuple whose last item is the value; the rest keeps keyed objects alive
     (so that an ``id()`` in a key is not reused while cached)."""
     if key not in _CACHE:
@@ -516,7 +513,7 @@ def _reference_digest(reference) -> str:
             h.update(str((a.dtype.str, a.shape)).encode())
             h.update(a.tobytes())
         return reference, h.hexdigest()
-    return _cached(("digest", id(reference)), digest)
+    return cached(("digest", id(reference)), digest)
 
 
 def reference_tube(reference, track, every: int = 10) -> tuple[np.ndarray, list[np.ndarray]]:

@@ -18,7 +18,7 @@ import pyarrow as pa
 import rerun as rr
 
 from trials import rerun_streams
-from trials.recording import (ARROW_SCALE, DISPLAY_RATE, MASS_RADIUS, PLAN_SIGNALS, SIGNALS, VIEWER_PORT,
+from trials.recording import (ARROW_SCALE, DISPLAY_RATE, MASS_RADIUS, PLAN_SIGNALS, SIGNALS, VIEWER_PORT, cached,
                               default_blueprint, viewer_listening)
 
 # the forces view holds human and robot together: their own names and hues, those of the
@@ -193,19 +193,8 @@ def _component_field(path: str, descriptor, value_type):
     return _FIELDS[key]
 
 
-# -- static chunks, cached: a study records many trials of one track and a few references --
-
-_CACHE: dict = {}
-_CACHE_SIZE = 16
-
-
-def _cached(key, build):
-    if key not in _CACHE:
-        if len(_CACHE) >= _CACHE_SIZE:
-            _CACHE.pop(next(iter(_CACHE)))
-        _CACHE[key] = build()
-    return _CACHE[key]
-
+# -- static chunks, cached (trials.recording.cached): a study records many trials of one track
+# and a few references --
 
 def _property(name: str, values: dict):
     """The recording property ``name`` holding ``values`` (str, int or float each).
@@ -225,14 +214,14 @@ def _static(path: str, archetype, instances: int, **fields):
 def _track(track_params: dict):
     from app.track import Track
 
-    return _cached(("track", tuple(sorted(track_params.items()))), lambda: Track(**track_params))
+    return cached(("track", tuple(sorted(track_params.items()))), lambda: (Track(**track_params),))
 
 
 def _scene_chunks(track_params: dict) -> list:
     def build():
         track = _track(track_params)
         left, right = track.corridor()
-        return [
+        return ([
             # the 2D view draws y downwards; mirror the world so that the 'p' stands upright
             _static("/world", rr.Transform3D, 1, scale=[[1.0, -1.0, 1.0]]),
             _static("/world/track", rr.LineStrips2D, 1, strips=[track.polyline()],
@@ -243,22 +232,22 @@ def _scene_chunks(track_params: dict) -> list:
             _static("/world/mass", rr.Points2D, 1, radii=[MASS_RADIUS], colors=[(235, 235, 235)]),
             _static("/world/force/human", rr.Arrows2D, 1, colors=[_HUMAN], radii=[0.0006]),
             _static("/world/force/robot", rr.Arrows2D, 1, colors=[_ROBOT], radii=[0.0006]),
-        ]
-    return _cached(("scene", tuple(sorted(track_params.items()))), build)
+        ],)
+    return cached(("scene", tuple(sorted(track_params.items()))), build)
 
 
 def _reference_chunks(key, tube) -> list:
     mean, edges = tube
-    return _cached(("reference", key), lambda: [
+    return cached(("reference", key), lambda: ([
         _static("/world/reference/mean", rr.LineStrips2D, 1, strips=[mean], colors=[(148, 103, 189)],
                 radii=[0.0003]),
         _static("/world/reference/tube", rr.LineStrips2D, 2, strips=list(edges), colors=[(197, 176, 213)] * 2,
                 radii=[0.0002] * 2),
-    ])
+    ],))
 
 
 def _style_chunks(paths: tuple) -> list:
     def build():
-        return [_static(path, rr.SeriesLines, len(SIGNALS[path][0]), names=list(SIGNALS[path][0]),
-                        colors=[_COLORS[n] for n in SIGNALS[path][0]]) for path in paths]
-    return _cached(("styles", paths), build)
+        return ([_static(path, rr.SeriesLines, len(SIGNALS[path][0]), names=list(SIGNALS[path][0]),
+                         colors=[_COLORS[n] for n in SIGNALS[path][0]]) for path in paths],)
+    return cached(("styles", paths), build)
