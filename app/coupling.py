@@ -18,7 +18,7 @@ symplectic Euler, whose energy stays bounded; the same spring computed before
 The velocity update itself stays exactly eq. (3), with ``u = u_h + u_r`` and
 the viscous ``-D v[k]`` on the old velocity, so a trial logged with
 ``force_human = u_h[k]`` replays through ``(A, B)`` of
-:func:`app.world.discrete_model` to rounding.
+:func:`assistlab.app.world.discrete_model` to rounding.
 """
 
 from __future__ import annotations
@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 import pymunk
 
-from app.device import SimulatedDevice, _clip_norm
-from app.world import World
+from assistlab.app.device import SimulatedDevice, _clip_norm
+from assistlab.app.world import World
 
 #: N/m: w = sqrt(K_c / M) = 6.1 rad/s on the 40 kg object, a soft, heavy feel
 COUPLING_STIFFNESS = 1500.0
@@ -80,7 +80,7 @@ class CoupledDevice(SimulatedDevice):
     coupling : VirtualCoupling
     **limits
         ``human_force_max``, ``robot_force_max``, ``workspace`` of
-        :class:`~app.device.SimulatedDevice`.
+        :class:`~assistlab.app.device.SimulatedDevice`.
 
     Attributes
     ----------

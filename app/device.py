@@ -3,7 +3,7 @@
 The interface (:class:`HapticDevice`) is what a trial loop talks to, whatever
 drives it: a scripted human headless, or a person at the window through a
 mouse virtual coupling or a gamepad.  :class:`SimulatedDevice` binds it to the
-pymunk :class:`~app.world.World`, the admittance-rendered mass of eq. (1).
+pymunk :class:`~assistlab.app.world.World`, the admittance-rendered mass of eq. (1).
 
 Limits, each counted and reported, never silent:
 
@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from app.world import WORKSPACE, World
+from assistlab.app.world import WORKSPACE, World
 
 HUMAN_FORCE_MAX = 100.0   #: N, force-sensor range (norm)
 ROBOT_FORCE_MAX = 60.0    #: N, assistive-force limit (norm)

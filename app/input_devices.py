@@ -9,7 +9,7 @@ force is held (zero-order hold, as a 60 Hz input device gives it).
 (a scripted human driving the device interface does).
 
 * :class:`MouseInput`: hold the left button to grab the object; it is dragged
-  through the virtual coupling of :mod:`app.coupling` (passive, saturated).
+  through the virtual coupling of :mod:`assistlab.app.coupling` (passive, saturated).
 * :class:`GamepadInput`: the left analog stick is a direct force,
   ``STICK_FORCE_MAX`` at full deflection, with a dead zone.
 * :class:`KeyboardInput`: arrow keys (or WASD) push with ``KEY_FORCE`` in
@@ -26,8 +26,8 @@ import os
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 import pygame  # noqa: E402
 
-from app.coupling import CoupledDevice
-from models.errors import InputError
+from assistlab.app.coupling import CoupledDevice
+from assistlab.models.errors import InputError
 
 STICK_FORCE_MAX = 40.0   #: N at full stick deflection
 STICK_DEAD_ZONE = 0.12   #: stick deflection ignored (drift of a resting stick)
@@ -55,7 +55,7 @@ class InputDevice:
         """Forget held buttons and forces (a new trial)."""
 
     def handle(self, event: pygame.event.Event, view) -> None:
-        """Take one pygame event; ``view`` maps pixels to metres (:class:`app.window.View`)."""
+        """Take one pygame event; ``view`` maps pixels to metres (:class:`assistlab.app.window.View`)."""
 
     def update(self, device: CoupledDevice, view, frame_dt: float) -> None:
         """Once a frame, after the events: set ``device``'s cursor or the direct force.
@@ -77,7 +77,7 @@ class InputDevice:
 
 
 class MouseInput(InputDevice):
-    """Drag with the left button through the virtual coupling of :mod:`app.coupling`."""
+    """Drag with the left button through the virtual coupling of :mod:`assistlab.app.coupling`."""
 
     name = "mouse"
     hint = "hold the left mouse button and drag the disc"
@@ -230,7 +230,7 @@ class ScriptedInput(InputDevice):
     Parameters
     ----------
     human : object with ``force(k, x, y, vx, vy) -> (fx, fy)``
-        e.g. :class:`trials.humans.ScriptedHuman`.
+        e.g. :class:`assistlab.trials.humans.ScriptedHuman`.
     label : str
         Shown on the HUD.
     """

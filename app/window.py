@@ -26,10 +26,10 @@ from pathlib import Path
 
 import numpy as np
 
-from app.track import Track
-from app.world import WORKSPACE
-from models.errors import InputError
-from models.fileio import atomic_write_bytes
+from assistlab.app.track import Track
+from assistlab.app.world import WORKSPACE
+from assistlab.models.errors import InputError
+from assistlab.models.fileio import atomic_write_bytes
 
 RENDER_MODES = ("human", "rgb_array")
 #: image formats of :meth:`Window.save`, by file suffix
@@ -68,7 +68,7 @@ COLORS = {
 OBJECT_RADIUS = 0.006     #: m, drawn disc (the object is a point mass)
 ARROW_M_PER_N = 0.002     #: m of arrow per N of force (10 N -> 2 cm)
 TUBE_SIGMAS = 2.0         #: half-width of the uncertainty tube, in standard deviations
-GOAL_MARK_RADIUS = 0.005  #: m, matches trials.loop.GOAL_RADIUS
+GOAL_MARK_RADIUS = 0.005  #: m, matches assistlab.trials.loop.GOAL_RADIUS
 
 
 class View:
@@ -185,7 +185,7 @@ class Window:
     Parameters
     ----------
     track : Track
-    reference : models.reference.Reference, optional
+    reference : assistlab.models.reference.Reference, optional
         Drawn as the mean path and its uncertainty tube.
     render_mode : {"human", "rgb_array"}
     size : (int, int)
@@ -322,7 +322,7 @@ class Window:
         idx = np.arange(0, ref.T, stride)
         mean = ref.mean[idx, :2]
         # across the track at the mean's projection: the mean's own direction is
-        # undefined where it stands still (as trials.recording.reference_tube does)
+        # undefined where it stands still (as assistlab.trials.recording.recorder.reference_tube does)
         normal = self.track.normal(self.track.project(mean)[0])
         cov = ref.cov[idx, :2, :2]
         sigma = np.sqrt(np.maximum(np.einsum("ni,nij,nj->n", normal, cov, normal), 0.0))
@@ -539,7 +539,7 @@ class Window:
 
         ``.png`` (also ``.jpg``, ``.jpeg``, ``.bmp``, ``.tga``).  The image is
         encoded in memory first, then written with
-        :func:`models.fileio.atomic_write_bytes`.
+        :func:`assistlab.models.fileio.atomic_write_bytes`.
 
         Raises
         ------

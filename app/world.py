@@ -25,7 +25,7 @@ DAMPING = 90.0     #: rendered viscous friction D_r, Ns/m (paper Sec. V.A)
 DT = 1e-3          #: control and physics period, s (1 kHz)
 
 #: workspace of the desk device, m: (x_min, x_max), (y_min, y_max).  The 'p'
-#: track (app.track) spans x in [-0.01, 0.11], y in [-0.01, 0.21].
+#: track (assistlab.app.track) spans x in [-0.01, 0.11], y in [-0.01, 0.21].
 WORKSPACE = ((-0.08, 0.18), (-0.06, 0.26))
 
 

@@ -25,9 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.registry import get
-from controllers.synthetic import constant_reference, synthetic_reference
-from models.reference import Reference
+from assistlab.controllers.registry import get
+from assistlab.controllers.synthetic import constant_reference, synthetic_reference
+from assistlab.models.reference import Reference
 
 
 @dataclass

@@ -9,7 +9,7 @@ risk-averse     c      Mahalanobis  diag(1e-2, 1e-3)              -beta
 risk-seeking    d      Mahalanobis  diag(1e-2, 1e-3)              +beta
 ==============  =====  ===========  ============================  ===========
 
-All use ``R = I`` and plan with the recursion of :mod:`controllers.riccati`.
+All use ``R = I`` and plan with the recursion of :mod:`assistlab.controllers.riccati`.
 
 Choice of beta
 --------------
@@ -29,7 +29,7 @@ first by 0.06 %.  So the default is ``beta="auto"``:
     beta = AUTO_FRACTION / max_k lambda_max(R^1/2 Sigma_eps[k] R^1/2),   AUTO_FRACTION = 0.5,
 
 half of the closed-form admissible bound of the reference planned
-(:func:`controllers.riccati.guaranteed_theta`).  Then ``R^-1 + theta Sigma_eps``
+(:func:`assistlab.controllers.riccati.guaranteed_theta`).  Then ``R^-1 + theta Sigma_eps``
 stays positive definite, so no horizon can break down, and where the force
 variance peaks ``theta sigma_F^2 R`` is -0.5 for (c) and +0.5 for (d):
 steady-state gains of (c) about sqrt(2) = 1.41 times those of (b), of (d)
@@ -47,12 +47,13 @@ import numbers
 
 import numpy as np
 
-from controllers import riccati, weights
-from controllers.base import Controller
-from controllers.registry import get as _registry_get, register
-from models.errors import InputError
-from models.numeric import real_array
-from models.reference import Reference
+from assistlab.controllers import riccati
+from assistlab.controllers import weights
+from assistlab.controllers.base import Controller
+from assistlab.controllers.registry import get as _registry_get, register
+from assistlab.models.errors import InputError
+from assistlab.models.numeric import real_array
+from assistlab.models.reference import Reference
 
 #: default |theta| of (c) and (d): "auto", see the module docstring
 DEFAULT_BETA = "auto"
@@ -134,7 +135,7 @@ class RiccatiController(Controller):
 
     Attributes (after :meth:`plan`)
     -------------------------------
-    K_, mean_, theta_, ff_ : see :class:`controllers.base.Controller`
+    K_, mean_, theta_, ff_ : see :class:`assistlab.controllers.base.Controller`
     Pi_ : ndarray, shape (T, 4, 4)
         Cost-to-go matrices.
     weights_ : ndarray, shape (T, 4) or (T, 4, 4)

@@ -10,8 +10,8 @@ import difflib
 import inspect
 from importlib.metadata import entry_points
 
-from controllers.base import Controller, NoAssist
-from models.errors import InputError
+from assistlab.controllers.base import Controller, NoAssist
+from assistlab.models.errors import InputError
 
 ENTRY_POINT_GROUP = "assistlab.controllers"
 

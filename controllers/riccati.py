@@ -44,7 +44,7 @@ from __future__ import annotations
 import math
 import numpy as np
 
-from models.errors import InputError
+from assistlab.models.errors import InputError
 
 
 class RiccatiBreakdown(InputError):

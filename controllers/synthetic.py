@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from models.reference import Reference
+from assistlab.models.reference import Reference
 
 
 def _bumps(t, centres, widths, heights):

@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from models.errors import InputError
-from models.reference import Reference
+from assistlab.models.errors import InputError
+from assistlab.models.reference import Reference
 
 _STATE_NAMES = ("x", "y", "vx", "vy")
 

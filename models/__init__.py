@@ -8,15 +8,15 @@ object that passes from here to ``controllers``.
 only needs the Reference) does not pay for importing hmmlearn.
 """
 
-from models.errors import InputError
-from models.reference import Reference
+from assistlab.models.errors import InputError
+from assistlab.models.reference import Reference
 
 _LAZY = {
-    "Demonstration": "models.demonstrations",
-    "load_demonstrations": "models.demonstrations",
-    "TaskModel": "models.task_model",
-    "fit_task_model": "models.task_model",
-    "load_task_model": "models.task_model",
+    "Demonstration": "assistlab.models.demonstrations",
+    "load_demonstrations": "assistlab.models.demonstrations",
+    "TaskModel": "assistlab.models.task_model",
+    "fit_task_model": "assistlab.models.task_model",
+    "load_task_model": "assistlab.models.task_model",
 }
 
 __all__ = ["InputError", "Reference", *_LAZY]
@@ -27,4 +27,4 @@ def __getattr__(name):
         import importlib
 
         return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'models' has no attribute {name!r}")
+    raise AttributeError(f"module 'assistlab.models' has no attribute {name!r}")

@@ -26,7 +26,7 @@ Files, dispatched on the suffix (:data:`LOADERS`; :func:`register_loader` adds o
     Every demonstration of the file becomes one Demonstration; see
     :class:`MatImport` for how they are scaled into the workspace and resampled.
 ``.rrd``
-    Rerun recordings of trials: read by ``trials.rrd``, which registers its loader
+    Rerun recordings of trials: read by ``assistlab.trials.recording.reader``, which registers its loader
     here when imported (models never import rerun); until then a clear
     :class:`InputError` says so.
 
@@ -43,8 +43,8 @@ from typing import Callable
 
 import numpy as np
 
-from models.errors import InputError
-from models.fileio import load_npz
+from assistlab.models.errors import InputError
+from assistlab.models.fileio import load_npz
 
 #: plant of DESIGN.md section 2, used for the inverse dynamics of imported letters
 MASS = 40.0      #: kg
@@ -302,8 +302,8 @@ def _load_mat(path: Path, options: MatImport) -> list[Demonstration]:
 
 
 def _load_rrd(path: Path, _options: MatImport) -> list[Demonstration]:
-    # models never import rerun: trials.rrd replaces this loader when it is imported
-    raise InputError(f"{path}: reading a Rerun recording needs its reader: import trials.rrd first "
+    # models never import rerun: assistlab.trials.recording.reader replaces this loader when it is imported
+    raise InputError(f"{path}: reading a Rerun recording needs its reader: import assistlab.trials.recording.reader first "
                      "(assistlab model fit does)")
 
 

@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from models.errors import InputError
-from models.fileio import atomic_savez, load_npz
-from models.numeric import real_array
+from assistlab.models.errors import InputError
+from assistlab.models.fileio import atomic_savez, load_npz
+from assistlab.models.numeric import real_array
 
 _KEYS = ("t", "dt", "mean", "cov", "force_mean", "force_cov")
 

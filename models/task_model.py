@@ -3,8 +3,8 @@
 Features are ``[t, x, y, vx, vy, u_x, u_y]`` (time since the start of each
 demonstration, the state ``xi`` and the total force ``u``), standardised with the
 mean and standard deviation over all fitted frames so that one ``min_covar``
-suits seconds, metres and newtons alike.  The HMM (:mod:`models.hmm`) encodes
-them; Gaussian mixture regression on time (:mod:`models.gmr`) with the states'
+suits seconds, metres and newtons alike.  The HMM (:mod:`assistlab.models.hmm`) encodes
+them; Gaussian mixture regression on time (:mod:`assistlab.models.gmr`) with the states'
 occupancies as weights retrieves the mean and covariance of ``xi`` and of ``u``
 at every control step.
 
@@ -37,12 +37,12 @@ from pathlib import Path
 
 import numpy as np
 
-from models.demonstrations import Demonstration
-from models.errors import InputError
-from models.fileio import atomic_savez, load_npz
-from models.gmr import condition_on_input
-from models.hmm import LeftRightHMM
-from models.reference import Reference
+from assistlab.models.demonstrations import Demonstration
+from assistlab.models.errors import InputError
+from assistlab.models.fileio import atomic_savez, load_npz
+from assistlab.models.gmr import condition_on_input
+from assistlab.models.hmm import LeftRightHMM
+from assistlab.models.reference import Reference
 
 #: feature order of the HMM emissions
 FEATURES = ("t", "x", "y", "vx", "vy", "u_x", "u_y")
@@ -104,11 +104,11 @@ class TaskModel:
     min_covar : float
         Diagonal regularisation of the state covariances, in standardised units:
         about ``min_covar * std**2`` of variance per feature for a state of average
-        occupancy (:mod:`models.hmm`); with the default 1e-4 and a 0.2 m letter
+        occupancy (:mod:`assistlab.models.hmm`); with the default 1e-4 and a 0.2 m letter
         (position std about 4 cm) that is a floor of about 0.4 mm standard deviation.
     n_iter, tol : int, float
         EM limits: at most ``n_iter`` iterations, stop when the log-likelihood
-        gains less than ``tol`` per frame (see :class:`models.hmm.LeftRightHMM`).
+        gains less than ``tol`` per frame (see :class:`assistlab.models.hmm.LeftRightHMM`).
     seed : int
         Random seed for the HMM.
 
@@ -129,7 +129,7 @@ class TaskModel:
     durations_ : ndarray (n_demos,)
         Duration of each demonstration, s.
     log_likelihood_, n_iter_, converged_, last_gain_, fit_seconds_ :
-        EM result (see :class:`models.hmm.LeftRightHMM`) and the wall time of :meth:`fit`.
+        EM result (see :class:`assistlab.models.hmm.LeftRightHMM`) and the wall time of :meth:`fit`.
     sources_ : list of str
         Where the demonstrations came from.
     """
@@ -220,7 +220,7 @@ class TaskModel:
         return z_mean * std + mu, z_cov * np.outer(std, std)
 
     def reference(self, T: int | None = None, dt: float = 1e-3) -> Reference:
-        """The :class:`~models.reference.Reference` at ``T`` control steps of ``dt`` s.
+        """The :class:`~assistlab.models.reference.Reference` at ``T`` control steps of ``dt`` s.
 
         ``T`` defaults to the mean demonstration duration (``round(duration / dt) + 1``).
         """

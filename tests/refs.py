@@ -1,6 +1,6 @@
 """Hand-built references and the plant, for the controller tests (import as ``refs``).
 
-The plant comes from the formula of paper eq. (3), not from app.world, so that
+The plant comes from the formula of paper eq. (3), not from assistlab.app.world, so that
 the controller tests stand on their own.
 """
 
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from models.reference import Reference
+from assistlab.models.reference import Reference
 
 M, D, DT = 40.0, 90.0, 1e-3
 

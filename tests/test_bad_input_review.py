@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from trials.cli import main
-from trials.results_csv import COLUMNS, METRIC_COLUMNS, ResultsFile
+from assistlab.trials.cli.main import main
+from assistlab.trials.study.results import COLUMNS, METRIC_COLUMNS, ResultsFile
 
 
 def one_line(capsys):

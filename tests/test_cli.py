@@ -2,7 +2,7 @@
 
 import pytest
 
-from trials.cli import VERBS, build_parser, main
+from assistlab.trials.cli.main import VERBS, build_parser, main
 
 
 def test_top_level_help(capsys):

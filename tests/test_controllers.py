@@ -5,9 +5,9 @@ import textwrap
 import numpy as np
 import pytest
 
-import controllers
-from controllers.plugins import DEFAULT_BETA, LQR, RiskAverse, RiskNeutral, RiskSeeking
-from models.errors import InputError
+from assistlab import controllers
+from assistlab.controllers.plugins import DEFAULT_BETA, LQR, RiskAverse, RiskNeutral, RiskSeeking
+from assistlab.models.errors import InputError
 import refs
 
 A, B = refs.plant()
@@ -27,7 +27,7 @@ def test_third_party_plugin_through_entry_point(tmp_path, monkeypatch):
     """A real distribution on sys.path: importlib.metadata finds its entry point."""
     (tmp_path / "myplug_mod.py").write_text(textwrap.dedent('''
         import numpy as np
-        from controllers.base import Controller
+        from assistlab.controllers.base import Controller
 
         class MyPlug(Controller):
             name = "myplug"
@@ -163,7 +163,7 @@ def test_flags_accept_python_and_numpy_booleans():
 ])
 def test_malformed_parameter_in_a_study_exits_2(tmp_path, capsys, params, message):
     """Plugin parameters reach the plugin as typed in study.toml: exit 2 with one line, no traceback."""
-    from trials.cli import main
+    from assistlab.trials.cli.main import main
     study = tmp_path / "study.toml"
     study.write_text(textwrap.dedent(f"""
         [study]
@@ -390,7 +390,7 @@ def test_controllers_import_no_app_libraries():
     import subprocess
     import sys
 
-    code = ("import sys, controllers, controllers.checks, controllers.synthetic; "
-            "print(sorted(m for m in ('pymunk', 'pygame', 'rerun', 'app', 'trials') if m in sys.modules))")
+    code = ("import sys, controllers, assistlab.controllers.checks, assistlab.controllers.synthetic; "
+            "print(sorted(m for m in ('pymunk', 'pygame', 'rerun', 'assistlab.app', 'assistlab.trials') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"

@@ -5,10 +5,10 @@ import csv
 import numpy as np
 import pytest
 
-from app.world import discrete_model
-from controllers.plugins import plan_paper_set
-from models.reference import Reference
-from trials.cli import main
+from assistlab.app.world import discrete_model
+from assistlab.controllers.plugins import plan_paper_set
+from assistlab.models.reference import Reference
+from assistlab.trials.cli.main import main
 
 pytestmark = pytest.mark.slow
 

@@ -1,11 +1,11 @@
-"""``assistlab model fit`` through ``trials.cli.main``: outputs, summary, and exit 2 on bad input."""
+"""``assistlab model fit`` through ``assistlab.trials.cli.main.main``: outputs, summary, and exit 2 on bad input."""
 
 import numpy as np
 import pytest
 
-from models.reference import Reference
-from models.task_model import TaskModel
-from trials.cli import main
+from assistlab.models.reference import Reference
+from assistlab.models.task_model import TaskModel
+from assistlab.trials.cli.main import main
 
 
 def _write_demo(path, n=600, dt=0.01, shift=0.0, **override):
@@ -106,7 +106,7 @@ def test_bad_steps_exit_2_before_reading_the_demonstrations(tmp_path, capsys, mo
 def test_steps_at_the_bounds_are_accepted(tmp_path, capsys):
     from types import SimpleNamespace
 
-    from trials.commands.model import _check_steps
+    from assistlab.trials.cli.model import _check_steps
     for steps, dt in ((2, 1e-3), (3600001, 1e-3), (1200001, 3e-3)):
         _check_steps(SimpleNamespace(steps=steps, dt=dt, reference=tmp_path / "r.npz", plot=None))
     good = _write_demo(tmp_path / "good.npz")

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from models.hmm import LeftRightHMM
+from assistlab.models.hmm import LeftRightHMM
 
 
 def _sequences(outlier: bool):
@@ -40,7 +40,7 @@ def test_shifted_scaling_survives_a_frame_no_state_explains():
     """A frame e^-1000 unlikely under every state: plain scaling underflows, ours matches log."""
     from hmmlearn.hmm import GaussianHMM
 
-    from models.hmm import _ShiftedScalingGaussianHMM
+    from assistlab.models.hmm import _ShiftedScalingGaussianHMM
 
     K = 3
     X = np.column_stack([np.linspace(0, 1, 30), np.zeros(30)])

@@ -10,13 +10,13 @@ import argparse
 import numpy as np
 import pytest
 
-from app.input_devices import KeyboardInput, MouseInput
-from app.track import Track
-from app.window import COLORS, Window
-from models.reference import Reference
-from trials.cli import main
-from trials.loop import run_trial
-from trials.operator import (MouseAutopilot, OperatorLoop, SimulatedClock, TrialRun, operator_recorder,
+from assistlab.app.input_devices import KeyboardInput, MouseInput
+from assistlab.app.track import Track
+from assistlab.app.window import COLORS, Window
+from assistlab.models.reference import Reference
+from assistlab.trials.cli.main import main
+from assistlab.trials.loop import run_trial
+from assistlab.trials.operator.session import (MouseAutopilot, OperatorLoop, SimulatedClock, TrialRun, operator_recorder,
                              operator_trial, plan_controller)
 
 M, D, H = 40.0, 90.0, 1e-3
@@ -193,7 +193,7 @@ def test_recording_holds_the_signals_and_the_window_frames(window, tmp_path):
 
 
 def test_free_play_keys_need_a_reference_for_a_to_d(window):
-    from trials.commands.play import FreePlay
+    from assistlab.trials.cli.play import FreePlay
     pg = window.pg
     loop = OperatorLoop(window, MouseInput(), SimulatedClock())
     args = argparse.Namespace(theta=None, out=None, time_limit=10.0)
@@ -229,7 +229,7 @@ def test_play_bad_input_exits_2_with_one_line(argv, words, capsys):
 
 
 def test_open_session_with_a_scripted_stick_runs_the_whole_flow():
-    from trials.operator import open_session
+    from assistlab.trials.operator.session import open_session
     loop = open_session("gamepad", headless=True, autopilot="leader", rating=3)
     try:
         ref = track_reference(loop.window.track)
@@ -268,7 +268,7 @@ def test_hud_effort_is_the_mean_force_norm_of_the_applied_rows(window):
 
 @pytest.mark.slow
 def test_window_benchmark_quick_runs_on_the_wall_clock():
-    from trials.benchmarks import window as bench
+    from assistlab.trials.benchmarks import window as bench
     rows = {r.name.split(" (")[0]: r for r in bench.run(quick=True)}
     assert rows["frame time p99"].value > 0 and rows["frame time p99"].ok is None
     assert rows["window frames recorded"].value >= 20          # ~10 Hz over 3 s
@@ -310,7 +310,7 @@ def test_a_stall_drops_the_time_beyond_the_catch_up_cap(window):
 
 
 def test_free_play_feedback_screen_switches_controller(window):
-    from trials.commands.play import FreePlay
+    from assistlab.trials.cli.play import FreePlay
     pg = window.pg
 
     class PressAtFeedback:
@@ -349,7 +349,7 @@ def ref_file(tmp_path):
 
 def _keys_1_to_4(window, theta):
     """Press 1-4 in free play with ``--theta``: {controller: theta it plans with}."""
-    from trials.commands.play import FreePlay
+    from assistlab.trials.cli.play import FreePlay
     pg = window.pg
     loop = OperatorLoop(window, MouseInput(), SimulatedClock())
     args = argparse.Namespace(theta=theta, out=None, time_limit=10.0)
@@ -374,8 +374,8 @@ def test_play_theta_goes_to_the_controller_of_its_sign_and_every_key_still_switc
 
 
 def test_play_plans_the_theta_controller_before_the_window(ref_file):
-    from trials.cli import build_parser
-    from trials.commands.play import _check
+    from assistlab.trials.cli.main import build_parser
+    from assistlab.trials.cli.play import _check
     args = build_parser().parse_args(["play", "--reference", str(ref_file), "--controller", "b", "--theta=-1e-3"])
     name, _, planned = _check(args)
     assert name == "risk-neutral" and sorted(planned) == ["risk-averse", "risk-neutral"]

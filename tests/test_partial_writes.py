@@ -13,15 +13,15 @@ os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 
 import refs
-from app.track import Track
-from app.world import DT
-from models.errors import InputError
-from models.fileio import atomic_savez, atomic_write_bytes, atomic_write_text, check_writable_file
-from trials.cli import main
-from trials.humans import ScriptedHuman, profile_params
-from trials.loop import EXTRA_TIME, run_trial
-from trials.recording import Recorder
-from trials.rrd import read_recording
+from assistlab.app.track import Track
+from assistlab.app.world import DT
+from assistlab.models.errors import InputError
+from assistlab.models.fileio import atomic_savez, atomic_write_bytes, atomic_write_text, check_writable_file
+from assistlab.trials.cli.main import main
+from assistlab.trials.humans import ScriptedHuman, profile_params
+from assistlab.trials.loop import EXTRA_TIME, run_trial
+from assistlab.trials.recording.recorder import Recorder
+from assistlab.trials.recording.reader import read_recording
 
 ROOT = Path(__file__).resolve().parents[1]
 UNWRITABLE = Path("/proc")     # exists, and nobody (root included) can create files in it
@@ -136,7 +136,7 @@ def test_play_screenshot_in_an_unwritable_folder_exits_2(tmp_path, capsys):
 
 
 def test_window_save_is_atomic_and_refuses_bad_paths(tmp_path):
-    from app.window import Window, SceneState
+    from assistlab.app.window import Window, SceneState
 
     w = Window(Track(), render_mode="rgb_array", size=(400, 300))
     try:
@@ -163,7 +163,7 @@ def _without_display(argv, env, tmp_path):
              if k not in ("DISPLAY", "WAYLAND_DISPLAY", "SDL_VIDEODRIVER")}
     clean["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), clean.get("PYTHONPATH")]))
     # the timeout only bounds a regression (an invisible window waiting for keys)
-    return subprocess.run([sys.executable, "-m", "trials.cli", *argv], cwd=tmp_path, env={**clean, **env},
+    return subprocess.run([sys.executable, "-m", "assistlab.trials.cli.main", *argv], cwd=tmp_path, env={**clean, **env},
                           capture_output=True, text=True, timeout=90)
 
 
@@ -239,9 +239,9 @@ def test_recording_id_is_deterministic(tmp_path):
 
 
 def test_recording_id_tells_controller_parameters_apart(tmp_path):
-    from trials.recording import default_recording_id
-    import controllers
-    from app.world import discrete_model
+    from assistlab.trials.recording.recorder import default_recording_id
+    from assistlab import controllers
+    from assistlab.app.world import discrete_model
 
     ref = refs.random_reference(500, seed=2)
     A, B = discrete_model(dt=ref.dt)
@@ -258,9 +258,9 @@ def test_recording_id_sees_the_plan_and_not_memory_addresses():
     """A plugin whose plan depends on a private attribute still gets its own id (the schedule's
     CRC-32 is part of it), and an object-valued parameter does not make the id differ between
     two runs of the same trial (no repr with a memory address)."""
-    from trials.recording import default_recording_id
-    import controllers
-    from app.world import discrete_model
+    from assistlab.trials.recording.recorder import default_recording_id
+    from assistlab import controllers
+    from assistlab.app.world import discrete_model
 
     ref = refs.random_reference(300, seed=4)
     A, B = discrete_model(dt=ref.dt)
@@ -295,7 +295,7 @@ def test_atomic_writes_follow_the_umask(tmp_path, umask):
 
 # -- 8. a malformed trials.csv is bad input --------------------------------------------
 def _results(tmp_path, edit):
-    from trials.results_csv import COLUMNS, ResultsFile
+    from assistlab.trials.study.results import COLUMNS, ResultsFile
 
     out = tmp_path / "study"
     out.mkdir()
@@ -329,7 +329,7 @@ def test_report_on_a_row_with_extra_cells_exits_2(tmp_path, capsys):
 
 # -- 9. the demo's fig7.png: written atomically, and its absence said ----------------
 def _fake_demo(monkeypatch, tmp_path, figure: bool):
-    import trials.demo as demo
+    from assistlab.trials.study import demo as demo
 
     def fake_study(study, out, record=True, **_):
         out.mkdir(parents=True, exist_ok=True)

@@ -1,4 +1,4 @@
-"""The recorder process (trials.recorder_service): recordings written beside the trial.
+"""The recorder process (assistlab.trials.recording.service): recordings written beside the trial.
 
 Real trials, a real recorder process, files read back with ``rerun.chunk``.
 """
@@ -16,12 +16,12 @@ import pytest
 import rerun as rr
 
 from tests.test_recording import FailingHuman
-from trials import recorder_service
-from trials.humans import ScriptedHuman
-from trials.loop import run_trial
-from trials.recorder_service import SEGMENT_ROWS, RecordingError
-from trials.recording import Recorder
-from trials.rrd import read_recording
+from assistlab.trials.recording import service as recorder_service
+from assistlab.trials.humans import ScriptedHuman
+from assistlab.trials.loop import run_trial
+from assistlab.trials.recording.service import SEGMENT_ROWS, RecordingError
+from assistlab.trials.recording.recorder import Recorder
+from assistlab.trials.recording.reader import read_recording
 
 LOG_KEYS = ("t", "pos", "vel", "force_human", "force_robot")
 ROOT = Path(__file__).resolve().parents[1]
@@ -161,7 +161,7 @@ def test_a_module_in_the_current_folder_does_not_shadow_the_recorders(tmp_path):
     """The recorder process is started with -P: a random.py where the user works must not
     replace the standard library's in it (it did: every recording failed)."""
     (tmp_path / "random.py").write_text("raise ImportError('the random.py of the current folder')\n")
-    script = _script(ROOT, "from trials.loop import run_trial\nfrom trials.recording import Recorder\n"
+    script = _script(ROOT, "from assistlab.trials.loop import run_trial\nfrom assistlab.trials.recording.recorder import Recorder\n"
                      "run_trial('none', seed=1, time_limit=0.5, record=Recorder('t.rrd'))\n")
     out = subprocess.run([sys.executable, "-P", "-c", script], cwd=tmp_path, capture_output=True, text=True,
                          timeout=120)
@@ -206,7 +206,7 @@ def test_no_room_for_shared_memory_is_one_line(tmp_path):
     script = _script(ROOT, "import resource, signal\n"
                      "signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
                      "resource.setrlimit(resource.RLIMIT_FSIZE, (100_000, 100_000))\n"
-                     "from trials.cli import main\n"
+                     "from assistlab.trials.cli.main import main\n"
                      f"sys.exit(main(['trial', '--controller', 'none', '--time-limit', '0.5', "
                      f"'--out', {str(tmp_path / 'out')!r}]))\n")
     out = subprocess.run([sys.executable, "-P", "-c", script], capture_output=True, text=True, timeout=120)
@@ -216,7 +216,7 @@ def test_no_room_for_shared_memory_is_one_line(tmp_path):
 
 
 def test_threads_that_start_together_share_one_recorder():
-    script = _script(ROOT, "import threading\nfrom trials import recorder_service\n"
+    script = _script(ROOT, "import threading\nfrom assistlab.trials.recording import service as recorder_service\n"
                      "pids = []\n"
                      "def go(): pids.append(recorder_service.get().proc.pid)\n"
                      "ts = [threading.Thread(target=go) for _ in range(4)]\n"

@@ -1,6 +1,6 @@
 """Rerun recordings of trials: layout, bit-exact read-back, properties, faults.
 
-Signals are read back with ``rerun.chunk`` directly (not through trials.rrd)
+Signals are read back with ``rerun.chunk`` directly (not through assistlab.trials.recording.reader)
 and compared bit for bit with the arrays the trial loop returned.
 """
 
@@ -16,13 +16,13 @@ import numpy as np
 import pytest
 import rerun as rr
 
-from app.track import Track
-from app.world import DT
-from trials.benchmarks.recording import track_reference
-from trials.humans import ScriptedHuman, profile_params
-from trials.loop import EXTRA_TIME, run_trial
-from trials.recording import BATCH_STEPS, CHUNK_STEPS, Recorder
-from trials.rrd import read_recording
+from assistlab.app.track import Track
+from assistlab.app.world import DT
+from assistlab.trials.benchmarks.recording import track_reference
+from assistlab.trials.humans import ScriptedHuman, profile_params
+from assistlab.trials.loop import EXTRA_TIME, run_trial
+from assistlab.trials.recording.recorder import BATCH_STEPS, CHUNK_STEPS, Recorder
+from assistlab.trials.recording.reader import read_recording
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -173,7 +173,7 @@ def test_interrupted_trial_keeps_rows_and_says_incomplete(tmp_path, error, capsy
     log = rec.trial_log()
     for key in ("t", "pos", "vel", "force_human", "force_robot"):
         assert np.array_equal(log[key], full[key][:stop]), key
-    from trials.cli import main
+    from assistlab.trials.cli.main import main
     assert main(["review", "--summary", str(path)]) == 0
     out = capsys.readouterr().out
     assert "INCOMPLETE" in out and "interrupted" in out and f"rows        {stop} " in out
@@ -183,9 +183,9 @@ KILLED = textwrap.dedent("""
     import os, signal, sys, time
     sys.path.insert(0, {root!r})
     from tests.test_recording import FailingHuman
-    from trials import recorder_service
-    from trials.loop import run_trial
-    from trials.recording import Recorder
+    from assistlab.trials.recording import service as recorder_service
+    from assistlab.trials.loop import run_trial
+    from assistlab.trials.recording.recorder import Recorder
 
     class Killed(FailingHuman):
         def force(self, k, x, y, vx, vy):
@@ -249,7 +249,7 @@ def test_truncated_file_reads_up_to_the_last_whole_message(tmp_path):
 
 
 def test_recorder_rejects_bad_paths(tmp_path):
-    from models.errors import InputError
+    from assistlab.models.errors import InputError
 
     with pytest.raises(InputError, match=r"\.rrd"):
         Recorder(tmp_path / "trial.npz")
@@ -258,8 +258,8 @@ def test_recorder_rejects_bad_paths(tmp_path):
 
 
 def test_rrd_is_a_demonstration(tmp_path):
-    from models.demonstrations import Demonstration, load_demonstrations
-    import trials.rrd  # noqa: F401  (registers the loader)
+    from assistlab.models.demonstrations import Demonstration, load_demonstrations
+    import assistlab.trials.recording.reader  # noqa: F401  (registers the loader)
 
     path = tmp_path / "demo.rrd"
     result = run_trial("none", seed=4, record=Recorder(path))
@@ -270,7 +270,7 @@ def test_rrd_is_a_demonstration(tmp_path):
 
 
 def test_non_recording_is_one_line_error(tmp_path):
-    from models.errors import InputError
+    from assistlab.models.errors import InputError
 
     junk = tmp_path / "junk.rrd"
     junk.write_bytes(b"not a recording at all")
@@ -290,7 +290,7 @@ def test_rerun_verifies_every_entity(assisted):
 
 def test_study_app_id_survives_rerun(tmp_path):
     """Rerun rewrites '/' and '.' in application ids: ours avoid them."""
-    from trials.recording import app_id_for
+    from assistlab.trials.recording.recorder import app_id_for
 
     assert app_id_for(None) == "assistlab"
     assert app_id_for("pilot v1.2/a") == "assistlab-pilot_v1_2_a"
@@ -344,9 +344,9 @@ def _blueprint_store(path):
 
 def test_stored_blueprint_writes_the_same_blueprint_store(tmp_path):
     """The Recorder sends the blueprint as stored chunks through one kept blueprint stream
-    (trials.rerun_streams); every file must hold what rerun's own path
+    (assistlab.trials.recording.streams); every file must hold what rerun's own path
     (``save(path, default_blueprint=Blueprint)``) writes."""
-    from trials.recording import default_blueprint
+    from assistlab.trials.recording.recorder import default_blueprint
 
     for window in (False, True):
         ours = tmp_path / f"ours-{window}.rrd"
@@ -370,7 +370,7 @@ def test_recordings_do_not_leave_threads_behind(tmp_path):
     and the trial's own process runs no Rerun threads at all."""
     import os
 
-    from trials import recorder_service
+    from assistlab.trials.recording import service as recorder_service
 
     def threads():
         return len(os.listdir("/proc/self/task"))
@@ -387,7 +387,7 @@ def test_recordings_do_not_leave_threads_behind(tmp_path):
 
 
 def _record_in_fork(folder):
-    from trials import recorder_service
+    from assistlab.trials.recording import service as recorder_service
 
     path = folder / "child.rrd"
     run_trial("none", seed=2, time_limit=0.2, record=Recorder(path))
@@ -400,7 +400,7 @@ def test_a_forked_child_records_through_its_own_recorder(tmp_path):
     recorder process, and the parent's keeps working after the child has gone."""
     import multiprocessing
 
-    from trials import recorder_service
+    from assistlab.trials.recording import service as recorder_service
 
     run_trial("none", seed=1, time_limit=0.2, record=Recorder(tmp_path / "parent.rrd"))
     parent_recorder = recorder_service.get().proc.pid

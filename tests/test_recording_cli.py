@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import rerun as rr
 
-from trials.cli import main
-from trials.rrd import read_recording
+from assistlab.trials.cli.main import main
+from assistlab.trials.recording.reader import read_recording
 
 
 @pytest.fixture(autouse=True)
@@ -47,7 +47,7 @@ def test_no_record_writes_no_rrd(tmp_path):
 
 def test_live_without_display_is_refused_before_writing(tmp_path, no_display, capsys):
     out = tmp_path / "live"
-    from trials.recording import viewer_listening
+    from assistlab.trials.recording.recorder import viewer_listening
 
     if viewer_listening():
         pytest.skip("a Rerun viewer listens on port 9876 here: --live would stream to it")
@@ -93,7 +93,7 @@ def test_review_empty_folder(tmp_path, capsys):
 
 
 def test_bench_recording_quick():
-    from trials.benchmarks import recording
+    from assistlab.trials.benchmarks import recording
 
     rows = recording.run(quick=True)
     assert any(r.target for r in rows)
@@ -101,8 +101,8 @@ def test_bench_recording_quick():
 
 
 def test_review_notes_mixed_application_ids(tmp_path, capsys):
-    from trials.loop import run_trial
-    from trials.recording import Recorder, app_id_for
+    from assistlab.trials.loop import run_trial
+    from assistlab.trials.recording.recorder import Recorder, app_id_for
 
     for name in ("a", "b"):
         (tmp_path / name).mkdir()

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from models.errors import InputError
-from models.reference import Reference
+from assistlab.models.errors import InputError
+from assistlab.models.reference import Reference
 import refs
 
 

@@ -10,10 +10,10 @@ import time
 import numpy as np
 import pytest
 
-from trials.benchmarks.recording import track_reference
-from trials.cli import main
-from trials.loop import run_trial
-from trials.recording import Recorder
+from assistlab.trials.benchmarks.recording import track_reference
+from assistlab.trials.cli.main import main
+from assistlab.trials.loop import run_trial
+from assistlab.trials.recording.recorder import Recorder
 
 
 @pytest.fixture(scope="module")
@@ -28,8 +28,8 @@ def recorded(tmp_path_factory):
 @pytest.fixture(scope="module")
 def viewer(recorded):
     """Skip unless the headless viewer can take a picture here."""
-    from models.errors import InputError
-    from trials.viewer_shot import screenshot
+    from assistlab.models.errors import InputError
+    from assistlab.trials.recording.viewer import screenshot
 
     try:
         screenshot(recorded, recorded.parent / "probe.png", 0.0)
@@ -96,8 +96,8 @@ def test_live_streams_a_trial_into_a_running_viewer(viewer, tmp_path):
     which then holds the recording with both timelines, up to the trial's last step."""
     from rerun.experimental import ViewerClient
 
-    from trials.recording import VIEWER_PORT, viewer_listening
-    from trials.viewer_shot import _quiet_viewer_env, viewer_executable
+    from assistlab.trials.recording.recorder import VIEWER_PORT, viewer_listening
+    from assistlab.trials.recording.viewer import _quiet_viewer_env, viewer_executable
 
     if viewer_listening():
         pytest.skip(f"port {VIEWER_PORT} is taken here")

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-import controllers
-from controllers import weights
-from controllers.riccati import RiccatiBreakdown, format_bound, guaranteed_theta
+from assistlab import controllers
+from assistlab.controllers import weights
+from assistlab.controllers.riccati import RiccatiBreakdown, format_bound, guaranteed_theta
 import refs
 
 A, B = refs.plant()

@@ -4,7 +4,7 @@ import itertools
 
 import pytest
 
-from trials.schedule import condition_order, trial_seed, williams_square
+from assistlab.trials.study.schedule import condition_order, trial_seed, williams_square
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 6])

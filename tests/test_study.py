@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from trials.cli import main
-from trials.results_csv import COLUMNS
-from trials.study import run_study
-from trials.study_spec import load_study
+from assistlab.trials.cli.main import main
+from assistlab.trials.study.results import COLUMNS
+from assistlab.trials.study.runner import run_study
+from assistlab.trials.study.spec import load_study
 
 STUDY = """
 [study]
@@ -177,7 +177,7 @@ def test_resume_after_a_crash_equals_uninterrupted(finished, tmp_path):
     study = Path(finished).parent / "study.toml"
     out = tmp_path / "out"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen([sys.executable, "-m", "trials.cli", "study", str(study), "--out", str(out),
+    proc = subprocess.Popen([sys.executable, "-m", "assistlab.trials.cli.main", "study", str(study), "--out", str(out),
                              "--no-record"], env=env, stderr=subprocess.PIPE, stdout=subprocess.PIPE)
     deadline = time.time() + 60
     while time.time() < deadline:
@@ -195,7 +195,7 @@ def test_resume_after_a_crash_equals_uninterrupted(finished, tmp_path):
 
 def test_workers_give_identical_results(finished, tmp_path):
     """Recorded, in two spawned workers (after the parent recorded the acquisition)."""
-    from trials.rrd import read_recording
+    from assistlab.trials.recording.reader import read_recording
 
     study = Path(finished).parent / "study.toml"
     out = tmp_path / "out"
@@ -204,8 +204,8 @@ def test_workers_give_identical_results(finished, tmp_path):
     recordings = sorted(out.rglob("*.rrd"))
     assert len(recordings) == len(rows(out))
     assert all(read_recording(path).complete for path in recordings)
-    # spawned, not forked (trials.study._Pool: each worker starts clean, with its own recorder process)
-    from trials.study import _Pool
+    # spawned, not forked (assistlab.trials.study.runner._Pool: each worker starts clean, with its own recorder process)
+    from assistlab.trials.study.runner import _Pool
 
     pool = _Pool(2, None)
     try:
@@ -271,7 +271,7 @@ def test_resume_after_sigkill_equals_uninterrupted(finished, tmp_path):
     """SIGKILL loses at most the trial in flight; resuming gives the uninterrupted results."""
     study = Path(finished).parent / "study.toml"
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "trials.cli", "study", str(study), "--out", str(out),
+    proc = subprocess.Popen([sys.executable, "-m", "assistlab.trials.cli.main", "study", str(study), "--out", str(out),
                              "--no-record"], stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
     deadline = time.time() + 60
     while time.time() < deadline and not ((out / "trials.csv").exists() and len(rows(out)) >= 5):
@@ -284,7 +284,7 @@ def test_resume_after_sigkill_equals_uninterrupted(finished, tmp_path):
 
 
 def test_workers_above_4_per_cpu_exit_2_before_anything_is_written(tmp_path, capsys):
-    from trials.cli import build_parser
+    from assistlab.trials.cli.main import build_parser
     cpus = len(os.sched_getaffinity(0))
     study, out = write(tmp_path, STUDY), tmp_path / "out"
     assert build_parser().parse_args(["study", str(study), "--out", str(out), "--workers", str(4 * cpus)]).workers \
@@ -299,7 +299,7 @@ def test_workers_above_4_per_cpu_exit_2_before_anything_is_written(tmp_path, cap
 def test_workers_limit_follows_the_cpus_the_process_may_use(tmp_path):
     # a process pinned to one CPU (as under taskset or a batch scheduler) may start 4 workers
     code = ("import os, sys; os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]}); "
-            "from trials.cli import main; sys.exit(main(sys.argv[1:]))")
+            "from assistlab.trials.cli.main import main; sys.exit(main(sys.argv[1:]))")
     study = write(tmp_path, STUDY)
     proc = subprocess.run([sys.executable, "-c", code, "study", str(study), "--out", str(tmp_path / "out"),
                            "--workers", "5"], capture_output=True, text=True, timeout=120)
@@ -313,7 +313,7 @@ def test_ctrl_c_while_spawned_workers_start_stops_cleanly(finished, tmp_path):
     spawned, while they still import: the study stops as interrupted, no worker traceback."""
     study = Path(finished).parent / "study.toml"
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "trials.cli", "study", str(study), "--out", str(out),
+    proc = subprocess.Popen([sys.executable, "-m", "assistlab.trials.cli.main", "study", str(study), "--out", str(out),
                              "--no-record", "--workers", "2"], stderr=subprocess.PIPE, stdout=subprocess.PIPE,
                             start_new_session=True)
     children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children")

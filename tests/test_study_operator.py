@@ -5,8 +5,8 @@ import os
 
 import pytest
 
-from trials.cli import main
-from trials.rrd import read_recording
+from assistlab.trials.cli.main import main
+from assistlab.trials.recording.reader import read_recording
 
 STUDY = """
 [study]
@@ -77,7 +77,7 @@ def test_operator_study_without_a_display_exits_2_and_writes_nothing(tmp_path):
     import sys
     (tmp_path / "study.toml").write_text(STUDY)
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "SDL_VIDEODRIVER")}
-    proc = subprocess.run([sys.executable, "-m", "trials.cli", "study", str(tmp_path / "study.toml"),
+    proc = subprocess.run([sys.executable, "-m", "assistlab.trials.cli.main", "study", str(tmp_path / "study.toml"),
                            "--out", str(tmp_path / "out")], env=env, capture_output=True, text=True, timeout=90)
     assert proc.returncode == 2
     assert proc.stderr.strip() == "assistlab study: no display available for the window; use --headless --autopilot PROFILE"

@@ -22,10 +22,10 @@ import numpy as np
 import pytest
 from scipy.stats import multivariate_normal
 
-from models import fit_task_model, load_task_model
-from models.demonstrations import Demonstration
-from models.gmr import condition_on_input
-from models.reference import Reference
+from assistlab.models import fit_task_model, load_task_model
+from assistlab.models.demonstrations import Demonstration
+from assistlab.models.gmr import condition_on_input
+from assistlab.models.reference import Reference
 
 M, D = 40.0, 90.0  # the plant of DESIGN.md, for consistent synthetic forces
 

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from app.track import Track, minimum_jerk
+from assistlab.app.track import Track, minimum_jerk
 
 TR = Track()
 H, R, TAIL = TR.stem, TR.radius, TR.tail

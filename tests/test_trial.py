@@ -5,13 +5,13 @@ import json
 import numpy as np
 import pytest
 
-from app.device import LimitCounts
-from app.track import Track
-from app.world import DAMPING, DT, MASS
-from trials.cli import main
-from trials.humans import make_human
-from trials.loop import run_trial
-from trials.metrics import trial_metrics
+from assistlab.app.device import LimitCounts
+from assistlab.app.track import Track
+from assistlab.app.world import DAMPING, DT, MASS
+from assistlab.trials.cli.main import main
+from assistlab.trials.humans import make_human
+from assistlab.trials.loop import run_trial
+from assistlab.trials.metrics import trial_metrics
 
 
 def eq3_residual(log):
@@ -163,8 +163,8 @@ def test_lateral_error_projected_once_per_row_matches_whole_log(tmp_path):
     """The loop projects each row once, when the recorder sends it (LogView.lateral); the
     recorder and the metrics share it.  It must equal one projection of the whole saved log,
     and the metrics must equal those recomputed from the saved arrays alone."""
-    from trials.loop import LOG_COLUMNS, LogView
-    from trials.recording import Recorder
+    from assistlab.trials.loop import LOG_COLUMNS, LogView
+    from assistlab.trials.recording.recorder import Recorder
 
     track = _CountingTrack()
     r = run_trial("none", human="disagreeing", seed=3, record=Recorder(tmp_path / "t.rrd"), track=track)

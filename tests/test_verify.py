@@ -5,12 +5,12 @@ import re
 import numpy as np
 import pytest
 
-import controllers
-from controllers import checks
-from models.fileio import load_npz
-from models.reference import Reference
-from trials.cli import main
-from trials.figures.output import png_bytes
+from assistlab import controllers
+from assistlab.controllers import checks
+from assistlab.models.fileio import load_npz
+from assistlab.models.reference import Reference
+from assistlab.trials.cli.main import main
+from assistlab.trials.figures.output import png_bytes
 import refs
 
 A, B = refs.plant()
@@ -125,7 +125,7 @@ def test_gains_bad_input_exits_2(ref_path, tmp_path, capsys, argv, match):
 
 
 def test_fig7_layout(ref_path):
-    from trials.figures import fig7
+    from assistlab.trials.figures import fig7
 
     ref = Reference.load(ref_path)
     planned = controllers.plan_paper_set(A, B, refs.DT, ref)

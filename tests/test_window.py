@@ -9,10 +9,10 @@ os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 import numpy as np
 import pytest
 
-from app.track import Track
-from app.window import COLORS, SceneState, View, Window
-from app.world import WORKSPACE
-from models.reference import Reference
+from assistlab.app.track import Track
+from assistlab.app.window import COLORS, SceneState, View, Window
+from assistlab.app.world import WORKSPACE
+from assistlab.models.reference import Reference
 
 
 def track_reference(track, sd=0.004, T=13000, dt=1e-3):
@@ -113,7 +113,7 @@ def test_resize_rescales_the_scene(window):
 
 
 def test_hud_panel_text_and_overlay(window):
-    from app.window import Overlay
+    from assistlab.app.window import Overlay
     scene = SceneState(pos=(0.0, 0.0), hud=[("controller", "none"), ("time", "1.00 s")], hints="Esc quit")
     window.draw(scene)
     panel = window.pixels()[10:120, 10:260]

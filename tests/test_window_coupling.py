@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from app.coupling import CoupledDevice, VirtualCoupling
-from app.world import World
+from assistlab.app.coupling import CoupledDevice, VirtualCoupling
+from assistlab.app.world import World
 
 M, H = 40.0, 1e-3
 FREE = dict(human_force_max=1e9, robot_force_max=1e9, workspace=((-10, 10), (-10, 10)))

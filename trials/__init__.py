@@ -1,9 +1,9 @@
 """Scripted humans, the trial loop and its metrics, studies, recordings, reports.
 
-``trials.run_trial(controller="none", *, human="leader", reference=None, seed=0, record=None)``
+``assistlab.trials.run_trial(controller="none", *, human="leader", reference=None, seed=0, record=None)``
 is the Python entry point for scripted studies (DESIGN.md sec. 3).
 """
 
-from trials.loop import TrialResult, run_trial
+from assistlab.trials.loop import TrialResult, run_trial
 
 __all__ = ["TrialResult", "run_trial"]

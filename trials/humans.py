@@ -26,9 +26,9 @@ from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
 
-from app.track import Track
-from app.world import DAMPING, DT, MASS
-from models.errors import InputError
+from assistlab.app.track import Track
+from assistlab.app.world import DAMPING, DT, MASS
+from assistlab.models.errors import InputError
 
 
 @dataclass(frozen=True)

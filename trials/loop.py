@@ -23,15 +23,15 @@ from typing import Protocol
 
 import numpy as np
 
-import controllers
-from app.device import SimulatedDevice
-from app.track import Track
-from app.world import DT, World
-from models.errors import InputError
-from models.fileio import atomic_savez, atomic_write_text
-from models.reference import Reference
-from trials.humans import ScriptedHuman, make_human, profile_params
-from trials.metrics import trial_metrics
+from assistlab import controllers
+from assistlab.app.device import SimulatedDevice
+from assistlab.app.track import Track
+from assistlab.app.world import DT, World
+from assistlab.models.errors import InputError
+from assistlab.models.fileio import atomic_savez, atomic_write_text
+from assistlab.models.reference import Reference
+from assistlab.trials.humans import ScriptedHuman, make_human, profile_params
+from assistlab.trials.metrics import trial_metrics
 
 GOAL_RADIUS = 0.005   #: m, a quarter of the corridor width
 GOAL_SPEED = 0.01     #: m/s
@@ -43,11 +43,11 @@ LOG_COLUMNS = ("t", "x", "y", "vx", "vy", "hx", "hy", "rx", "ry")
 
 
 class Recorder(Protocol):
-    """What ``run_trial(record=...)`` drives (trials.recording implements it).
+    """What ``run_trial(record=...)`` drives (assistlab.trials.recording.recorder implements it).
 
     ``chunk`` and ``end`` get :meth:`LogView.views`: the trial arrays of the
     rows so far, plus ``lateral (n,)``, the signed lateral error (m) that the
-    metrics use too, computed once per row when asked for (trials.recording
+    metrics use too, computed once per row when asked for (assistlab.trials.recording.recorder
     does not: its recorder process projects the rows itself, beside the trial).
     ``chunk(..., last=True)`` comes once the trial has ended, before the
     metrics: a recorder sends its rest then, so that writing it overlaps the metrics.
@@ -104,7 +104,7 @@ def run_trial(controller="none", *, human="leader", reference: Reference | None 
 
     Parameters
     ----------
-    controller : str or controllers.Controller
+    controller : str or assistlab.controllers.Controller
         A registry name or alias (``none``, ``lqr``/``a`` ... ``risk-seeking``/``d``),
         or a configured controller instance (planned here).
     human : str or ScriptedHuman

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from app.track import Track
+from assistlab.app.track import Track
 
 #: below this robot-force magnitude (N) the robot is not pushing: a human force "opposing"
 #: a few tenths of a newton of noise correction is not disagreement
@@ -29,10 +29,10 @@ def trial_metrics(log: dict, track: Track, dt: float, reached_goal: bool, limits
     dt : float
         Control period, s.
     reached_goal : bool
-    limits : app.device.LimitCounts
+    limits : assistlab.app.device.LimitCounts
     lateral : ndarray, shape (N,), optional
         Signed lateral error of each row, m, when the caller has it already
-        (``trials.loop.LogView.lateral``); otherwise projected here.
+        (``assistlab.trials.loop.LogView.lateral``); otherwise projected here.
 
     Returns
     -------

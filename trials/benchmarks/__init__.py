@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-#: area modules under trials.benchmarks, in the order they print
+#: area modules under assistlab.trials.benchmarks, in the order they print
 AREAS = ["loop", "model", "riccati", "recording", "window"]
 
 

@@ -15,10 +15,10 @@ import time
 
 import numpy as np
 
-from app.world import World
-from models.reference import Reference
-from trials.benchmarks import Row
-from trials.loop import run_trial
+from assistlab.app.world import World
+from assistlab.models.reference import Reference
+from assistlab.trials.benchmarks import Row
+from assistlab.trials.loop import run_trial
 
 TITLE = "trial loop (1 kHz hot path)"
 TARGET_RATIO = 5.0

@@ -14,10 +14,10 @@ import time
 
 import numpy as np
 
-from app.track import Track
-from models.demonstrations import DAMPING, MASS, Demonstration
-from models.task_model import TaskModel
-from trials.benchmarks import Row
+from assistlab.app.track import Track
+from assistlab.models.demonstrations import DAMPING, MASS, Demonstration
+from assistlab.models.task_model import TaskModel
+from assistlab.trials.benchmarks import Row
 
 TITLE = "task model: 40-state HMM fit and 1 kHz GMR reference"
 TARGET_SECONDS = 10.0

@@ -1,10 +1,10 @@
 """Cost of the Rerun recording, as a ratio of the trial's own run time, in one process.
 
 The same trial (same controller, reference and seed) runs with and without a
-:class:`trials.recording.Recorder`, alternately (25 of each); the best of each is compared,
+:class:`assistlab.trials.recording.recorder.Recorder`, alternately (25 of each); the best of each is compared,
 so a loaded machine slows both alike, and the median over the pairs is shown
 beside it.  The recording is written by the recorder process
-(:mod:`trials.recorder_service`) beside the trial; the overhead is what the
+(:mod:`assistlab.trials.recording.service`) beside the trial; the overhead is what the
 trial's process spends on it (the copy of its rows, the plan, the recording id)
 plus its wait at the end for the file's last rows and footer.  The recorder's
 own CPU time per trial and its start-up (once per process) are shown too.
@@ -18,13 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
-from app.track import Track
-from app.world import DAMPING, DT, MASS
-from models.reference import Reference
-from trials.benchmarks import Row
-from trials.loop import run_trial
-from trials import recorder_service
-from trials.recording import Recorder
+from assistlab.app.track import Track
+from assistlab.app.world import DAMPING, DT, MASS
+from assistlab.models.reference import Reference
+from assistlab.trials.benchmarks import Row
+from assistlab.trials.loop import run_trial
+from assistlab.trials.recording import service as recorder_service
+from assistlab.trials.recording.recorder import Recorder
 
 TITLE = "Rerun recording (overhead on the trial)"
 TARGET = 0.25   #: recording costs at most this fraction of the trial's own run time

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import time
 
-import controllers
-from app.world import DT, discrete_model
-from controllers.checks import rel_steps
-from controllers.synthetic import synthetic_reference
-from trials.benchmarks import Row
+from assistlab import controllers
+from assistlab.app.world import DT, discrete_model
+from assistlab.controllers.checks import rel_steps
+from assistlab.controllers.synthetic import synthetic_reference
+from assistlab.trials.benchmarks import Row
 
 TITLE = "Riccati planning (risk-averse (c), 20 s = 20 000 steps, 2D)"
 TARGET_MS = 50.0

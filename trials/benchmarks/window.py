@@ -11,7 +11,7 @@ what the recording's background thread adds.  Presenting frames on a real displa
 
 Frame time is the work of a frame (events, physics sub-steps, drawing, JPEG,
 recording); physics lag is wall time since the trial started minus simulated
-time at the end of each frame's physics (see :mod:`trials.realtime`).
+time at the end of each frame's physics (see :mod:`assistlab.trials.operator.clock`).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from trials.benchmarks import Row
+from assistlab.trials.benchmarks import Row
 
 TITLE = "operator window (60 Hz frames, 1 kHz physics, wall clock)"
 FRAME_P99_TARGET_MS = 8.0
@@ -36,7 +36,7 @@ def track_reference(track, duration: float, dt: float = 1e-3):
     A stand-in for a learned task model, so that the benchmark exercises the
     assisted path (gains, reference tube) without fitting one.
     """
-    from models.reference import Reference
+    from assistlab.models.reference import Reference
 
     T = int(round(duration / dt))
     t = np.arange(T) * dt
@@ -53,14 +53,14 @@ def session(seconds: float, record_dir: Path | None, controller: str = "lqr") ->
     """Run one wall-clock session of ``seconds``; returns :meth:`LoopStats.summary` and counts."""
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
-    from app.input_devices import MouseInput
-    from app.track import Track
-    from app.window import Window
-    from trials.autopilot import MouseAutopilot
-    from trials.operator_loop import OperatorLoop
-    from trials.operator_recording import operator_recorder
-    from trials.operator_run import TrialRun, plan_controller
-    from trials.realtime import WallClock
+    from assistlab.app.input_devices import MouseInput
+    from assistlab.app.track import Track
+    from assistlab.app.window import Window
+    from assistlab.trials.operator.autopilot import MouseAutopilot
+    from assistlab.trials.operator.frames import OperatorLoop
+    from assistlab.trials.recording.live import operator_recorder
+    from assistlab.trials.operator.run import TrialRun, plan_controller
+    from assistlab.trials.operator.clock import WallClock
 
     track = Track()
     reference = track_reference(track, track.duration + 2.0)
@@ -93,7 +93,7 @@ def run(quick: bool = False) -> list[Row]:
     seconds = 3.0 if quick else 60.0
     with tempfile.TemporaryDirectory() as tmp:
         try:
-            import trials.recording  # noqa: F401
+            import assistlab.trials.recording.recorder  # noqa: F401
             folder = Path(tmp)
         except ImportError:
             folder = None

@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from trials.figures.output import save_png
-from trials.figures.style import CONTROLLER_COLORS, CONTROLLER_STYLES
+from assistlab.trials.figures.output import save_png
+from assistlab.trials.figures.style import CONTROLLER_COLORS, CONTROLLER_STYLES
 
 _LETTER = {"lqr": "a", "risk-neutral": "b", "risk-averse": "c", "risk-seeking": "d"}
 #: (row label, kind, index per column)  kind: gain (K[:, i, j]) / cov / force
@@ -42,7 +42,7 @@ def draw(reference, planned: Mapping[str, object], *, title: str | None = None, 
 
     Parameters
     ----------
-    reference : models.reference.Reference
+    reference : assistlab.models.reference.Reference
         Gives the variances (rows 2, 4, 5) and the time axis.
     planned : mapping name -> planned Controller
         Controllers with ``K_`` (T-1, 2, 4); names from the registry select the

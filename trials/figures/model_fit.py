@@ -8,7 +8,7 @@ import numpy as np
 from matplotlib.collections import PolyCollection
 from matplotlib.figure import Figure
 
-from trials.figures.output import save_png
+from assistlab.trials.figures.output import save_png
 
 _TUBE_SIGMAS = 2.0
 
@@ -27,8 +27,8 @@ def draw(demos, reference, *, title: str = "task model") -> Figure:
 
     Parameters
     ----------
-    demos : list of models.demonstrations.Demonstration
-    reference : models.reference.Reference
+    demos : list of assistlab.models.demonstrations.Demonstration
+    reference : assistlab.models.reference.Reference
     """
     fig = Figure(figsize=(12, 6.5), layout="constrained")
     grid = fig.add_gridspec(3, 2, width_ratios=(1.1, 1.0))

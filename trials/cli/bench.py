@@ -1,0 +1,29 @@
+"""``assistlab bench``: performance figures, measured as ratios in one run."""
+
+from __future__ import annotations
+
+import importlib
+
+from assistlab.trials.benchmarks import AREAS
+from assistlab.trials.table import fmt, grid
+
+HELP = "measure the hot paths (trial loop, model fit, Riccati plan, recording, window) and check targets"
+
+
+def add_arguments(p):
+    p.add_argument("--quick", action="store_true", help="short runs (for smoke tests; numbers mean little)")
+    p.add_argument("--only", choices=AREAS, action="append", help="run only this area (repeatable)")
+
+
+def run(args) -> int:
+    rows = []
+    for area in args.only or AREAS:
+        module = importlib.import_module(f"assistlab.trials.benchmarks.{area}")
+        print(f"[{area}] {module.TITLE} ...", flush=True)
+        for row in module.run(quick=args.quick):
+            status = "" if row.ok is None else ("ok" if row.ok else "MISSED")
+            rows.append([area, row.name, fmt(row.value), row.unit, row.target, status])
+    print()
+    print(grid(["area", "measurement", "value", "unit", "target", ""], rows))
+    missed = [r for r in rows if r[-1] == "MISSED"]
+    return 1 if missed else 0

@@ -1,0 +1,28 @@
+"""``assistlab demo``: the paper end to end, headless, on built-in defaults."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from assistlab.trials.cli.argtypes import seed_type
+
+HELP = ("the paper end to end: a scripted participant's acquisition (2 runs, 40-state HMM), "
+        "then one trial with each controller (a)-(d); tables, fig7.png and recordings")
+
+
+def add_arguments(p):
+    p.add_argument("--out", type=Path, default=Path("demo-out"), help="output folder (default: demo-out)")
+    p.add_argument("--seed", type=seed_type, default=1, help="study seed (default: 1)")
+    p.add_argument("--no-record", action="store_true", help="skip the Rerun recordings")
+    p.add_argument("--restart", action="store_true",
+                   help="start over: delete this folder's earlier demo results (needed for another --seed)")
+
+
+def run(args) -> int:
+    from assistlab.trials.study.demo import run_demo  # heavy (matplotlib, scipy.stats, hmmlearn): only when run
+
+    summary = run_demo(args.out, args.seed, record=not args.no_record, restart=args.restart)
+    print(f"\ndemo: {summary['ran']} trials run ({summary['skipped']} already there) in "
+          f"{summary['seconds']:.1f} s -> {args.out}/ (trials.csv, report.md, fig7.png, "
+          f"participants/*/evaluation/*/trial.rrd; open one with `assistlab review`)")
+    return 0

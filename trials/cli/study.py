@@ -1,0 +1,51 @@
+"""``assistlab study``: run or resume a study from its TOML file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from assistlab.models.errors import InputError
+from assistlab.trials.cli.argtypes import WORKERS_PER_CPU, max_workers, worker_count
+from assistlab.trials.humans import profile_params
+from assistlab.trials.study.spec import load_study
+
+HELP = "run (or resume) a study: acquisition, practice and evaluation trials, into an output folder"
+
+
+def add_arguments(p):
+    p.add_argument("study", type=Path, help="the study file (TOML; see README, 'Study file')")
+    p.add_argument("--out", type=Path, required=True, help="output folder; re-run the same command to resume")
+    p.add_argument("--workers", type=worker_count, default=None,
+                   help=f"local worker processes, at most {WORKERS_PER_CPU} per CPU ({max_workers()} here; default: 1)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run trials on a Dask distributed scheduler, e.g. tcp://host:8786 "
+                        "(needs the 'dask' extra and an output folder the workers share)")
+    p.add_argument("--restart", action="store_true",
+                   help="start over: delete this folder's earlier results (needed when the study file changed)")
+    p.add_argument("--no-record", action="store_true", help="skip the Rerun recordings (trial.rrd)")
+    op = p.add_argument_group("operator participants (human = \"operator\")")
+    op.add_argument("--input", choices=("mouse", "gamepad", "keyboard"), default="mouse",
+                    help="how the person pushes (default: mouse)")
+    op.add_argument("--no-frames", action="store_true", help="leave the window's frames out of the recordings")
+    op.add_argument("--headless", action="store_true",
+                    help="no screen (SDL's dummy driver): needs --autopilot; for tests and CI")
+    op.add_argument("--autopilot", metavar="PROFILE", help="a scripted profile drives the window's input")
+
+
+def run(args) -> int:
+    from assistlab.trials.study.runner import run_study  # heavy (matplotlib, scipy.stats, hmmlearn): only when run
+
+    study = load_study(args.study)
+    if args.scheduler and args.workers is not None:
+        raise InputError("--workers and --scheduler: give one (the Dask cluster decides how many workers run)")
+    if args.headless and not args.autopilot:
+        raise InputError("--headless needs --autopilot PROFILE: nobody can move the object without a screen")
+    if args.autopilot:
+        profile_params(args.autopilot)
+    operator = {"input_name": args.input, "headless": args.headless, "autopilot": args.autopilot,
+                "frames": not args.no_frames}
+    summary = run_study(study, args.out, workers=args.workers or 1, scheduler=args.scheduler,
+                        restart=args.restart, record=not args.no_record, operator=operator)
+    print(f"study {study.name}: {summary['ran']} trials run, {summary['skipped']} already finished, "
+          f"{summary['total']} in all -> {args.out / 'trials.csv'}")
+    return 0

@@ -1,0 +1,58 @@
+"""``assistlab trial``: one headless trial with a scripted human."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from assistlab import controllers
+from assistlab.models.errors import InputError
+from assistlab.models.fileio import output_dir
+from assistlab.models.reference import Reference
+from assistlab.trials.cli.argtypes import positive_seconds, seed_type
+from assistlab.trials.humans import PROFILES, profile_params
+from assistlab.trials.loop import run_trial
+from assistlab.trials.table import metrics_table
+
+HELP = "run one headless trial with a scripted human and write trial.npz, metrics.json (and trial.rrd)"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--controller", default="none",
+                   help="none, lqr|a, risk-neutral|b, risk-averse|c, risk-seeking|d, or a plugin (default: none)")
+    p.add_argument("--human", default="leader", help=f"scripted profile: {', '.join(PROFILES)} (default: leader)")
+    p.add_argument("--reference", type=Path, help="reference.npz the controller tracks (needed by a-d)")
+    p.add_argument("--theta", type=float, help="risk-sensitivity theta of eq. (10)-(13); negative is risk-averse")
+    p.add_argument("--seed", type=seed_type, default=0, help="seed of the human's noise (default: 0)")
+    p.add_argument("--time-limit", type=positive_seconds, help="s (default: the human's duration + 15 s)")
+    p.add_argument("--out", type=Path, default=Path("trial-out"), help="output folder (default: trial-out)")
+    p.add_argument("--no-record", action="store_true", help="do not write the Rerun recording trial.rrd")
+    p.add_argument("--live", action="store_true",
+                   help="also stream the recording to the Rerun viewer on port 9876 (opened if none "
+                        "listens there, which needs a display)")
+
+
+def run(args) -> int:
+    # validate every name before anything is created on disk
+    controllers.canonical(args.controller)
+    profile_params(args.human)
+    reference = Reference.load(args.reference) if args.reference else None
+    if args.live and args.no_record:
+        raise InputError("--live streams the recording: it cannot be combined with --no-record")
+    params = {} if args.theta is None else {"theta": args.theta}
+    # run_trial plans the controller: a theta past breakdown or a reference of another dt is
+    # found there, after the folder exists; output_dir then removes the folder if it made it
+    with output_dir(args.out) as out:
+        recorder = None
+        if not args.no_record:
+            from assistlab.trials.recording.recorder import Recorder
+
+            recorder = Recorder(out / "trial.rrd", live=args.live)
+        result = run_trial(args.controller, human=args.human, reference=reference, seed=args.seed,
+                           controller_params=params, time_limit=args.time_limit, record=recorder)
+        result.save(out)
+    print(metrics_table(result.metrics, title=f"trial: controller={result.info['controller']} "
+                        f"human={args.human} seed={args.seed}"))
+    written = [out / "trial.npz", out / "metrics.json"] + ([recorder.path] if recorder else [])
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0

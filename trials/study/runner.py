@@ -1,0 +1,489 @@
+"""The trial manager: runs a study's acquisition and evaluation, resumably, in parallel.
+
+Per participant (paper Sec. IV and V.A):
+
+1. acquisition run 1, unassisted, with the participant's profile -> model_1;
+2. acquisition run 2, risk-neutral tracking model_1, while the human provokes
+   disagreements (the profile with disagreement segments);
+3. the final task model from both runs, saved with its reference;
+
+then practice (optional) and evaluation trials, conditions x repetitions in the
+study's order.  Every trial's folder holds ``trial.npz``, ``metrics.json`` and
+``trial.rrd``; ``trials.csv`` gets one row per finished trial, appended and
+fsynced.  Re-running the same command resumes: finished trials (those with a
+row) are skipped, the rest rerun with the same seeds, so results equal an
+uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import multiprocessing
+import platform
+import shutil
+import signal
+import sys
+import threading
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import asdict
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+
+from assistlab import controllers
+from assistlab.app.world import discrete_model
+from assistlab.models.demonstrations import Demonstration
+from assistlab.models.errors import InputError
+from assistlab.models.fileio import atomic_write_text, ensure_writable_dir, load_npz
+from assistlab.models.reference import Reference
+from assistlab.models.task_model import TaskModel, fit_task_model
+from assistlab.trials.humans import DISAGREEMENT
+from assistlab.trials.loop import run_trial
+from assistlab.trials.study.progress import Progress
+from assistlab.trials.study.results import ResultsFile
+from assistlab.trials.study.schedule import TrialSpec, condition_order, trial_seed
+from assistlab.trials.study.spec import Study
+
+MANIFEST = "manifest.json"
+RESULTS = "trials.csv"
+_PACKAGES = ("assistlab", "numpy", "scipy", "pymunk", "hmmlearn", "control", "rerun-sdk", "pygame-ce",
+             "matplotlib")
+
+
+def participant_dir(out: Path, pid: str) -> Path:
+    return out / "participants" / pid
+
+
+def plan_acquisition(study: Study, index: int) -> list[TrialSpec]:
+    """The two acquisition trials of participant ``index``."""
+    p = study.participants[index]
+    specs = []
+    for run, (ctrl, human) in enumerate([("none", p.human), ("risk-neutral", p.human)]):
+        specs.append(TrialSpec(
+            phase="acquisition", participant=p.id, participant_index=index, human=human,
+            condition=f"run{run + 1}", controller=ctrl, theta=0.0 if run else None, repetition=0,
+            order=run, seed=trial_seed(study.seed, index, "acquisition", run),
+            path=f"participants/{p.id}/acquisition/run{run + 1}"))
+    return specs
+
+
+def plan_evaluation(study: Study, index: int) -> list[TrialSpec]:
+    """Practice and evaluation trials of participant ``index``, in the order they run."""
+    p = study.participants[index]
+    seq = condition_order(len(study.conditions), study.repetitions, study.order, study.seed, index)
+    specs = []
+    for j in range(study.practice):
+        c = study.conditions[seq[j % len(seq)][0]]
+        specs.append(TrialSpec("practice", p.id, index, p.human, c.name, c.controller, c.theta, 0, j,
+                               trial_seed(study.seed, index, "practice", j),
+                               f"participants/{p.id}/practice/{j:03d}-{c.name}"))
+    for j, (ci, rep) in enumerate(seq):
+        c = study.conditions[ci]
+        specs.append(TrialSpec("evaluation", p.id, index, p.human, c.name, c.controller, c.theta, rep, j,
+                               trial_seed(study.seed, index, "evaluation", j),
+                               f"participants/{p.id}/evaluation/{j:03d}-{c.name}-r{rep}"))
+    return specs
+
+
+def _human_params(study: Study, spec: TrialSpec) -> dict:
+    p = study.participants[spec.participant_index]
+    params = dict(p.params)
+    if spec.phase == "acquisition" and spec.order == 1:
+        params["segments"] = [dict(s) for s in (p.disagreement if p.disagreement is not None else DISAGREEMENT)]
+    return params
+
+
+def controller_params(study: Study, spec: TrialSpec) -> dict:
+    """The plugin parameters of the trial's condition (none in acquisition)."""
+    for c in study.conditions:
+        if c.name == spec.condition and spec.phase != "acquisition":
+            return c.controller_params()
+    return {}
+
+
+def fresh_folder(out, spec: TrialSpec) -> Path:
+    """The trial's folder, emptied: an unfinished earlier attempt starts afresh."""
+    folder = Path(out) / spec.path
+    if folder.exists():
+        shutil.rmtree(folder)
+    folder.mkdir(parents=True)
+    return folder
+
+
+def trial_info(study: Study, spec: TrialSpec) -> dict:
+    """The trial properties stored with its log and recording."""
+    return {"study": study.name, "participant": spec.participant, "condition": spec.condition,
+            "phase": spec.phase, "repetition": spec.repetition, "trial_index": spec.order}
+
+
+def trial_row(spec: TrialSpec, result) -> dict:
+    """The ``trials.csv`` row of a finished trial."""
+    row = {k: v for k, v in asdict(spec).items() if k != "participant_index"}
+    row["theta"] = result.info["theta"]
+    row.update(result.metrics)
+    return row
+
+
+def execute_trial(study: Study, spec: TrialSpec, out: str, reference_path: str | None, record: bool) -> dict:
+    """Run one scripted trial and write its folder; returns its ``trials.csv`` row.
+
+    A top-level function of plain arguments, so that worker processes and Dask
+    workers can run it; the folder is written before the row is returned.
+    """
+    folder = fresh_folder(out, spec)
+    reference = Reference.load(reference_path) if reference_path else None
+    info = trial_info(study, spec)
+    recorder = None
+    if record:
+        from assistlab.trials.recording.recorder import Recorder, app_id_for
+        recorder = Recorder(folder / "trial.rrd", app_id=app_id_for(study.name),
+                            recording_id=f"{study.name}/{spec.path}", properties=info)
+    result = run_trial(spec.controller, human=spec.human, reference=reference, seed=spec.seed,
+                       record=recorder, controller_params=controller_params(study, spec),
+                       human_params=_human_params(study, spec), time_limit=study.time_limit, info=info)
+    result.save(folder)
+    return trial_row(spec, result)
+
+
+def _fit(study: Study, trial_dirs: list[Path], seed: int) -> TaskModel:
+    demos = [Demonstration.from_trial_log(load_npz(d / "trial.npz"), source=str(d / "trial.npz"))
+             for d in trial_dirs]
+    return fit_task_model(demos, states=study.states, seed=seed)
+
+
+def acquire(study: Study, index: int, out: str, finished: set[str], record: bool, on_row=None,
+            runner=None) -> list[dict]:
+    """Acquisition of participant ``index``: two runs and the final model (paper Sec. IV).
+
+    Trials already in ``finished`` are not rerun; their files are read back.
+    Returns the rows of the trials it ran (``on_row`` gets each one at once).
+    ``runner(spec, reference_path) -> row`` runs a trial: by default a scripted
+    one (:func:`execute_trial`); operator participants pass the window's.
+    """
+    out_p = Path(out)
+    pdir = participant_dir(out_p, study.participants[index].id)
+    run1, run2 = plan_acquisition(study, index)
+    rows = []
+
+    def run(spec, ref_path):
+        if spec.path in finished:
+            return
+        row = runner(spec, ref_path) if runner else execute_trial(study, spec, out, ref_path, record)
+        rows.append(row)
+        if on_row:
+            on_row(row)
+
+    run(run1, None)
+    model1_ref = pdir / "model_1" / "reference.npz"
+    if run2.path not in finished:
+        model1 = _fit(study, [out_p / run1.path], seed=run1.seed % 2**32)
+        model1.save(pdir / "model_1" / "model.npz")
+        model1.reference().save(model1_ref)
+    run(run2, str(model1_ref))
+    final_ref = pdir / "reference.npz"
+    if not (final_ref.exists() and (pdir / "model.npz").exists() and not rows):
+        model = _fit(study, [out_p / run1.path, out_p / run2.path], seed=run2.seed % 2**32)
+        model.save(pdir / "model.npz")
+        model.reference().save(final_ref)
+    return rows
+
+
+def _versions() -> dict:
+    out = {"python": platform.python_version()}
+    for name in _PACKAGES:
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def acquisition_sha256(study: Study) -> str:
+    """A hash of what the acquisition depends on: the seed, the participants, the states."""
+    doc = {"seed": study.seed, "states": study.states,
+           "participants": [[p.id, p.human, p.params, p.disagreement] for p in study.participants]}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True, default=list).encode()).hexdigest()
+
+
+def _has_evaluation_rows(out: Path) -> bool:
+    results = out / RESULTS
+    return results.exists() and any(r["phase"] != "acquisition" for r in ResultsFile(results).rows())
+
+
+def prepare_output(study: Study, out: Path, restart: bool) -> None:
+    """Create ``out`` and its manifest; refuse a folder made from another study file.
+
+    One change is let through without ``--restart``: a study file whose
+    acquisition (seed, participants, states) is unchanged, when no practice or
+    evaluation trial has run yet, so that fixing a condition (say a theta past
+    breakdown, found once the task model exists) keeps the acquisition.
+    """
+    manifest = out / MANIFEST
+    if manifest.exists():
+        try:
+            old = json.loads(manifest.read_text())
+        except (OSError, ValueError):
+            raise InputError(f"{manifest}: unreadable manifest; use --restart to start over") from None
+        if restart:
+            for name in (RESULTS, MANIFEST):
+                (out / name).unlink(missing_ok=True)
+            shutil.rmtree(out / "participants", ignore_errors=True)
+        elif old.get("study_sha256") != study.sha256:
+            if old.get("acquisition_sha256") != acquisition_sha256(study) or _has_evaluation_rows(out):
+                raise InputError(f"{out}: made from a different study file (sha256 "
+                                 f"{str(old.get('study_sha256', '?'))[:12]} != {study.sha256[:12]}); "
+                                 "use --restart to start over")
+            print(f"{out}: the study file changed after acquisition only; keeping the acquisition",
+                  file=sys.stderr)
+            old["study_sha256"] = study.sha256
+            old.setdefault("amended", []).append(time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+            atomic_write_text(manifest, json.dumps(old, indent=2) + "\n")
+    elif out.exists() and (out / RESULTS).exists():
+        raise InputError(f"{out}: holds a trials.csv but no manifest; use another --out")
+    ensure_writable_dir(out)
+    if not manifest.exists():
+        atomic_write_text(manifest, json.dumps({
+            "study": study.name, "study_file": study.source, "study_sha256": study.sha256,
+            "acquisition_sha256": acquisition_sha256(study),
+            "seed": study.seed, "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "command": sys.argv, "versions": _versions(),
+            "participants": [{"id": p.id, "human": p.human, "index": i,
+                              "acquisition_seeds": [s.seed for s in plan_acquisition(study, i)]}
+                             for i, p in enumerate(study.participants)],
+        }, indent=2) + "\n")
+
+
+def check_conditions(study: Study, index: int, out: Path) -> None:
+    """Plan every condition on participant ``index``'s final model, before any evaluation trial.
+
+    A theta past breakdown can only be found once the model exists: say which
+    condition and participant, so that the study file can be fixed (the
+    acquisition is kept, see :func:`prepare_output`).
+    """
+    pid = study.participants[index].id
+    reference = Reference.load(participant_dir(out, pid) / "reference.npz")
+    A, B = discrete_model(dt=reference.dt)
+    for i, c in enumerate(study.conditions):
+        try:
+            controllers.get(c.controller, **c.controller_params()).plan(A, B, reference.dt, reference)
+        except InputError as exc:
+            raise InputError(f"{study.source}: conditions[{i}] ({c.name}) on participant {pid}'s model: {exc}; "
+                             "fix the study file and run the same command (the acquisition is kept)") from None
+
+
+def _ignore_sigint():
+    """Worker initializer: the parent alone decides when a study stops."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        # spawned with SIGINT blocked (_sigint_blocked): a Ctrl-C pending since is dropped here
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+@contextlib.contextmanager
+def _sigint_blocked():
+    """SIGINT blocked while a local worker may be spawned (a ``submit``).
+
+    A spawned worker imports for 1-2 s before its initializer ignores SIGINT; it
+    inherits the blocked signal mask, so a Ctrl-C to the process group in that
+    time stays pending in it (and is dropped by the initializer) instead of
+    killing it and breaking the pool.  In the parent the Ctrl-C is only delayed
+    to the end of the submit, then stops the study as usual (:class:`_StopRequest`).
+    """
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+class _Pool:
+    """Local processes or a Dask cluster behind one submit/wait interface."""
+
+    def __init__(self, workers: int, scheduler: str | None):
+        self.client = None
+        self.executor = None
+        if scheduler:
+            try:
+                from distributed import Client
+            except ImportError:
+                raise InputError("--scheduler needs dask.distributed: pip install 'assistlab[dask]'") from None
+            try:
+                self.client = Client(scheduler, timeout="5s")
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+        elif workers > 1:
+            # spawned, not forked: a worker starts clean, with its own recorder process
+            # (assistlab.trials.recording.service), and no copy of the parent's sockets and threads
+            self.executor = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint,
+                                                mp_context=multiprocessing.get_context("spawn"))
+
+    @property
+    def parallel(self) -> bool:
+        return self.client is not None or self.executor is not None
+
+    def submit(self, fn, *args, **kwargs):
+        if self.client is not None:
+            return self.client.submit(fn, *args, pure=False, **kwargs)
+        with _sigint_blocked():
+            return self.executor.submit(fn, *args, **kwargs)
+
+    def as_completed(self, futures):
+        """Yield futures as they finish."""
+        if self.client is not None:
+            from distributed import as_completed
+            yield from as_completed(futures)
+            return
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            yield from done
+
+    def close(self, cancel: bool = False):
+        if self.executor is not None:
+            self.executor.shutdown(wait=True, cancel_futures=cancel)
+        if self.client is not None:
+            self.client.close()
+
+
+class _StopRequest:
+    """Ctrl-C during a study: finish the trials in flight, keep them, then stop.
+
+    The first SIGINT only sets ``requested`` (a KeyboardInterrupt raised inside
+    pymunk's or cffi's callbacks would be swallowed there); the study checks it
+    between trials.  A second SIGINT stops at once.
+    """
+
+    def __enter__(self):
+        self.requested = False
+        self._old = None
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        print("\nCtrl-C: stopping after the trials in flight (Ctrl-C again to stop at once)", file=sys.stderr)
+
+    def checkpoint(self) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+
+    def __exit__(self, *exc):
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+        return False
+
+
+def _drain(pool: _Pool, futures: list, handle, stop: _StopRequest) -> None:
+    """Hand each result to ``handle`` as it finishes; on a stop request keep those in flight, drop the rest."""
+    taken = set()
+    for fut in pool.as_completed(futures):
+        handle(fut.result())
+        taken.add(fut)
+        if stop.requested:
+            for f in futures:
+                f.cancel()
+            for f in futures:
+                if f not in taken and not f.cancelled():
+                    handle(f.result())
+            raise KeyboardInterrupt
+
+
+def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = None, restart: bool = False,
+              record: bool = True, progress: bool = True, operator: dict | None = None) -> dict:
+    """Run (or resume) ``study`` into the folder ``out``.
+
+    Scripted participants run first (in ``workers`` processes or on the Dask
+    ``scheduler``), then operator participants, one trial after another at one
+    window opened with ``operator`` (the keyword arguments of
+    :func:`assistlab.trials.operator.session.open_session`).  Local workers are spawned, not
+    forked: a script that calls this with ``workers > 1`` needs the usual
+    ``if __name__ == "__main__":`` guard.
+
+    Returns
+    -------
+    dict
+        ``ran`` (trials run now), ``skipped`` (already finished), ``total``.
+    """
+    out = Path(out)
+    if any(not p.scripted for p in study.participants) and not (operator or {}).get("headless"):
+        from assistlab.app.window import NO_DISPLAY, no_display
+        if no_display():
+            raise InputError(NO_DISPLAY)
+    pool = _Pool(workers, scheduler)     # connect first: a bad address writes nothing
+    try:
+        prepare_output(study, out, restart)
+    except BaseException:
+        pool.close()
+        raise
+    results = ResultsFile(out / RESULTS)
+    finished = results.finished_paths()
+    indices = range(len(study.participants))
+    acq = [s for i in indices for s in plan_acquisition(study, i)]
+    ev = [s for i in indices for s in plan_evaluation(study, i)]
+    total = len(acq) + len(ev)
+    skipped = sum(s.path in finished for s in acq + ev)
+    bar = Progress(total, label=f"study {study.name}", enabled=progress)
+    bar.update(skipped)
+    ran = 0
+
+    def take(row):
+        nonlocal ran
+        results.append(row)
+        ran += 1
+        bar.update(skipped + ran)
+
+    def take_rows(rows):
+        for row in rows:
+            take(row)
+
+    scripted = [i for i in indices if study.participants[i].scripted]
+    operators = [i for i in indices if not study.participants[i].scripted]
+    interrupted = False
+    try:
+        with _StopRequest() as stop:
+            todo = [i for i in scripted if not _acquired(out, study, i, finished)]
+            if pool.parallel:
+                _drain(pool, [pool.submit(acquire, study, i, str(out), finished, record) for i in todo],
+                       take_rows, stop)
+            else:
+                for i in todo:
+                    acquire(study, i, str(out), finished, record, on_row=lambda row: (take(row), stop.checkpoint()))
+            for i in scripted:
+                check_conditions(study, i, out)
+            refs = {i: str(participant_dir(out, study.participants[i].id) / "reference.npz") for i in scripted}
+            pending = [s for s in ev if s.path not in finished and s.participant_index in refs]
+            if pool.parallel:
+                _drain(pool, [pool.submit(execute_trial, study, s, str(out), refs[s.participant_index], record)
+                              for s in pending], take, stop)
+            else:
+                for s in pending:
+                    take(execute_trial(study, s, str(out), refs[s.participant_index], record))
+                    stop.checkpoint()
+            if operators:
+                from assistlab.trials.operator.participant import OperatorSession, run_operator_participant
+                left = total - skipped - ran
+                with OperatorSession(study, out, record, operator) as session:
+                    for i in operators:
+                        run_operator_participant(session, i, finished, take, left)
+    except KeyboardInterrupt:
+        interrupted = True
+        print(f"\n{skipped + ran} of {total} trials finished and kept; "
+              "run the same command again to resume", file=sys.stderr)
+        raise
+    finally:
+        pool.close(cancel=interrupted)
+    return {"ran": ran, "skipped": skipped, "total": total}
+
+
+def _acquired(out: Path, study: Study, index: int, finished: set[str]) -> bool:
+    pdir = participant_dir(out, study.participants[index].id)
+    return (all(s.path in finished for s in plan_acquisition(study, index))
+            and (pdir / "model.npz").exists() and (pdir / "reference.npz").exists())

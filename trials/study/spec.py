@@ -1,0 +1,257 @@
+"""The study file (TOML): parsing and validation, DESIGN.md sec. 3.
+
+Every message names the file and the key, e.g.
+``study.toml: conditions[2].controller: unknown controller 'risk-avers' (did you mean 'risk-averse'?)``,
+and is raised before anything runs.  Keys beyond the contract are documented
+in the README ("Study file").
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from assistlab import controllers
+from assistlab.models.errors import InputError
+from assistlab.trials.humans import PROFILES, profile_params
+from assistlab.trials.loop import MAX_TIME_LIMIT
+
+ORDERS = ("sequential", "random", "latin-square")
+MAX_STATES = 200
+OPERATOR = "operator"
+
+_SECTIONS = {
+    "study": {"name", "seed", "description"},
+    "participants": {"id", "human", "params", "disagreement"},
+    "acquisition": {"states"},
+    "conditions": {"name", "controller", "theta", "params"},
+    "evaluation": {"repetitions", "order", "practice", "time_limit"},
+}
+
+
+@dataclass(frozen=True)
+class Participant:
+    """One participant: a scripted profile (with parameter overrides) or an operator."""
+
+    id: str
+    human: str
+    params: dict = field(default_factory=dict)
+    #: disagreement segments for acquisition run 2 (None: the profile default)
+    disagreement: tuple | None = None
+
+    @property
+    def scripted(self) -> bool:
+        return self.human != OPERATOR
+
+
+@dataclass(frozen=True)
+class Condition:
+    """An evaluation condition: a controller with optional theta and plugin parameters."""
+
+    name: str
+    controller: str
+    theta: float | None = None
+    params: dict = field(default_factory=dict)
+
+    def controller_params(self) -> dict:
+        p = dict(self.params)
+        if self.theta is not None:
+            p["theta"] = self.theta
+        return p
+
+
+@dataclass(frozen=True)
+class Study:
+    """A validated study file."""
+
+    name: str
+    seed: int
+    participants: tuple[Participant, ...]
+    conditions: tuple[Condition, ...]
+    states: int = 40
+    repetitions: int = 1
+    order: str = "sequential"
+    practice: int = 0
+    time_limit: float | None = None
+    description: str = ""
+    source: str = "study"
+    sha256: str = ""
+
+
+def _fail(src, key, message):
+    raise InputError(f"{src}: {key}: {message}")
+
+
+def _unknown_keys(src, where, table, allowed):
+    for key in table:
+        if key not in allowed:
+            close = difflib.get_close_matches(key, sorted(allowed), n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            _fail(src, f"{where}.{key}" if where else key, f"unknown key{hint}")
+
+
+def _table(src, key, value):
+    if not isinstance(value, dict):
+        _fail(src, key, f"must be a table, got {type(value).__name__} {value!r}")
+    return value
+
+
+def _tables(src, key, value, header):
+    if not isinstance(value, list) or not value:
+        _fail(src, key, f"must be one or more {header} tables")
+    for i, entry in enumerate(value):
+        _table(src, f"{key}[{i}]", entry)
+    return value
+
+
+def _segments(src, key, value):
+    if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+        _fail(src, key, "must be a list of segment tables, e.g. [{ kind = \"pause\", t = 2.0, duration = 0.4 }]")
+    return value
+
+
+def _int(src, key, value, minimum):
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        _fail(src, key, f"must be an integer >= {minimum}, got {value!r}")
+    return value
+
+
+def _number(src, key, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        _fail(src, key, f"must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _str(src, key, value):
+    if not isinstance(value, str) or not value.strip():
+        _fail(src, key, f"must be a non-empty string, got {value!r}")
+    return value
+
+
+def _plain_name(src, key, value):
+    """A name that becomes part of a folder name."""
+    value = _str(src, key, value)
+    if any(ch in value for ch in "/\\ ") or value.startswith("."):
+        _fail(src, key, f"must be a plain name (no spaces or slashes), got {value!r}")
+    return value
+
+
+def load_study(path) -> Study:
+    """Read and validate a study file.
+
+    Raises
+    ------
+    InputError
+        One line naming the file and the key.
+    """
+    path = Path(path)
+    src = path.name
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        doc = tomllib.loads(raw.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"{src}: not valid TOML ({exc})") from None
+    return parse_study(doc, src, hashlib.sha256(raw).hexdigest())
+
+
+def parse_study(doc: dict, src: str = "study", sha256: str = "") -> Study:
+    """Validate a parsed study document (see :func:`load_study`)."""
+    _unknown_keys(src, "", doc, set(_SECTIONS))
+    for section in ("study", "participants", "conditions"):
+        if section not in doc:
+            _fail(src, section, "missing section")
+    study = _table(src, "study", doc["study"])
+    _unknown_keys(src, "study", study, _SECTIONS["study"])
+    name = _str(src, "study.name", study.get("name"))
+    if "seed" not in study:
+        _fail(src, "study.seed", "missing (every random choice flows from it)")
+    seed = _int(src, "study.seed", study["seed"], 0)
+
+    participants = []
+    plist = _tables(src, "participants", doc["participants"], "[[participants]]")
+    for i, p in enumerate(plist):
+        where = f"participants[{i}]"
+        _unknown_keys(src, where, p, _SECTIONS["participants"])
+        pid = _plain_name(src, f"{where}.id", p.get("id"))
+        human = _str(src, f"{where}.human", p.get("human"))
+        if human != OPERATOR and human not in PROFILES:
+            close = difflib.get_close_matches(human, [*PROFILES, OPERATOR], n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            _fail(src, f"{where}.human", f"unknown profile '{human}'{hint}")
+        params = _table(src, f"{where}.params", p.get("params", {}))
+        disagreement = p.get("disagreement")
+        if disagreement is not None:
+            _segments(src, f"{where}.disagreement", disagreement)
+        if human == OPERATOR and (params or disagreement is not None):
+            _fail(src, where, "an operator participant takes no params or disagreement: a person is not scripted")
+        if human != OPERATOR:
+            try:
+                profile_params(human, **params)
+                if disagreement is not None:
+                    profile_params(human, **dict(params, segments=disagreement))
+            except InputError as exc:
+                _fail(src, f"{where}", str(exc))
+        if pid in {q.id for q in participants}:
+            _fail(src, f"{where}.id", f"duplicate participant id '{pid}'")
+        participants.append(Participant(pid, human, dict(params),
+                                        None if disagreement is None else tuple(dict(s) for s in disagreement)))
+
+    acq = _table(src, "acquisition", doc.get("acquisition", {}))
+    _unknown_keys(src, "acquisition", acq, _SECTIONS["acquisition"])
+    states = _int(src, "acquisition.states", acq.get("states", 40), 2)
+    if states > MAX_STATES:
+        # a 12 s execution fitted at 50 Hz has ~600 frames: more states than that cannot be fitted
+        _fail(src, "acquisition.states", f"must be at most {MAX_STATES}, got {states}")
+
+    conditions = []
+    clist = _tables(src, "conditions", doc["conditions"], "[[conditions]]")
+    for i, c in enumerate(clist):
+        where = f"conditions[{i}]"
+        _unknown_keys(src, where, c, _SECTIONS["conditions"])
+        cname = _plain_name(src, f"{where}.name", c.get("name"))
+        try:
+            ctrl = controllers.canonical(_str(src, f"{where}.controller", c.get("controller")))
+        except InputError as exc:
+            _fail(src, f"{where}.controller", str(exc).split(";")[0])
+        theta = None if "theta" not in c else _number(src, f"{where}.theta", c["theta"])
+        if "theta" in c and isinstance(c.get("params"), dict) and "theta" in c["params"]:
+            _fail(src, f"{where}.params.theta", "theta is given twice: keep conditions[].theta only")
+        params = c.get("params", {})
+        if not isinstance(params, dict):
+            _fail(src, f"{where}.params", "must be a table of controller parameters")
+        cond = Condition(cname, ctrl, theta, dict(params))
+        try:
+            controllers.get(ctrl, **cond.controller_params())
+        except InputError as exc:
+            _fail(src, where, str(exc))
+        if cname in {q.name for q in conditions}:
+            _fail(src, f"{where}.name", f"duplicate condition name '{cname}'")
+        conditions.append(cond)
+
+    ev = _table(src, "evaluation", doc.get("evaluation", {}))
+    _unknown_keys(src, "evaluation", ev, _SECTIONS["evaluation"])
+    repetitions = _int(src, "evaluation.repetitions", ev.get("repetitions", 1), 1)
+    order = ev.get("order", "sequential")
+    if order not in ORDERS:
+        close = difflib.get_close_matches(str(order), ORDERS, n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        _fail(src, "evaluation.order", f"must be one of {', '.join(ORDERS)}, got {order!r}{hint}")
+    practice = _int(src, "evaluation.practice", ev.get("practice", 0), 0)
+    time_limit = ev.get("time_limit")
+    if time_limit is not None:
+        time_limit = _number(src, "evaluation.time_limit", time_limit)
+        if not 0 < time_limit <= MAX_TIME_LIMIT:
+            _fail(src, "evaluation.time_limit", f"must be in (0, {MAX_TIME_LIMIT:g}] s, got {time_limit}")
+    return Study(name=name, seed=seed, participants=tuple(participants), conditions=tuple(conditions),
+                 states=states, repetitions=repetitions, order=order, practice=practice,
+                 time_limit=time_limit, description=str(study.get("description", "")), source=src,
+                 sha256=sha256)
