@@ -42,7 +42,7 @@ class Controller:
     #: whether the plugin needs a Reference to plan
     needs_reference = True
 
-    def plan(self, A: np.ndarray, B: np.ndarray, dt: float, reference: Reference | None) -> "Controller":
+    def plan(self, A: np.ndarray, B: np.ndarray, dt: float, reference: Reference | None) -> Controller:
         """Compute the gain schedule for plant ``(A (4,4), B (4,2))`` sampled at ``dt`` s."""
         raise NotImplementedError
 
@@ -199,7 +199,7 @@ class NoAssist(Controller):
     name = "none"
     needs_reference = False
 
-    def plan(self, A, B, dt, reference=None) -> "NoAssist":
+    def plan(self, A, B, dt, reference=None) -> NoAssist:
         self.K_ = np.zeros((0, 2, 4))
         self.mean_ = np.zeros((0, 4))
         self.ff_ = np.zeros((0, 2))

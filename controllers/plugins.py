@@ -47,10 +47,10 @@ import numbers
 
 import numpy as np
 
-from assistlab.controllers import riccati
-from assistlab.controllers import weights
+from assistlab.controllers import riccati, weights
 from assistlab.controllers.base import Controller
-from assistlab.controllers.registry import get as _registry_get, register
+from assistlab.controllers.registry import get as _registry_get
+from assistlab.controllers.registry import register
 from assistlab.models.errors import InputError
 from assistlab.models.numeric import real_array
 from assistlab.models.reference import Reference
@@ -253,7 +253,7 @@ class RiccatiController(Controller):
         return riccati.riccati_direct(A, B, Qm, self.R, sigma_u, theta, c)
 
     # -- the plugin interface -------------------------------------------------
-    def plan(self, A, B, dt, reference) -> "RiccatiController":
+    def plan(self, A, B, dt, reference) -> RiccatiController:
         """Plan the gain schedule over the reference's horizon (T steps).
 
         Raises

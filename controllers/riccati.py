@@ -42,6 +42,7 @@ risk-sensitive cost, Whittle's certainty equivalence).
 from __future__ import annotations
 
 import math
+
 import numpy as np
 
 from assistlab.models.errors import InputError
@@ -69,7 +70,7 @@ class RiccatiBreakdown(InputError):
             msg += f"; admissible theta > {format_bound(bound)}"
         super().__init__(msg)
 
-    def with_bound(self, bound: float) -> "RiccatiBreakdown":
+    def with_bound(self, bound: float) -> RiccatiBreakdown:
         """The same breakdown, with the admissible bound in its message."""
         return RiccatiBreakdown(self.theta, self.step, bound)
 

@@ -37,9 +37,9 @@ names the file and the field.
 from __future__ import annotations
 
 import csv
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -115,7 +115,7 @@ class Demonstration:
         return np.column_stack([self.t - self.t[0], self.pos, self.vel, self.force])
 
     @classmethod
-    def from_trial_log(cls, log, source: str = "trial log") -> "Demonstration":
+    def from_trial_log(cls, log, source: str = "trial log") -> Demonstration:
         """Build from a trial log mapping (DESIGN.md section 3 keys).
 
         Parameters

@@ -18,7 +18,6 @@ import numpy as np
 
 from assistlab.models.errors import InputError
 
-
 _UMASK_LOCK = threading.Lock()
 
 

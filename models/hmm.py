@@ -176,7 +176,7 @@ class LeftRightHMM:
             return None
         return hmm
 
-    def fit(self, sequences) -> "LeftRightHMM":
+    def fit(self, sequences) -> LeftRightHMM:
         """Fit to several sequences (demonstrations) of feature rows.
 
         Parameters

@@ -98,7 +98,7 @@ class Reference:
                      force_mean=self.force_mean, force_cov=self.force_cov)
 
     @classmethod
-    def load(cls, path) -> "Reference":
+    def load(cls, path) -> Reference:
         """Read and validate a ``reference.npz``; bad files raise :class:`InputError`."""
         data = load_npz(path, required=_KEYS)
         return cls(t=data["t"], dt=data["dt"], mean=data["mean"], cov=data["cov"],

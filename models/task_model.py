@@ -144,7 +144,7 @@ class TaskModel:
         self.seed = seed
 
     # -- fitting ----------------------------------------------------------------------------
-    def fit(self, demos) -> "TaskModel":
+    def fit(self, demos) -> TaskModel:
         """Fit to a list of :class:`Demonstration`.
 
         Raises
@@ -252,7 +252,7 @@ class TaskModel:
             fit_seconds=np.float64(self.fit_seconds_), sources=np.array(self.sources_, dtype=str))
 
     @classmethod
-    def load(cls, path) -> "TaskModel":
+    def load(cls, path) -> TaskModel:
         """Read and check a ``MODEL.npz``; a bad file raises :class:`InputError`."""
         data = load_npz(path, required=("format",) + _ARRAYS + _SCALARS)
         if str(data["format"]) != FORMAT:

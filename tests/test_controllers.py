@@ -4,11 +4,11 @@ import textwrap
 
 import numpy as np
 import pytest
+import refs
 
 from assistlab import controllers
 from assistlab.controllers.plugins import DEFAULT_BETA, LQR, RiskAverse, RiskNeutral, RiskSeeking
 from assistlab.models.errors import InputError
-import refs
 
 A, B = refs.plant()
 

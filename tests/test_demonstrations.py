@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import scipy.io
 
-from assistlab.models.demonstrations import Demonstration, MatImport, load_demonstrations, register_loader, LOADERS
+from assistlab.models.demonstrations import LOADERS, Demonstration, MatImport, load_demonstrations, register_loader
 from assistlab.models.errors import InputError
 
 

@@ -5,7 +5,6 @@ import os
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 
-import argparse
 
 import numpy as np
 import pytest
@@ -16,8 +15,15 @@ from assistlab.app.window import COLORS, Window
 from assistlab.models.reference import Reference
 from assistlab.trials.cli.main import main
 from assistlab.trials.loop import run_trial
-from assistlab.trials.operator.session import (MouseAutopilot, OperatorLoop, SimulatedClock, TrialRun, operator_recorder,
-                             operator_trial, plan_controller)
+from assistlab.trials.operator.session import (
+    MouseAutopilot,
+    OperatorLoop,
+    SimulatedClock,
+    TrialRun,
+    operator_recorder,
+    operator_trial,
+    plan_controller,
+)
 
 M, D, H = 40.0, 90.0, 1e-3
 
@@ -193,14 +199,13 @@ def test_recording_holds_the_signals_and_the_window_frames(window, tmp_path):
 
 
 def test_free_play_keys_need_a_reference_for_a_to_d(window):
-    from assistlab.trials.cli.play import FreePlay
+    from assistlab.trials.operator.freeplay import FreePlay
     pg = window.pg
     loop = OperatorLoop(window, MouseInput(), SimulatedClock())
-    args = argparse.Namespace(theta=None, out=None, time_limit=10.0)
     key2 = pg.event.Event(pg.KEYDOWN, key=pg.K_2, mod=0, unicode="2")
-    play = FreePlay(loop, window.track, None, "none", args)
+    play = FreePlay(loop, window.track, None, "none", time_limit=10.0)
     assert play.on_event(key2) is None and "needs a reference" in loop.message
-    play = FreePlay(loop, window.track, track_reference(window.track), "none", args)
+    play = FreePlay(loop, window.track, track_reference(window.track), "none", time_limit=10.0)
     assert play.on_event(key2) == "switch" and play._switch_to == "risk-neutral"
     assert play.on_event(pg.event.Event(pg.KEYDOWN, key=pg.K_r, mod=0, unicode="r")) == "restart"
 
@@ -310,7 +315,7 @@ def test_a_stall_drops_the_time_beyond_the_catch_up_cap(window):
 
 
 def test_free_play_feedback_screen_switches_controller(window):
-    from assistlab.trials.cli.play import FreePlay
+    from assistlab.trials.operator.freeplay import FreePlay
     pg = window.pg
 
     class PressAtFeedback:
@@ -325,8 +330,7 @@ def test_free_play_feedback_screen_switches_controller(window):
 
     loop = OperatorLoop(window, KeyboardInput(), SimulatedClock(), autopilot=PressAtFeedback())
     loop.max_frames = 100
-    args = argparse.Namespace(theta=None, out=None, time_limit=0.5, autopilot=None)
-    play = FreePlay(loop, window.track, track_reference(window.track), "none", args)
+    play = FreePlay(loop, window.track, track_reference(window.track), "none", time_limit=0.5)
     play.play()
     # runs end at their 0.5 s limit (~31 frames); "3" on the feedback screen switched to (c)
     assert play.finished >= 2 and play.name == "risk-averse"
@@ -349,11 +353,10 @@ def ref_file(tmp_path):
 
 def _keys_1_to_4(window, theta):
     """Press 1-4 in free play with ``--theta``: {controller: theta it plans with}."""
-    from assistlab.trials.cli.play import FreePlay
+    from assistlab.trials.operator.freeplay import FreePlay
     pg = window.pg
     loop = OperatorLoop(window, MouseInput(), SimulatedClock())
-    args = argparse.Namespace(theta=theta, out=None, time_limit=10.0)
-    play = FreePlay(loop, window.track, track_reference(window.track), "none", args)
+    play = FreePlay(loop, window.track, track_reference(window.track), "none", theta=theta, time_limit=10.0)
     planned = {}
     for digit, key in ((1, pg.K_1), (2, pg.K_2), (3, pg.K_3), (4, pg.K_4)):
         assert play.on_event(pg.event.Event(pg.KEYDOWN, key=key, mod=0, unicode=str(digit))) == "switch", \

@@ -13,6 +13,7 @@ os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 
 import refs
+
 from assistlab.app.track import Track
 from assistlab.app.world import DT
 from assistlab.models.errors import InputError
@@ -20,8 +21,8 @@ from assistlab.models.fileio import atomic_savez, atomic_write_bytes, atomic_wri
 from assistlab.trials.cli.main import main
 from assistlab.trials.humans import ScriptedHuman, profile_params
 from assistlab.trials.loop import EXTRA_TIME, run_trial
-from assistlab.trials.recording.recorder import Recorder
 from assistlab.trials.recording.reader import read_recording
+from assistlab.trials.recording.recorder import Recorder
 
 ROOT = Path(__file__).resolve().parents[1]
 UNWRITABLE = Path("/proc")     # exists, and nobody (root included) can create files in it
@@ -136,7 +137,7 @@ def test_play_screenshot_in_an_unwritable_folder_exits_2(tmp_path, capsys):
 
 
 def test_window_save_is_atomic_and_refuses_bad_paths(tmp_path):
-    from assistlab.app.window import Window, SceneState
+    from assistlab.app.window import SceneState, Window
 
     w = Window(Track(), render_mode="rgb_array", size=(400, 300))
     try:
@@ -239,9 +240,9 @@ def test_recording_id_is_deterministic(tmp_path):
 
 
 def test_recording_id_tells_controller_parameters_apart(tmp_path):
-    from assistlab.trials.recording.recorder import default_recording_id
     from assistlab import controllers
     from assistlab.app.world import discrete_model
+    from assistlab.trials.recording.recorder import default_recording_id
 
     ref = refs.random_reference(500, seed=2)
     A, B = discrete_model(dt=ref.dt)
@@ -258,9 +259,9 @@ def test_recording_id_sees_the_plan_and_not_memory_addresses():
     """A plugin whose plan depends on a private attribute still gets its own id (the schedule's
     CRC-32 is part of it), and an object-valued parameter does not make the id differ between
     two runs of the same trial (no repr with a memory address)."""
-    from assistlab.trials.recording.recorder import default_recording_id
     from assistlab import controllers
     from assistlab.app.world import discrete_model
+    from assistlab.trials.recording.recorder import default_recording_id
 
     ref = refs.random_reference(300, seed=4)
     A, B = discrete_model(dt=ref.dt)

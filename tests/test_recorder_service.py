@@ -15,13 +15,13 @@ import numpy as np
 import pytest
 import rerun as rr
 
-from tests.test_recording import FailingHuman
-from assistlab.trials.recording import service as recorder_service
 from assistlab.trials.humans import ScriptedHuman
 from assistlab.trials.loop import run_trial
-from assistlab.trials.recording.service import SEGMENT_ROWS, RecordingError
-from assistlab.trials.recording.recorder import Recorder
+from assistlab.trials.recording import service as recorder_service
 from assistlab.trials.recording.reader import read_recording
+from assistlab.trials.recording.recorder import Recorder
+from assistlab.trials.recording.service import SEGMENT_ROWS, RecordingError
+from tests.test_recording import FailingHuman
 
 LOG_KEYS = ("t", "pos", "vel", "force_human", "force_robot")
 ROOT = Path(__file__).resolve().parents[1]

@@ -21,8 +21,8 @@ from assistlab.app.world import DT
 from assistlab.trials.benchmarks.recording import track_reference
 from assistlab.trials.humans import ScriptedHuman, profile_params
 from assistlab.trials.loop import EXTRA_TIME, run_trial
-from assistlab.trials.recording.recorder import BATCH_STEPS, CHUNK_STEPS, Recorder
 from assistlab.trials.recording.reader import read_recording
+from assistlab.trials.recording.recorder import BATCH_STEPS, CHUNK_STEPS, Recorder
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -258,8 +258,8 @@ def test_recorder_rejects_bad_paths(tmp_path):
 
 
 def test_rrd_is_a_demonstration(tmp_path):
-    from assistlab.models.demonstrations import Demonstration, load_demonstrations
     import assistlab.trials.recording.reader  # noqa: F401  (registers the loader)
+    from assistlab.models.demonstrations import Demonstration, load_demonstrations
 
     path = tmp_path / "demo.rrd"
     result = run_trial("none", seed=4, record=Recorder(path))

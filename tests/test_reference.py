@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
+import refs
 
 from assistlab.models.errors import InputError
 from assistlab.models.reference import Reference
-import refs
 
 
 def _arrays(T=20):

@@ -4,12 +4,12 @@ import re
 
 import numpy as np
 import pytest
+import refs
 import scipy.linalg
 
 from assistlab import controllers
 from assistlab.controllers import weights
 from assistlab.controllers.riccati import RiccatiBreakdown, format_bound, guaranteed_theta
-import refs
 
 A, B = refs.plant()
 

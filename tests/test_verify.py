@@ -4,6 +4,7 @@ import re
 
 import numpy as np
 import pytest
+import refs
 
 from assistlab import controllers
 from assistlab.controllers import checks
@@ -11,7 +12,6 @@ from assistlab.models.fileio import load_npz
 from assistlab.models.reference import Reference
 from assistlab.trials.cli.main import main
 from assistlab.trials.figures.output import png_bytes
-import refs
 
 A, B = refs.plant()
 A20, B20 = refs.plant(dt=checks.OCP_DT)

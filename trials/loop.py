@@ -254,7 +254,7 @@ class LogView:
         return {"t": b[:, 0].copy(), "pos": b[:, 1:3].copy(), "vel": b[:, 3:5].copy(),
                 "force_human": b[:, 5:7].copy(), "force_robot": b[:, 7:9].copy()}
 
-    def views(self, n: int) -> "Rows":
+    def views(self, n: int) -> Rows:
         """Like :meth:`arrays` without the copies, plus ``lateral`` on first access (for the
         recorder: rows < n never change)."""
         b = self.buf[:n]

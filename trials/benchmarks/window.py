@@ -57,10 +57,10 @@ def session(seconds: float, record_dir: Path | None, controller: str = "lqr") ->
     from assistlab.app.track import Track
     from assistlab.app.window import Window
     from assistlab.trials.operator.autopilot import MouseAutopilot
-    from assistlab.trials.operator.frames import OperatorLoop
-    from assistlab.trials.recording.live import operator_recorder
-    from assistlab.trials.operator.run import TrialRun, plan_controller
     from assistlab.trials.operator.clock import WallClock
+    from assistlab.trials.operator.frames import OperatorLoop
+    from assistlab.trials.operator.run import TrialRun, plan_controller
+    from assistlab.trials.recording.live import operator_recorder
 
     track = Track()
     reference = track_reference(track, track.duration + 2.0)

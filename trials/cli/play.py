@@ -22,19 +22,14 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import uuid
 from pathlib import Path
 
 from assistlab.models.errors import InputError
 from assistlab.trials.cli.argtypes import positive_int
+from assistlab.trials.operator.freeplay import PLAY_TIME_LIMIT, THETA_TARGETS, plan_params, target_of
 
 HELP = "free play at the operator window (keys 1-4 switch controllers a-d, R restarts, Esc quits)"
 
-#: keys 1-4 -> controller aliases a-d; 0 -> none
-SLOTS = {1: "a", 2: "b", 3: "c", 4: "d", 0: "none"}
-PLAY_TIME_LIMIT = 120.0   #: s per run of free play
-#: the controllers a signed --theta can go to (by its sign): alias, the sign each needs
-THETA_TARGETS = {"risk-averse": ("c", "< 0"), "risk-seeking": ("d", "> 0")}
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -101,12 +96,8 @@ def _check(args):
     # plan the first controller and the one --theta goes to now: a bad reference or a theta
     # past breakdown exits 2 before any window opens, not at a key press
     names = [name] if target in (None, name) else [name, target]
-    planned = {n: plan_controller(n, reference, _params(n, args.theta)) for n in names}
+    planned = {n: plan_controller(n, reference, plan_params(n, args.theta)) for n in names}
     return name, reference, planned
-
-
-def _target_of(theta: float) -> str:
-    return "risk-averse" if theta < 0 else "risk-seeking"
 
 
 def _theta_target(args, name: str, reference) -> str | None:
@@ -119,7 +110,7 @@ def _theta_target(args, name: str, reference) -> str | None:
     if theta == 0:
         raise InputError("--theta=0 changes nothing: lqr (a) and risk-neutral (b) have theta = 0 already; "
                          "give theta < 0 for risk-averse (c) or theta > 0 for risk-seeking (d)")
-    target = _target_of(theta)
+    target = target_of(theta)
     if name in THETA_TARGETS and name != target:
         alias, sign = THETA_TARGETS[name]
         raise InputError(f"--controller {args.controller}: {name} ({alias}) needs theta {sign}, got "
@@ -129,13 +120,6 @@ def _theta_target(args, name: str, reference) -> str | None:
         raise InputError(f"--theta goes to {target} ({THETA_TARGETS[target][0]}), which needs a reference "
                          "(--reference REF.npz)")
     return target
-
-
-def _params(name: str, theta) -> dict:
-    """Plugin parameters of controller ``name``: ``{"theta": theta}`` if it is the one of theta's sign."""
-    if theta is not None and theta != 0 and name == _target_of(theta):
-        return {"theta": theta}
-    return {}
 
 
 def run(args) -> int:
@@ -159,8 +143,9 @@ def _play(args, name, reference, planned: dict) -> int:
     from assistlab.app.track import Track
     from assistlab.app.window import Window
     from assistlab.trials.operator.autopilot import MouseAutopilot, scripted_input
-    from assistlab.trials.operator.frames import OperatorLoop
     from assistlab.trials.operator.clock import SimulatedClock, WallClock
+    from assistlab.trials.operator.frames import OperatorLoop
+    from assistlab.trials.operator.freeplay import FreePlay
 
     track = Track()
     n_steps = int(round(args.time_limit / 1e-3)) + 1
@@ -181,8 +166,8 @@ def _play(args, name, reference, planned: dict) -> int:
         clock = SimulatedClock() if args.headless and not args.realtime else WallClock()
         loop = OperatorLoop(window, inp, clock, autopilot=autopilot, frames=not args.no_frames)
         loop.max_frames = args.frames
-        session = FreePlay(loop, track, reference, name, args)
-        session._planned.update(planned)
+        session = FreePlay(loop, track, reference, name, planned=planned, theta=args.theta, out=args.out,
+                           time_limit=args.time_limit, autopilot=args.autopilot is not None)
         session.play()
         if args.screenshot is not None:
             window.save(args.screenshot)
@@ -199,130 +184,3 @@ def _play(args, name, reference, planned: dict) -> int:
     if args.screenshot is not None:
         print(f"wrote {args.screenshot}")
     return 0
-
-
-class FreePlay:
-    """Runs one after another; keys switch controllers and restart."""
-
-    def __init__(self, loop, track, reference, controller: str, args):
-        self.loop, self.track, self.reference, self.args = loop, track, reference, args
-        self.name = controller
-        self._planned = {}
-        self.finished = 0
-        self.saved: list[Path] = []
-        self._switch_to = None
-        loop.hints = "1-4 controllers a-d, 0 none\nR restart   Esc quit"
-
-    def controller(self, name: str):
-        """The planned controller ``name`` (planned once, then reused)."""
-        from assistlab.trials.operator.run import plan_controller
-
-        if name not in self._planned:
-            self._planned[name] = plan_controller(name, self.reference, _params(name, self.args.theta))
-        return self._planned[name]
-
-    def on_event(self, ev):
-        pg = self.loop.window.pg
-        if ev.type != pg.KEYDOWN:
-            return None
-        if ev.key == pg.K_r:
-            return "restart"
-        digit = ev.key - pg.K_0 if pg.K_0 <= ev.key <= pg.K_4 else None
-        if digit is None and pg.K_KP0 <= ev.key <= pg.K_KP4:
-            digit = [pg.K_KP0, pg.K_KP1, pg.K_KP2, pg.K_KP3, pg.K_KP4].index(ev.key)
-        if digit is None:
-            return None
-        from assistlab import controllers
-
-        alias = SLOTS[digit]
-        try:
-            name = controllers.canonical(alias)
-            needs = controllers.get(name).needs_reference
-        except InputError:
-            self.loop.say(f"key {digit}: no controller '{alias}' is registered")
-            return None
-        if needs and self.reference is None:
-            self.loop.say(f"{name} ({alias}) needs a reference: run assistlab play --reference REF.npz")
-            return None
-        try:
-            self.controller(name)          # planned now (~30 ms): a failure keeps the current one
-        except InputError as exc:
-            self.loop.say(f"{name}: {exc}")
-            return None
-        self._switch_to = name
-        return "switch"
-
-    def _recorder(self, index: int):
-        if self.args.out is None:
-            return None, None
-        from assistlab.trials.recording.live import operator_recorder
-
-        partial = self.args.out / f".run-{index:03d}.partial.rrd"
-        # an autopilot's run is a function of its description, so its id is derived from it; a
-        # person's run-001 of two sessions would share that description: a random id keeps
-        # them apart when both are opened in one viewer
-        rid = None if getattr(self.args, "autopilot", None) is not None else uuid.uuid4().hex
-        return operator_recorder(partial, frames=self.loop.frames, properties={"trial_index": index},
-                                 recording_id=rid), partial
-
-    def play(self) -> None:
-        from assistlab.trials.operator.run import TrialRun
-        from assistlab.app.window import Overlay
-
-        loop = self.loop
-        index = 1
-        while not loop.out_of_frames:
-            ctrl = self.controller(self.name)
-            record, partial = self._recorder(index)
-            run = TrialRun(ctrl, self.track, loop.input, time_limit=self.args.time_limit, record=record,
-                           info={"trial_index": index, "mode": "play"}, reference=self.reference)
-            loop.capture = record.frame if record is not None and loop.frames else None
-            try:
-                status = loop.run_trial(run, on_event=self.on_event)
-            except BaseException:      # Ctrl-C included: no partial recording is left behind
-                run.abort()
-                if partial is not None and partial.exists():
-                    partial.unlink()
-                raise
-            if status == "done":
-                result = run.result()
-                self.finished += 1
-                if self.args.out is not None:
-                    folder = self.args.out / f"run-{index:03d}"
-                    result.save(folder)
-                    os.replace(partial, folder / "trial.rrd")
-                    self.saved.append(folder)
-                index += 1
-                m = result.metrics
-                head = f"Goal in {m['completion_time']:.1f} s" if m["reached_goal"] else "Time is up"
-                if getattr(self.args, "autopilot", None) is not None:
-                    continue     # the autopilot plays on, without the feedback screen
-                answer = loop.wait_key("feedback", Overlay(head, [
-                    f"RMS distance from the centre line {m['rms_lateral_error'] * 1e3:.1f} mm",
-                    f"your mean force {m['human_effort_mean']:.1f} N, robot {m['robot_effort_mean']:.1f} N"],
-                    hint="R to play again, 1-4 to switch controller, Esc to quit"), run,
-                    {pg_key("r"): "restart", pg_key("1"): 1, pg_key("2"): 2, pg_key("3"): 3,
-                     pg_key("4"): 4, pg_key("0"): 0})
-                if answer in ("aborted", "closed", "frames"):
-                    return
-                if isinstance(answer, int):
-                    self.on_event(loop.window.pg.event.Event(loop.window.pg.KEYDOWN, key=pg_key(str(answer))))
-                    if self._switch_to:
-                        self.name, self._switch_to = self._switch_to, None
-                continue
-            run.abort()
-            if partial is not None and partial.exists():
-                partial.unlink()
-            if status in ("aborted", "closed", "frames"):
-                return
-            if status == "switch":
-                self.name, self._switch_to = self._switch_to, None
-                loop.say(f"controller: {self.name} - restarted")
-            elif status == "restart":
-                loop.say("restarted")
-
-
-def pg_key(name: str) -> int:
-    import pygame
-
-    return pygame.key.key_code(name)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-
 HELP = "summarise a study folder: controller x profile table with 95 percent CIs, box plots, Fig. 7 per participant"
 
 

@@ -33,7 +33,9 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from assistlab.trials.study.runner import run_study  # heavy (matplotlib, scipy.stats, hmmlearn): only when run
+    # heavy (matplotlib, scipy.stats, hmmlearn, pygame): only when run
+    from assistlab.trials.operator.participant import OperatorSessions
+    from assistlab.trials.study.runner import run_study
 
     study = load_study(args.study)
     if args.scheduler and args.workers is not None:
@@ -42,8 +44,8 @@ def run(args) -> int:
         raise InputError("--headless needs --autopilot PROFILE: nobody can move the object without a screen")
     if args.autopilot:
         profile_params(args.autopilot)
-    operator = {"input_name": args.input, "headless": args.headless, "autopilot": args.autopilot,
-                "frames": not args.no_frames}
+    operator = OperatorSessions(input_name=args.input, headless=args.headless, autopilot=args.autopilot,
+                                frames=not args.no_frames)
     summary = run_study(study, args.out, workers=args.workers or 1, scheduler=args.scheduler,
                         restart=args.restart, record=not args.no_record, operator=operator)
     print(f"study {study.name}: {summary['ran']} trials run, {summary['skipped']} already finished, "

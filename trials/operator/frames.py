@@ -18,10 +18,10 @@ import time
 import numpy as np
 
 from assistlab.app.input_devices import InputDevice
-from assistlab.app.world import DT
 from assistlab.app.window import Overlay, SceneState, Window
-from assistlab.trials.operator.run import TrialRun
+from assistlab.app.world import DT
 from assistlab.trials.operator.clock import LoopStats, WallClock
+from assistlab.trials.operator.run import TrialRun
 
 CAPTURE_RATE = 10.0        #: Hz, window frames into the recording
 MAX_CATCHUP = 0.1          #: s of physics one frame may catch up; beyond, time is dropped

@@ -14,10 +14,20 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from assistlab.app.window import NO_DISPLAY, no_display
+from assistlab.models.errors import InputError
 from assistlab.models.reference import Reference
+from assistlab.trials.study.runner import (
+    acquire,
+    check_conditions,
+    controller_params,
+    fresh_folder,
+    participant_dir,
+    plan_evaluation,
+    trial_info,
+    trial_row,
+)
 from assistlab.trials.study.schedule import TrialSpec
-from assistlab.trials.study.runner import (acquire, check_conditions, controller_params, fresh_folder, plan_evaluation, participant_dir,
-                          trial_info, trial_row)
 from assistlab.trials.study.spec import Study
 
 #: what a person is asked to do in each kind of trial
@@ -99,14 +109,35 @@ class OperatorSession:
         return row
 
 
-def run_operator_participant(session: OperatorSession, index: int, finished: set[str], take,
-                             total: int) -> None:
-    """Acquisition, practice and evaluation of operator participant ``index``; ``take`` gets each row."""
-    study, out = session.study, session.out
-    acquire(study, index, str(out), finished, session.record, on_row=take,
-            runner=lambda spec, ref: session.run(spec, ref, total))
-    check_conditions(study, index, out)
-    ref = str(participant_dir(out, study.participants[index].id) / "reference.npz")
-    for spec in plan_evaluation(study, index):
-        if spec.path not in finished:
-            take(session.run(spec, ref, total))
+    def run_participant(self, index: int, finished: set[str], take, total: int) -> None:
+        """Acquisition, practice and evaluation of operator participant ``index``; ``take`` gets each row."""
+        study, out = self.study, self.out
+        acquire(study, index, str(out), finished, self.record, on_row=take,
+                runner=lambda spec, ref: self.run(spec, ref, total))
+        check_conditions(study, index, out)
+        ref = str(participant_dir(out, study.participants[index].id) / "reference.npz")
+        for spec in plan_evaluation(study, index):
+            if spec.path not in finished:
+                take(self.run(spec, ref, total))
+
+
+class OperatorSessions:
+    """What :func:`assistlab.trials.study.runner.run_study` takes as ``operator``.
+
+    Parameters
+    ----------
+    **options
+        Keyword arguments of :func:`assistlab.trials.operator.session.open_session`
+        (``input_name``, ``headless``, ``autopilot``, ``frames``, ...).
+    """
+
+    def __init__(self, **options):
+        self.options = options
+
+    def check(self) -> None:
+        """Refuse before anything is written when a window is needed and no display exists."""
+        if not self.options.get("headless") and no_display():
+            raise InputError(NO_DISPLAY)
+
+    def __call__(self, study: Study, out: Path, record: bool) -> OperatorSession:
+        return OperatorSession(study, out, record, self.options)

@@ -24,16 +24,16 @@ from dataclasses import dataclass
 
 from assistlab.app.input_devices import MouseInput
 from assistlab.app.track import Track
-from assistlab.app.world import DT
 from assistlab.app.window import Overlay, Window
+from assistlab.app.world import DT
 from assistlab.models.reference import Reference
-from assistlab.trials.operator.autopilot import MouseAutopilot, ScreenAutopilot, scripted_input
 from assistlab.trials.humans import profile_params
 from assistlab.trials.loop import TrialResult
-from assistlab.trials.operator.frames import CAPTURE_RATE, MAX_CATCHUP, OperatorLoop
-from assistlab.trials.recording.live import OPERATOR_CHUNK_STEPS, OperatorRecorder, operator_recorder
-from assistlab.trials.operator.run import TRAIL_SECONDS, TrialRun, plan_controller
+from assistlab.trials.operator.autopilot import MouseAutopilot, ScreenAutopilot, scripted_input
 from assistlab.trials.operator.clock import FRAME_RATE, LoopStats, RecordWorker, SimulatedClock, WallClock
+from assistlab.trials.operator.frames import CAPTURE_RATE, MAX_CATCHUP, OperatorLoop
+from assistlab.trials.operator.run import TRAIL_SECONDS, TrialRun, plan_controller
+from assistlab.trials.recording.live import OPERATOR_CHUNK_STEPS, OperatorRecorder, operator_recorder
 
 __all__ = [
     "CAPTURE_RATE", "COUNTDOWN", "FRAME_RATE", "INSTRUCTIONS", "LoopStats", "MAX_CATCHUP", "MouseAutopilot",

@@ -35,8 +35,8 @@ from __future__ import annotations
 import atexit
 import itertools
 import os
-import signal
 import select
+import signal
 import socket
 import struct
 import subprocess

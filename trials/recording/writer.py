@@ -18,8 +18,17 @@ import pyarrow as pa
 import rerun as rr
 
 from assistlab.trials.recording import streams as rerun_streams
-from assistlab.trials.recording.recorder import (ARROW_SCALE, DISPLAY_RATE, MASS_RADIUS, PLAN_SIGNALS, SIGNALS, VIEWER_PORT, cached,
-                              default_blueprint, viewer_listening)
+from assistlab.trials.recording.recorder import (
+    ARROW_SCALE,
+    DISPLAY_RATE,
+    MASS_RADIUS,
+    PLAN_SIGNALS,
+    SIGNALS,
+    VIEWER_PORT,
+    cached,
+    default_blueprint,
+    viewer_listening,
+)
 
 # the forces view holds human and robot together: their own names and hues, those of the
 # operator window's arrows (assistlab.app.window.COLORS), x full and y lighter

@@ -397,13 +397,16 @@ def _drain(pool: _Pool, futures: list, handle, stop: _StopRequest) -> None:
 
 
 def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = None, restart: bool = False,
-              record: bool = True, progress: bool = True, operator: dict | None = None) -> dict:
+              record: bool = True, progress: bool = True, operator=None) -> dict:
     """Run (or resume) ``study`` into the folder ``out``.
 
     Scripted participants run first (in ``workers`` processes or on the Dask
     ``scheduler``), then operator participants, one trial after another at one
-    window opened with ``operator`` (the keyword arguments of
-    :func:`assistlab.trials.operator.session.open_session`).  Local workers are spawned, not
+    window.  The window comes from ``operator``, a factory
+    ``operator(study, out, record)`` of a context manager with
+    ``run_participant(index, finished, take, left)``, such as
+    :class:`assistlab.trials.operator.participant.OperatorSessions`: the study
+    package imports no window code.  Local workers are spawned, not
     forked: a script that calls this with ``workers > 1`` needs the usual
     ``if __name__ == "__main__":`` guard.
 
@@ -413,10 +416,10 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
         ``ran`` (trials run now), ``skipped`` (already finished), ``total``.
     """
     out = Path(out)
-    if any(not p.scripted for p in study.participants) and not (operator or {}).get("headless"):
-        from assistlab.app.window import NO_DISPLAY, no_display
-        if no_display():
-            raise InputError(NO_DISPLAY)
+    if any(not p.scripted for p in study.participants):
+        if operator is None:
+            raise InputError(f"study {study.name}: operator participants need a window (run it with `assistlab study`)")
+        getattr(operator, "check", lambda: None)()
     pool = _Pool(workers, scheduler)     # connect first: a bad address writes nothing
     try:
         prepare_output(study, out, restart)
@@ -468,11 +471,10 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
                     take(execute_trial(study, s, str(out), refs[s.participant_index], record))
                     stop.checkpoint()
             if operators:
-                from assistlab.trials.operator.participant import OperatorSession, run_operator_participant
                 left = total - skipped - ran
-                with OperatorSession(study, out, record, operator) as session:
+                with operator(study, out, record) as session:
                     for i in operators:
-                        run_operator_participant(session, i, finished, take, left)
+                        session.run_participant(i, finished, take, left)
     except KeyboardInterrupt:
         interrupted = True
         print(f"\n{skipped + ran} of {total} trials finished and kept; "
