@@ -69,7 +69,8 @@ class TrialResult:
     log : dict of str to ndarray
         The trial-file arrays (DESIGN.md sec. 3): ``t (N,)``, ``pos (N,2)``,
         ``vel (N,2)``, ``force_human (N,2)``, ``force_robot (N,2)``,
-        ``track (K,2)``; assisted trials add ``ref_mean (N,4)`` and ``gains (N,2,4)``.
+        ``track (K,2)``; assisted trials add ``ref_mean (N,4)`` and ``gains (N,2,4)``;
+        scripted people add ``intent_pos (N,2)``, where the person meant to be, m.
     metrics : dict of str to float
     info : dict
         Controller, theta, human profile and parameters, seed, dt.
@@ -173,6 +174,9 @@ def run_trial(controller="none", *, human="leader", reference: Reference | None 
         if ctrl.K_.shape[0]:
             log["ref_mean"] = ctrl.mean_[np.minimum(np.arange(n), ctrl.mean_.shape[0] - 1)]
             log["gains"] = ctrl.K_[np.minimum(np.arange(n), ctrl.K_.shape[0] - 1)]
+        intended = getattr(person, "intended_pos", None)
+        if intended is not None:   # where the person meant to be at each row (DESIGN.md sec. 3)
+            log["intent_pos"] = intended[np.minimum(np.arange(n), len(intended) - 1)]
         metrics = trial_metrics(log, track, dt, reached, device.limits, lateral=log_view.lateral(n))
     except BaseException:  # Ctrl-C included: the recording keeps what was logged
         if record is not None:

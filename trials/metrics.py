@@ -1,9 +1,47 @@
-"""Trial metrics, each defined in the README ("Metrics").
+"""Trial metrics from the pHRI literature, each defined here and in the README ("Metrics").
 
 All are computed after the trial, vectorised over the log, from the arrays of
 the trial-file layout (DESIGN.md sec. 3).  Row k holds the state at step k and
 the forces applied from k to k+1, so time integrals are left Riemann sums
-``sum(f[k] dt)`` over the rows whose forces were applied.
+``sum(f[k] dt)`` over the rows whose forces were applied (rows 0 .. N-2).
+
+Who prevailed (Groten et al. 2009)
+----------------------------------
+Groten, Feth, Goshy, Peer, Kenny, Buss, "Experimental analysis of dominance in
+haptic collaboration", IEEE RO-MAN 2009, split each partner's force on a shared
+object, per axis, into an *interactive* part that cancels against the partner's
+and an *external* part that moves the object.  Per axis j and row k, with
+``f_h = force_human[k, j]`` and ``f_r = force_robot[k, j]``:
+
+    f^I   = min(|f_h|, |f_r|)   if f_h f_r < 0 (they oppose), else 0            (interactive, >= 0)
+    f_h^E = f_h - sign(f_h) f^I,   f_r^E = f_r - sign(f_r) f^I                  (external)
+    D_h   = |f_h^E| / (|f_h^E| + |f_r^E|)   where |f_h^E| + |f_r^E| > DOMINANCE_MIN_FORCE
+
+``f_h^E + f_r^E = f_h + f_r``: the external parts carry the whole net force, and
+when the partners oppose only the stronger one has any, so ``D_h`` is 1 (the
+human prevails), 0 (the robot prevails) or, when they agree, the human's share
+of the push.  Trial values:
+
+* ``interactive_force`` = mean over rows of ``||f^I[k]||`` (the norm over the two axes), N;
+* ``disagreement_share`` = share of rows with ``||f^I[k]|| > DISAGREEMENT_MIN_FORCE``;
+* ``human_dominance`` = mean of ``D_h`` over the (row, axis) samples where it is
+  defined (NaN if none); 1 with the robot off, 0.5 for equal agreeing pushes.
+
+Work and error
+--------------
+* ``human_positive_work`` = ``sum_k max(0, f_h[k] . (pos[k+1] - pos[k]))``, J: the
+  mechanical work the person puts into the object (eq. (3): ``pos[k+1] - pos[k]
+  = dt vel[k]``, so this is the exact work of the piecewise-constant force);
+  negative work (braking) is not subtracted, as metabolic cost is not regained.
+* ``rms_intent_error`` = ``sqrt(mean_k ||pos[k] - intent_pos[k]||^2)``, m: the
+  distance to where the person meant to be *at that time* (path and timing);
+* ``rms_intent_path_error`` = RMS over rows of the distance from ``pos[k]`` to
+  the nearest point of the intended path (the polyline of ``intent_pos``), m:
+  path only, timing ignored; both NaN without ``intent_pos`` in the log;
+* ``rms_lateral_error``, ``max_lateral_error``: the error to the track's centre line, m;
+* ``time_outside_corridor``: time with ``|lateral| > width / 2``, s;
+* ``human_effort_mean`` = mean ``||f_h||``, N; ``human_effort_integral`` =
+  ``sum ||f_h||^2 dt``, N^2 s; the same for the robot.
 """
 
 from __future__ import annotations
@@ -12,19 +50,101 @@ import numpy as np
 
 from assistlab.app.track import Track
 
-#: below this robot-force magnitude (N) the robot is not pushing: a human force "opposing"
-#: a few tenths of a newton of noise correction is not disagreement
-DISAGREEMENT_MIN_ROBOT_FORCE = 0.25
+#: N; per axis, below this sum of external forces nobody is pushing and dominance is undefined
+#: (the scripted people's motor-noise floor is 0.3 N std: a dominance of noise is no dominance)
+DOMINANCE_MIN_FORCE = 0.5
+#: N; a row counts as disagreement when its interactive force exceeds this (above 3 std of the
+#: noise floor: two partners' noise cancelling is not disagreement)
+DISAGREEMENT_MIN_FORCE = 1.0
+#: m; spacing of the intended path's polyline for ``rms_intent_path_error`` (the chord error
+#: of 2 mm on the track's 30 mm bend is 0.02 mm)
+INTENT_PATH_SPACING = 0.002
+
+
+def interactive_force(fh: np.ndarray, fr: np.ndarray) -> np.ndarray:
+    """Per-axis interactive force ``f^I`` (Groten et al. 2009), N.
+
+    Parameters
+    ----------
+    fh, fr : ndarray, shape (N, 2)
+        Human and robot force, N.
+
+    Returns
+    -------
+    ndarray, shape (N, 2)
+        ``min(|fh|, |fr|)`` where the two oppose on that axis, else 0 (non-negative).
+    """
+    fh, fr = np.asarray(fh, float), np.asarray(fr, float)
+    return np.where(fh * fr < 0, np.minimum(np.abs(fh), np.abs(fr)), 0.0)
+
+
+def external_forces(fh: np.ndarray, fr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-axis external (non-cancelling) parts ``f_h^E``, ``f_r^E`` (Groten et al. 2009), N.
+
+    Each force shrinks towards zero by the interactive force; ``fh_E + fr_E = fh + fr``.
+
+    Returns
+    -------
+    fh_e, fr_e : ndarray, each shape (N, 2)
+    """
+    fh, fr = np.asarray(fh, float), np.asarray(fr, float)
+    fi = interactive_force(fh, fr)
+    return fh - np.sign(fh) * fi, fr - np.sign(fr) * fi
+
+
+def dominance(fh: np.ndarray, fr: np.ndarray, threshold: float = DOMINANCE_MIN_FORCE) -> np.ndarray:
+    """The human's per-axis dominance ``|f_h^E| / (|f_h^E| + |f_r^E|)``, NaN where the sum <= threshold.
+
+    Returns
+    -------
+    ndarray, shape (N, 2), in [0, 1] or NaN
+    """
+    fh_e, fr_e = external_forces(fh, fr)
+    ah, total = np.abs(fh_e), np.abs(fh_e) + np.abs(fr_e)
+    ok = total > threshold
+    return np.where(ok, ah / np.where(ok, total, 1.0), np.nan)
+
+
+def positive_work(force: np.ndarray, pos: np.ndarray) -> float:
+    """``sum_k max(0, force[k] . (pos[k+1] - pos[k]))``, J, for ``force (N-1, 2)`` and ``pos (N, 2)``."""
+    power_dt = np.einsum("ij,ij->i", force, np.diff(pos, axis=0))
+    return float(np.sum(np.maximum(power_dt, 0.0)))
+
+
+def path_distance(points: np.ndarray, path: np.ndarray, spacing: float = INTENT_PATH_SPACING,
+                  chunk: int = 2048) -> np.ndarray:
+    """Distance from each of ``points (N,2)`` to the polyline through ``path (M,2)``, m.
+
+    The path is first resampled at about ``spacing`` along its arc length (a
+    person's intended path at 1 kHz repeats points where they pause); then the
+    exact point-to-segment distance to every segment, in chunks of rows.
+    """
+    path = np.asarray(path, float)
+    step = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(step)])
+    if s[-1] <= 0:
+        return np.linalg.norm(points - path[0], axis=1)
+    keep = np.searchsorted(s, np.arange(0.0, s[-1], spacing))
+    verts = np.concatenate([path[np.unique(keep)], path[-1:]])
+    a, d = verts[:-1], np.diff(verts, axis=0)                     # segments a + u d, u in [0, 1]
+    dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
+    out = np.empty(len(points))
+    for i in range(0, len(points), chunk):
+        p = points[i:i + chunk, None, :] - a[None]                # (n, S, 2)
+        u = np.clip(np.einsum("nsj,sj->ns", p, d) / dd, 0.0, 1.0)
+        out[i:i + chunk] = np.sqrt(np.min(np.sum((p - u[..., None] * d) ** 2, axis=2), axis=1))
+    return out
 
 
 def trial_metrics(log: dict, track: Track, dt: float, reached_goal: bool, limits,
                   lateral: np.ndarray | None = None) -> dict[str, float]:
-    """Metrics of one trial.
+    """Metrics of one trial (definitions in the module docstring).
 
     Parameters
     ----------
     log : dict
-        ``t (N,)``, ``pos (N,2)``, ``force_human (N,2)``, ``force_robot (N,2)``.
+        ``t (N,)``, ``pos (N,2)``, ``force_human (N,2)``, ``force_robot (N,2)``;
+        optionally ``intent_pos (N,2)``, the person's intended position, m.
     track : Track
     dt : float
         Control period, s.
@@ -48,25 +168,30 @@ def trial_metrics(log: dict, track: Track, dt: float, reached_goal: bool, limits
     elif np.shape(lateral) != (len(pos),):
         raise ValueError(f"lateral has shape {np.shape(lateral)}, the log {len(pos)} rows")
     outside = np.abs(lateral) > 0.5 * track.width
-    # disagreement: the component of the human force that opposes the robot force
-    pushing = fr_norm > DISAGREEMENT_MIN_ROBOT_FORCE
-    unit = np.where(pushing[:, None], fr / np.where(pushing, fr_norm, 1.0)[:, None], 0.0)
-    opposing = np.maximum(0.0, -np.sum(fh * unit, axis=1))
-    disagree = opposing > 0
+    fi_norm = np.linalg.norm(interactive_force(fh, fr), axis=1)
+    dom = dominance(fh, fr)
+    intent = log.get("intent_pos")
+    if intent is not None and np.shape(intent) != np.shape(pos):
+        raise ValueError(f"intent_pos has shape {np.shape(intent)}, pos {np.shape(pos)}")
     n = max(len(fh), 1)
+    nan = float("nan")
     return {
         "reached_goal": float(reached_goal),
-        "completion_time": float(t[-1]) if reached_goal else float("nan"),
+        "completion_time": float(t[-1]) if reached_goal else nan,
         "duration": float(t[-1]),
         "human_effort_mean": float(fh_norm.mean()) if len(fh) else 0.0,
         "human_effort_integral": float(np.sum(fh_norm**2) * dt),
         "robot_effort_mean": float(fr_norm.mean()) if len(fr) else 0.0,
         "robot_effort_integral": float(np.sum(fr_norm**2) * dt),
+        "human_positive_work": positive_work(fh, pos),
+        "interactive_force": float(fi_norm.mean()) if len(fh) else 0.0,
+        "disagreement_share": float(np.count_nonzero(fi_norm > DISAGREEMENT_MIN_FORCE) / n),
+        "human_dominance": float(np.nanmean(dom)) if np.isfinite(dom).any() else nan,
+        "rms_intent_error": float(np.sqrt(np.mean(np.sum((pos - intent) ** 2, axis=1)))) if intent is not None else nan,
+        "rms_intent_path_error": float(np.sqrt(np.mean(path_distance(pos, intent) ** 2))) if intent is not None else nan,
         "rms_lateral_error": float(np.sqrt(np.mean(lateral**2))),
         "max_lateral_error": float(np.max(np.abs(lateral))),
         "time_outside_corridor": float(np.count_nonzero(outside[:-1]) * dt),
-        "disagreement_share": float(np.count_nonzero(disagree) / n),
-        "disagreement_force": float(opposing[disagree].mean()) if disagree.any() else 0.0,
         "human_saturation_steps": float(limits.human_saturated),
         "robot_saturation_steps": float(limits.robot_saturated),
         "workspace_limit_steps": float(limits.workspace),

@@ -9,7 +9,8 @@ UNITS = {
     "completion_time": "s", "duration": "s", "human_effort_mean": "N", "human_effort_integral": "N^2 s",
     "robot_effort_mean": "N", "robot_effort_integral": "N^2 s", "rms_lateral_error": "m",
     "max_lateral_error": "m", "time_outside_corridor": "s", "disagreement_share": "",
-    "disagreement_force": "N", "human_saturation_steps": "steps", "robot_saturation_steps": "steps",
+    "interactive_force": "N", "human_dominance": "", "human_positive_work": "J", "rms_intent_error": "m",
+    "rms_intent_path_error": "m", "human_saturation_steps": "steps", "robot_saturation_steps": "steps",
     "workspace_limit_steps": "steps", "reached_goal": "",
 }
 

@@ -29,11 +29,14 @@ from assistlab.trials.table import grid
 REPORT_METRICS = {
     "human_effort_mean": ("human effort", "N"),
     "robot_effort_mean": ("robot effort", "N"),
-    "rms_lateral_error": ("RMS error", "mm"),
-    "disagreement_share": ("disagreement", "share"),
+    "human_positive_work": ("human work", "J"),
+    "interactive_force": ("interactive force", "N"),
+    "human_dominance": ("human dominance", "-"),
+    "rms_intent_error": ("error to intent", "mm"),
+    "rms_lateral_error": ("error to track", "mm"),
     "completion_time": ("completion", "s"),
 }
-_SCALE = {"rms_lateral_error": 1e3}
+_SCALE = {"rms_lateral_error": 1e3, "rms_intent_error": 1e3}
 
 
 def mean_ci(values) -> tuple[float, float, int]:
@@ -92,7 +95,7 @@ def tables(summary: list[dict]) -> tuple[str, str, str]:
     md += ["| " + " | ".join(c) + " |" for c in cells]
     md.append("")
     md.append("Mean ± half-width of the 95 % confidence interval of the mean (Student's t). "
-              "RMS error in mm; see README, 'Metrics'.")
+              "RMS errors in mm; see README, 'Metrics'.")
     return text, buf.getvalue(), "\n".join(md) + "\n"
 
 

@@ -15,8 +15,9 @@ ID_COLUMNS = ("phase", "participant", "human", "condition", "controller", "theta
               "order", "seed", "path")
 METRIC_COLUMNS = (
     "reached_goal", "completion_time", "duration", "human_effort_mean", "human_effort_integral",
-    "robot_effort_mean", "robot_effort_integral", "rms_lateral_error", "max_lateral_error",
-    "time_outside_corridor", "disagreement_share", "disagreement_force",
+    "robot_effort_mean", "robot_effort_integral", "human_positive_work", "interactive_force",
+    "disagreement_share", "human_dominance", "rms_intent_error", "rms_intent_path_error",
+    "rms_lateral_error", "max_lateral_error", "time_outside_corridor",
     "human_saturation_steps", "robot_saturation_steps", "workspace_limit_steps",
 )
 #: operator sessions add these (empty for scripted trials)
