@@ -12,7 +12,7 @@ import pytest
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 
-import refs
+import reference_builders as refs
 
 from assistlab.app.track import Track
 from assistlab.app.world import DT

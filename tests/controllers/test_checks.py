@@ -4,7 +4,7 @@ import re
 
 import numpy as np
 import pytest
-import refs
+import reference_builders as refs
 
 from assistlab import controllers
 from assistlab.controllers import checks

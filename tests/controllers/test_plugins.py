@@ -4,7 +4,7 @@ import textwrap
 
 import numpy as np
 import pytest
-import refs
+import reference_builders as refs
 
 from assistlab import controllers
 from assistlab.controllers.plugins import DEFAULT_BETA, LQR, RiskAverse, RiskNeutral, RiskSeeking

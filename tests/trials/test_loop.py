@@ -144,7 +144,8 @@ def test_metrics_on_a_hand_made_log():
     assert m["human_effort_integral"] == pytest.approx((500 * 9 + 500 * 4) * DT)
     assert m["robot_effort_integral"] == pytest.approx(1000 * 16 * DT)
     assert m["disagreement_share"] == pytest.approx(0.5)
-    assert m["disagreement_force"] == pytest.approx(2.0)
+    assert m["interactive_force"] == pytest.approx(1.0)      # min(2, 4) on half the 1000 applied rows
+    assert m["human_dominance"] == pytest.approx((500 * 3 / 7 + 500 * 0.0) / 1000)
     assert (m["human_saturation_steps"], m["robot_saturation_steps"], m["workspace_limit_steps"]) == (1, 2, 3)
     assert m["completion_time"] == pytest.approx(1.0)
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-import refs
+import reference_builders as refs
 
 from assistlab.models.errors import InputError
 from assistlab.models.reference import Reference

@@ -1,4 +1,4 @@
-"""Hand-built references and the plant, for the controller tests (import as ``refs``).
+"""Hand-built references and the plant, for the controller tests (``import reference_builders as refs``).
 
 The plant comes from the formula of paper eq. (3), not from assistlab.app.world, so that
 the controller tests stand on their own.
