@@ -9,8 +9,9 @@ robot force of paper eq. (7),
 
 with ``xi = [x, y, vx, vy]``.  The paper writes K with a leading minus in eq.
 (8) that, combined with the minus of eq. (7), would be positive feedback; we
-drop it (DESIGN.md sec. 2).  Past the end of the reference the last gain and the
-last mean are held.
+drop it (DESIGN.md sec. 2).  Past the end of the reference the plugin's
+``K_hold_`` (the stationary gain at the last weights, for the Riccati plugins;
+otherwise the last gain) and the last mean are held, without feed-forward.
 """
 
 from __future__ import annotations
@@ -35,6 +36,8 @@ class Controller:
     ff_ : ndarray, shape (T-1, 2)
         Feed-forward force subtracted from eq. (7), N (zeros unless a plugin
         plans one, e.g. ``feedforward=True``).
+    K_hold_ : ndarray, shape (2, 4)
+        Gain held past the horizon (steps ``k >= T-1``), towards ``mean_[-1]``.
     """
 
     #: registry name, e.g. ``"risk-averse"``
@@ -48,13 +51,14 @@ class Controller:
 
     # -- used by the trial loop -------------------------------------------------
     def _set_schedule(self, K: np.ndarray, mean: np.ndarray, theta: float,
-                      feedforward: np.ndarray | None = None) -> None:
+                      feedforward: np.ndarray | None = None, hold: np.ndarray | None = None) -> None:
         """Store the plan; the 1 kHz loop's flat lists are built at the first :meth:`force`.
 
         ``feedforward`` (shape (T-1, 2), N), when given, is subtracted from the
         eq. (7) force: ``u_r[k] = -K[k] (xi[k] - mean[k]) - feedforward[k]``
         (zero past the horizon).  ``ff_`` holds the feed-forward (zeros when
-        there is none).
+        there is none).  ``hold`` (shape (2, 4)) is the gain past the horizon
+        (default: the last gain).
 
         Nothing is converted here: :meth:`plan` also serves ``gains``, the
         figures and the report, which never call :meth:`force`, and turning a
@@ -73,7 +77,13 @@ class Controller:
             ff = np.ascontiguousarray(feedforward, dtype=float)
             if ff.shape != (K.shape[0], 2) or not np.all(np.isfinite(ff)):
                 raise ValueError(f"bad feed-forward shape {ff.shape} or values")
+        if hold is None:
+            hold = K[-1] if K.shape[0] else np.zeros((2, 4))
+        hold = np.asarray(hold, dtype=float)
+        if hold.shape != (2, 4) or not np.all(np.isfinite(hold)):
+            raise ValueError(f"bad hold gain shape {hold.shape} or values")
         self.K_ = K
+        self.K_hold_ = hold
         self.mean_ = mean
         self.theta_ = float(theta)
         self.ff_ = ff
@@ -122,7 +132,8 @@ class Controller:
             if type(self).force is not Controller.force:
                 return self.force           # a plugin with its own force law (e.g. NoAssist)
             raise RuntimeError(f"{self.name}: force() needs the gain schedule set by plan()")
-        K, mean, ff = self.K_, self.mean_, self.ff_
+        # the hold gain is the last row of the lists: index T-1 and beyond
+        K, mean, ff = np.concatenate([self.K_, self.K_hold_[None]]), self.mean_, self.ff_
         diagonal = not (np.any(K[:, 0, 1]) or np.any(K[:, 0, 3]) or np.any(K[:, 1, 0]) or np.any(K[:, 1, 2]))
         if not self._has_ff and diagonal and K.shape[0] > 0:
             self._kx, self._ky, self._kvx, self._kvy = (K[:, 0, 0].tolist(), K[:, 1, 1].tolist(),
@@ -149,8 +160,26 @@ class Controller:
         return fast
 
     def gain_at(self, k: int) -> np.ndarray:
-        """Gain applied at step ``k``, shape (2, 4)."""
-        return self.K_[min(k, self.K_.shape[0] - 1)]
+        """Gain applied at step ``k``, shape (2, 4) (``K_hold_`` past the horizon)."""
+        return self.K_[k] if k < self.K_.shape[0] else self.K_hold_
+
+    def applied(self, n: int) -> dict:
+        """What the loop applied over steps ``0..n-1``, for the trial log.
+
+        Returns
+        -------
+        dict
+            ``ref_mean (n, 4)`` and ``gains (n, 2, 4)``; empty for a plugin
+            without a schedule (``none``).  Phase-aware plugins add
+            ``phase (n,)`` and ``phase_rate (n,)``.
+        """
+        if not self.K_.shape[0]:
+            return {}
+        steps = np.arange(n)
+        hold = getattr(self, "K_hold_", None)    # a plugin that sets K_ itself may have none
+        K = np.concatenate([self.K_, (self.K_[-1] if hold is None else hold)[None]])
+        return {"ref_mean": self.mean_[np.minimum(steps, self.mean_.shape[0] - 1)],
+                "gains": K[np.minimum(steps, K.shape[0] - 1)]}
 
     def mean_at(self, k: int) -> np.ndarray:
         """Reference state at step ``k``, shape (4,)."""
@@ -188,7 +217,7 @@ class Controller:
     def _force_ff(self, k: int, x: float, y: float, vx: float, vy: float) -> tuple[float, float]:
         """Robot force with feed-forward, ``-K[k] (xi[k] - mean[k]) - ff[k]`` in N (none past the plan)."""
         fx, fy = self._force_rows(k, x, y, vx, vy)
-        if k < self._nK:
+        if k < self._nK - 1:
             return fx - self._ff_cols[0][k], fy - self._ff_cols[1][k]
         return fx, fy
 
@@ -203,6 +232,7 @@ class NoAssist(Controller):
         self.K_ = np.zeros((0, 2, 4))
         self.mean_ = np.zeros((0, 4))
         self.ff_ = np.zeros((0, 2))
+        self.K_hold_ = np.zeros((2, 4))
         self.theta_ = 0.0
         return self
 

@@ -61,6 +61,7 @@ DEFAULT_BETA = "auto"
 AUTO_FRACTION = 0.5
 
 _SOLVERS = ("auto", "axes", "direct")
+_TERMINALS = ("dare", "paper")
 
 
 def _show(value, limit: int = 60) -> str:
@@ -132,6 +133,12 @@ class RiccatiController(Controller):
         "axes" decouples x and y (needs block-diagonal A, B, R and diagonal
         covariances), "direct" is the 4x4 NumPy recursion; "auto" picks "axes"
         when it applies.
+    terminal : {"dare", "paper"}
+        Terminal cost ``Pi[T-1]``: "dare" (default) the stationary solution of
+        the (risk-sensitive) recursion at ``Q[T-1]``, so that the gains do not
+        fade towards the end of the horizon; "paper" ``Pi[T-1] = Q[T-1]``, one
+        step's weight, as in eq. (9).  Either way, past the horizon the loop
+        holds the stationary gain ``K_hold_`` towards the last mean.
 
     Attributes (after :meth:`plan`)
     -------------------------------
@@ -144,6 +151,10 @@ class RiccatiController(Controller):
         The force covariance used, N^2.
     solver_ : str
         "axes" or "direct".
+    K_hold_ : ndarray, shape (2, 4)
+        The stationary gain at the last weights, held past the horizon.
+    terminal_cost_ : ndarray, shape (4, 4)
+        The stationary cost-to-go at ``Q[T-1]`` (``Pi[T-1]`` with "dare").
     """
 
     name = "riccati"
@@ -156,9 +167,12 @@ class RiccatiController(Controller):
 
     def __init__(self, wp: float | None = None, wv: float | None = None, R=1.0, theta: float | None = None,
                  beta=DEFAULT_BETA, full_covariance: bool = False, feedforward: bool = False,
-                 solver: str = "auto"):
+                 solver: str = "auto", *, terminal: str = "dare"):
         try:
             self._configure(wp, wv, R, theta, beta, full_covariance, feedforward, solver)
+            if not (isinstance(terminal, str) and terminal in _TERMINALS):
+                raise InputError(f"terminal must be one of {', '.join(_TERMINALS)}, got {_show(terminal)}")
+            self.terminal = terminal
         except InputError as exc:
             msg = str(exc)
             raise InputError(msg if msg.startswith(self.name + " ") else f"{self.name}: {msg}") from None
@@ -243,14 +257,51 @@ class RiccatiController(Controller):
         use_axes = blocks is not None and self.solver != "direct"
         return Q, sigma_eps, c, blocks, use_axes
 
+    def _stationary(self, A, B, Q, sigma_eps, blocks, use_axes, theta):
+        """The stationary cost-to-go and gain at the last weights, ``(Pi (4, 4), K (2, 4))``.
+
+        ``Pi = Q[T-1] + A' (W + Pi^-1)^-1 A`` with ``W = B (R^-1 + theta Sigma_eps[T-1]) B'``
+        (eq. (13) at a fixed point), and ``K = R^-1 B' (W + Pi^-1)^-1 A`` (eq. (12)).
+        """
+        Rinv = np.linalg.inv(self.R)
+        try:
+            if use_axes:
+                A2, b2, r = blocks
+                Pi = np.zeros((4, 4))
+                for ax, (ip, iv) in enumerate(riccati.AXIS_STATES):
+                    w = 1.0 / r[ax] + theta * sigma_eps[-1, ax, ax]
+                    p11, p12, p22 = riccati.stationary_axis(A2[ax], b2[ax], w, Q[-1, ip], Q[-1, iv])
+                    Pi[ip, ip], Pi[ip, iv], Pi[iv, ip], Pi[iv, iv] = p11, p12, p12, p22
+            else:
+                Qm = Q[-1] if Q.ndim == 3 else np.diag(Q[-1])
+                W = B @ (Rinv + theta * sigma_eps[-1]) @ B.T
+                Pi = riccati.stationary_direct(A, 0.5 * (W + W.T), Qm)
+        except riccati.RiccatiBreakdown:
+            raise riccati.RiccatiBreakdown(theta, Q.shape[0] - 1) from None
+        W = B @ (Rinv + theta * sigma_eps[-1]) @ B.T
+        M = np.linalg.solve((np.eye(4) + W @ Pi).T, Pi.T).T     # Pi (I + W Pi)^-1 = (W + Pi^-1)^-1
+        return Pi, Rinv @ B.T @ M @ A
+
     def _solve(self, A, B, Q, sigma_eps, c, blocks, use_axes, theta) -> riccati.RiccatiSolution:
+        try:
+            Pi_end, K_hold = self._stationary(A, B, Q, sigma_eps, blocks, use_axes, theta)
+        except riccati.RiccatiBreakdown:
+            if self.terminal == "dare":
+                raise
+            # the paper's finite horizon can plan a theta whose stationary problem has no
+            # solution: then there is no stationary gain to hold, and the last gain is held
+            Pi_end = K_hold = None
+        terminal = Pi_end if self.terminal == "dare" else None
         if use_axes:
             A2, b2, r = blocks
             s = np.diagonal(sigma_eps, axis1=1, axis2=2)
-            return riccati.riccati_axes(A2, b2, r, Q, s, theta, c)
-        Qm = Q if Q.ndim == 3 else np.einsum("ti,ij->tij", Q, np.eye(4))
-        sigma_u = weights.noise_covariance(B, sigma_eps) if theta != 0.0 else None
-        return riccati.riccati_direct(A, B, Qm, self.R, sigma_u, theta, c)
+            sol = riccati.riccati_axes(A2, b2, r, Q, s, theta, c, terminal=terminal)
+        else:
+            Qm = Q if Q.ndim == 3 else np.einsum("ti,ij->tij", Q, np.eye(4))
+            sigma_u = weights.noise_covariance(B, sigma_eps) if theta != 0.0 else None
+            sol = riccati.riccati_direct(A, B, Qm, self.R, sigma_u, theta, c, terminal=terminal)
+        sol.terminal_cost, sol.K_hold = Pi_end, K_hold
+        return sol
 
     # -- the plugin interface -------------------------------------------------
     def plan(self, A, B, dt, reference) -> RiccatiController:
@@ -276,7 +327,8 @@ class RiccatiController(Controller):
         self.weights_ = Q
         self.sigma_eps_ = sigma_eps
         self.solver_ = "axes" if use_axes else "direct"
-        self._set_schedule(sol.K, reference.mean, theta, sol.f if self.feedforward else None)
+        self.terminal_cost_ = sol.terminal_cost
+        self._set_schedule(sol.K, reference.mean, theta, sol.f if self.feedforward else None, hold=sol.K_hold)
         return self
 
     @property

@@ -1,6 +1,8 @@
 """The (risk-sensitive) Riccati recursion, paper eq. (8)-(9) and (12)-(13).
 
-Backward from ``Pi[T-1] = Q[T-1]``, for ``k = T-2 ... 0``::
+Backward from the terminal cost ``Pi[T-1]`` (the paper: ``Q[T-1]``; by default
+the plugins pass the stationary solution at ``Q[T-1]``, :func:`stationary`), for
+``k = T-2 ... 0``::
 
     W[k]  = B R^-1 B' + theta Sigma_u[k]
     M[k]  = (W[k] + Pi[k+1]^-1)^-1 = Pi[k+1] (I + W[k] Pi[k+1])^-1
@@ -133,7 +135,7 @@ def _check_inputs(A, B, R, T):
     return A, B, R
 
 
-def riccati_direct(A, B, Q, R, sigma_u=None, theta: float = 0.0, c=None) -> RiccatiSolution:
+def riccati_direct(A, B, Q, R, sigma_u=None, theta: float = 0.0, c=None, terminal=None) -> RiccatiSolution:
     """The recursion one NumPy matrix step at a time, for any (A, B).
 
     Parameters
@@ -150,6 +152,9 @@ def riccati_direct(A, B, Q, R, sigma_u=None, theta: float = 0.0, c=None) -> Ricc
         Risk sensitivity, negative for risk-averse.
     c : ndarray, shape (T-1, n), optional
         Affine drift of the error dynamics; gives the feed-forward ``f``.
+    terminal : ndarray, shape (n, n), optional
+        Terminal cost ``Pi[T-1]``, symmetric positive definite; default ``Q[T-1]``
+        (the paper's eq. (9)).
 
     Raises
     ------
@@ -169,7 +174,8 @@ def riccati_direct(A, B, Q, R, sigma_u=None, theta: float = 0.0, c=None) -> Ricc
     eye = np.eye(n)
     K = np.empty((T - 1, m, n))
     Pi = np.empty((T, n, n))
-    Pi[T - 1] = 0.5 * (Q[T - 1] + Q[T - 1].T)
+    PT = Q[T - 1] if terminal is None else np.asarray(terminal, dtype=float)
+    Pi[T - 1] = 0.5 * (PT + PT.T)
     affine = c is not None
     if affine:
         c = np.asarray(c, dtype=float)
@@ -229,11 +235,12 @@ def axis_blocks(A, B, R) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     return A2, b2, np.diag(R).copy()
 
 
-def _axis_pass(a, b, r, qp, qv, s, theta, c1=None, c2=None):
+def _axis_pass(a, b, r, qp, qv, s, theta, c1=None, c2=None, end=None):
     """One axis: 2x2 recursion with the rank-one W = (1/r + theta s[k]) b b'.
 
     ``qp, qv, s`` are Python lists of length T (position weight, velocity
-    weight, force variance); ``c1, c2`` the affine drift (length T-1).
+    weight, force variance); ``c1, c2`` the affine drift (length T-1);
+    ``end`` the terminal ``(p11, p12, p22)`` (default ``(qp[T-1], 0, qv[T-1])``).
     Returns lists (k1, k2, p11, p12, p22[, f, s1, s2]).
     """
     a11, a12, a21, a22 = float(a[0, 0]), float(a[0, 1]), float(a[1, 0]), float(a[1, 1])
@@ -246,9 +253,8 @@ def _axis_pass(a, b, r, qp, qv, s, theta, c1=None, c2=None):
     P11 = [0.0] * T
     P12 = [0.0] * T
     P22 = [0.0] * T
-    p11 = P11[T - 1] = qp[T - 1]
-    p12 = 0.0
-    p22 = P22[T - 1] = qv[T - 1]
+    p11, p12, p22 = (qp[T - 1], 0.0, qv[T - 1]) if end is None else end
+    P11[T - 1], P12[T - 1], P22[T - 1] = p11, p12, p22
     affine = c1 is not None
     if affine:
         ff = [0.0] * (T - 1)
@@ -297,13 +303,15 @@ def _axis_pass(a, b, r, qp, qv, s, theta, c1=None, c2=None):
     return k1, k2, P11, P12, P22
 
 
-def _paper_pass(params, theta, qpx, qpy, qvx, qvy, wsx, wsy, Kx, Kvx, Ky, Kvy, X11, X12, X22, Y11, Y12, Y22):
+def _paper_pass(params, theta, qpx, qpy, qvx, qvy, wsx, wsy, Kx, Kvx, Ky, Kvy, X11, X12, X22, Y11, Y12, Y22,
+                ends=None):
     """Both axes at once, for the paper's structure ``a21 = 0, b1 = 0`` (eq. 3).
 
     Then ``Pi b = b (p12, p22)``, ``M = [[p11 - w b^2 p12^2 / d, p12 / d], [., p22 / d]]``
     with ``d = 1 + w b^2 p22``, and a step is a handful of float operations.
     ``wsx, wsy`` hold ``w[k] b^2`` per axis (length T-1).  Results go into the
     preallocated lists ``K*`` (length T-1) and ``X*, Y*`` (Pi entries, length T).
+    ``ends`` holds the terminal ``((x11, x12, x22), (y11, y12, y22))`` (default: Q[T-1]).
     """
     (ax11, ax12, ax22, bx, rx), (ay11, ay12, ay22, by, ry) = params
     cx = bx / rx * ax11
@@ -313,12 +321,11 @@ def _paper_pass(params, theta, qpx, qpy, qvx, qvy, wsx, wsy, Kx, Kvx, Ky, Kvy, X
     sx = ax11 * ax11
     sy = ay11 * ay11
     T = len(qpx)
-    x11 = X11[T - 1] = qpx[T - 1]
-    x12 = 0.0
-    x22 = X22[T - 1] = qvx[T - 1]
-    y11 = Y11[T - 1] = qpy[T - 1]
-    y12 = 0.0
-    y22 = Y22[T - 1] = qvy[T - 1]
+    if ends is None:
+        ends = ((qpx[T - 1], 0.0, qvx[T - 1]), (qpy[T - 1], 0.0, qvy[T - 1]))
+    (x11, x12, x22), (y11, y12, y22) = ends
+    X11[T - 1], X12[T - 1], X22[T - 1] = x11, x12, x22
+    Y11[T - 1], Y12[T - 1], Y22[T - 1] = y11, y12, y22
     for k in range(T - 2, -1, -1):
         wx = wsx[k]
         wy = wsy[k]
@@ -350,7 +357,7 @@ def _paper_pass(params, theta, qpx, qpy, qvx, qvy, wsx, wsy, Kx, Kvx, Ky, Kvy, X
         raise RiccatiBreakdown(theta, 0)
 
 
-def riccati_axes(A2, b2, r, q, s=None, theta: float = 0.0, c=None) -> RiccatiSolution:
+def riccati_axes(A2, b2, r, q, s=None, theta: float = 0.0, c=None, terminal=None) -> RiccatiSolution:
     """The recursion for a plant whose x and y axes decouple, as two 2x2 recursions.
 
     Parameters
@@ -368,6 +375,9 @@ def riccati_axes(A2, b2, r, q, s=None, theta: float = 0.0, c=None) -> RiccatiSol
     theta : float
     c : ndarray, shape (T-1, 4), optional
         Affine drift, for the feed-forward.
+    terminal : ndarray, shape (4, 4), optional
+        Terminal cost ``Pi[T-1]``, block diagonal over the axes (entries
+        coupling x and y are ignored); default ``diag(q[T-1])``.
 
     Returns
     -------
@@ -387,6 +397,11 @@ def riccati_axes(A2, b2, r, q, s=None, theta: float = 0.0, c=None) -> RiccatiSol
     s = np.asarray(s, dtype=float)
     K = np.zeros((T - 1, 2, 4))
     Pi = np.zeros((T, 4, 4))
+    ends = None
+    if terminal is not None:
+        PT = np.asarray(terminal, dtype=float)
+        ends = tuple((float(PT[ip, ip]), float(0.5 * (PT[ip, iv] + PT[iv, ip])), float(PT[iv, iv]))
+                     for ip, iv in AXIS_STATES)
     paper = c is None and np.all(A2[:, 1, 0] == 0.0) and np.all(b2[:, 0] == 0.0)
     if paper:
         params = [(float(A2[ax, 0, 0]), float(A2[ax, 0, 1]), float(A2[ax, 1, 1]), float(b2[ax, 1]), float(r[ax]))
@@ -396,7 +411,7 @@ def riccati_axes(A2, b2, r, q, s=None, theta: float = 0.0, c=None) -> RiccatiSol
         qT = q.T.tolist()
         Kl = [[0.0] * (T - 1) for _ in range(4)]
         Pl = [[0.0] * T for _ in range(6)]
-        _paper_pass(params, float(theta), qT[0], qT[1], qT[2], qT[3], ws[0], ws[1], *Kl, *Pl)
+        _paper_pass(params, float(theta), qT[0], qT[1], qT[2], qT[3], ws[0], ws[1], *Kl, *Pl, ends=ends)
         for (row, col), gains in zip(((0, 0), (0, 2), (1, 1), (1, 3)), Kl):
             K[:, row, col] = np.fromiter(gains, float, T - 1)   # a third faster than np.array(list)
 
@@ -413,10 +428,11 @@ def riccati_axes(A2, b2, r, q, s=None, theta: float = 0.0, c=None) -> RiccatiSol
     s_lin = np.zeros((T, 4)) if c is not None else None
     for ax, (ip, iv) in enumerate(AXIS_STATES):
         args = (A2[ax], b2[ax], r[ax], q[:, ip].tolist(), q[:, iv].tolist(), s[:, ax].tolist(), theta)
+        end = None if ends is None else ends[ax]
         if c is not None:
-            out = _axis_pass(*args, np.asarray(c[:, ip]).tolist(), np.asarray(c[:, iv]).tolist())
+            out = _axis_pass(*args, np.asarray(c[:, ip]).tolist(), np.asarray(c[:, iv]).tolist(), end=end)
         else:
-            out = _axis_pass(*args)
+            out = _axis_pass(*args, end=end)
         K[:, ax, ip] = out[0]
         K[:, ax, iv] = out[1]
         Pi[:, ip, ip] = out[2]
@@ -427,6 +443,141 @@ def riccati_axes(A2, b2, r, q, s=None, theta: float = 0.0, c=None) -> RiccatiSol
             s_lin[:, ip] = out[6]
             s_lin[:, iv] = out[7]
     return RiccatiSolution(K, Pi, f, s_lin)
+
+
+def stationary_direct(A, W, Q, tol: float = 1e-14, max_iter: int = 100) -> np.ndarray:
+    """Stationary solution of ``Pi = Q + A' (W + Pi^-1)^-1 A`` (the DARE of eq. (9)/(13)).
+
+    Structure-preserving doubling (Chu, Fan, Lin & Wang 2004, "Structure-preserving
+    algorithms for periodic discrete-time algebraic Riccati equations", Int. J. Control
+    77(8)): with ``A0 = A, G0 = W, H0 = Q``::
+
+        A[j+1] = A[j] (I + G[j] H[j])^-1 A[j]
+        G[j+1] = G[j] + A[j] (I + G[j] H[j])^-1 G[j] A[j]'
+        H[j+1] = H[j] + A[j]' H[j] (I + G[j] H[j])^-1 A[j]
+
+    and ``H[j] -> Pi``: iteration j sums 2^j steps of the backward recursion
+    started at ``Pi = Q``, so it converges quadratically even when the closed
+    loop is slow (a closed-loop pole at 1 - 1e-4 per 1 ms step takes about 20
+    iterations).  ``W = B (R^-1 + theta Sigma_eps) B'`` (risk-sensitive) may be
+    indefinite for theta < 0; the result is checked for breakdown.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+    W : ndarray, shape (n, n)
+        ``B R^-1 B' + theta Sigma_u``, symmetric.
+    Q : ndarray, shape (n, n)
+        State weight, symmetric positive definite.
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+        Pi, symmetric positive definite.
+
+    Raises
+    ------
+    RiccatiBreakdown
+        No stationary solution with ``Pi^-1 + W > 0`` (step -1: the terminal cost).
+    """
+    A = np.asarray(A, dtype=float)
+    G = np.asarray(W, dtype=float)
+    H = np.asarray(Q, dtype=float)
+    eye = np.eye(A.shape[0])
+    Ak = A
+    for _ in range(max_iter):
+        S = np.linalg.solve((eye + G @ H).T, Ak.T).T       # Ak (I + G H)^-1
+        Hn = H + Ak.T @ H @ np.linalg.solve(eye + G @ H, Ak)
+        G = G + S @ G @ Ak.T
+        G = 0.5 * (G + G.T)
+        Ak = S @ Ak
+        Hn = 0.5 * (Hn + Hn.T)
+        done = np.abs(Hn - H).max() <= tol * np.abs(Hn).max()
+        H = Hn
+        if done:
+            break
+    _check_stationary(H, W)
+    return H
+
+
+def _check_stationary(P, W) -> None:
+    try:
+        L = np.linalg.cholesky(P)
+        np.linalg.cholesky(np.eye(P.shape[0]) + L.T @ W @ L)
+    except np.linalg.LinAlgError:
+        raise RiccatiBreakdown(0.0, -1) from None
+    if not np.all(np.isfinite(P)):
+        raise RiccatiBreakdown(0.0, -1)
+
+
+def stationary_axis(a, b, w: float, qp: float, qv: float, tol: float = 1e-14, max_iter: int = 100):
+    """:func:`stationary_direct` for one axis, ``W = w b b'``, in Python floats.
+
+    Parameters
+    ----------
+    a : ndarray, shape (2, 2)
+    b : ndarray, shape (2,)
+    w : float
+        ``1 / r + theta sigma_eps`` for that axis, N^-2 scaled.
+    qp, qv : float
+        Diagonal state weights.
+
+    Returns
+    -------
+    tuple of float
+        ``(p11, p12, p22)`` of the stationary Pi.
+    """
+    a11, a12, a21, a22 = float(a[0, 0]), float(a[0, 1]), float(a[1, 0]), float(a[1, 1])
+    b1, b2 = float(b[0]), float(b[1])
+    g11, g12, g22 = w * b1 * b1, w * b1 * b2, w * b2 * b2
+    h11, h12, h22 = float(qp), 0.0, float(qv)
+    for _ in range(max_iter):
+        # I + G H and its inverse (2x2)
+        e11 = 1.0 + g11 * h11 + g12 * h12
+        e12 = g11 * h12 + g12 * h22
+        e21 = g12 * h11 + g22 * h12
+        e22 = 1.0 + g12 * h12 + g22 * h22
+        det = e11 * e22 - e12 * e21
+        if not (det != 0.0 and math.isfinite(det)):
+            raise RiccatiBreakdown(0.0, -1)
+        i11, i12, i21, i22 = e22 / det, -e12 / det, -e21 / det, e11 / det
+        # S = Ak E^-1
+        s11 = a11 * i11 + a12 * i21
+        s12 = a11 * i12 + a12 * i22
+        s21 = a21 * i11 + a22 * i21
+        s22 = a21 * i12 + a22 * i22
+        # Hn = H + Ak' H E^-1 Ak: N = E^-1 Ak, then Ak' (H N)
+        n11 = i11 * a11 + i12 * a21
+        n12 = i11 * a12 + i12 * a22
+        n21 = i21 * a11 + i22 * a21
+        n22 = i21 * a12 + i22 * a22
+        m11 = h11 * n11 + h12 * n21
+        m12 = h11 * n12 + h12 * n22
+        m21 = h12 * n11 + h22 * n21
+        m22 = h12 * n12 + h22 * n22
+        q11 = h11 + a11 * m11 + a21 * m21
+        q12 = h12 + 0.5 * (a11 * m12 + a21 * m22 + a12 * m11 + a22 * m21)
+        q22 = h22 + a12 * m12 + a22 * m22
+        # Gn = G + S G Ak'
+        t11 = s11 * g11 + s12 * g12
+        t12 = s11 * g12 + s12 * g22
+        t21 = s21 * g11 + s22 * g12
+        t22 = s21 * g12 + s22 * g22
+        g11, g12, g22 = (g11 + t11 * a11 + t12 * a12, g12 + 0.5 * (t11 * a21 + t12 * a22 + t21 * a11 + t22 * a12),
+                         g22 + t21 * a21 + t22 * a22)
+        # Ak <- S Ak
+        a11, a12, a21, a22 = (s11 * a11 + s12 * a21, s11 * a12 + s12 * a22,
+                              s21 * a11 + s22 * a21, s21 * a12 + s22 * a22)
+        done = max(abs(q11 - h11), abs(q12 - h12), abs(q22 - h22)) <= tol * max(abs(q11), abs(q22))
+        h11, h12, h22 = q11, q12, q22
+        if done:
+            break
+    # Pi > 0 and 1 + w b' Pi b > 0 (the per-axis Pi^-1 + W > 0)
+    if not (h11 > 0.0 and h11 * h22 - h12 * h12 > 0.0 and math.isfinite(h11 + h12 + h22)):
+        raise RiccatiBreakdown(0.0, -1)
+    if not 1.0 + w * (b1 * (h11 * b1 + h12 * b2) + b2 * (h12 * b1 + h22 * b2)) > 0.0:
+        raise RiccatiBreakdown(0.0, -1)
+    return h11, h12, h22
 
 
 def guaranteed_theta(R, sigma_eps) -> float:

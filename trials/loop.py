@@ -171,9 +171,9 @@ def run_trial(controller="none", *, human="leader", reference: Reference | None 
         reached = _at_goal(buf[n - 1], track.goal)
         log = log_view.arrays(n)
         log["track"] = track.polyline()
-        if ctrl.K_.shape[0]:
-            log["ref_mean"] = ctrl.mean_[np.minimum(np.arange(n), ctrl.mean_.shape[0] - 1)]
-            log["gains"] = ctrl.K_[np.minimum(np.arange(n), ctrl.K_.shape[0] - 1)]
+        # the reference and gains as applied (copies; the stationary gain past the horizon;
+        # phase-aware plugins add phase and phase_rate)
+        log.update(ctrl.applied(n))
         intended = getattr(person, "intended_pos", None)
         if intended is not None:   # where the person meant to be at each row (DESIGN.md sec. 3)
             log["intent_pos"] = intended[np.minimum(np.arange(n), len(intended) - 1)]

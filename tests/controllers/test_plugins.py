@@ -201,7 +201,7 @@ def test_bad_plans_are_input_errors():
 
 # -- the force law in the trial loop --------------------------------------------
 def _eq7(ctrl, k, xi):
-    K = ctrl.K_[min(k, ctrl.K_.shape[0] - 1)]
+    K = ctrl.K_[k] if k < ctrl.K_.shape[0] else ctrl.K_hold_     # the stationary gain past the horizon
     m = ctrl.mean_[min(k, ctrl.mean_.shape[0] - 1)]
     ff = ctrl.ff_[k] if k < ctrl.ff_.shape[0] else 0.0
     return -K @ (xi - m) - ff
@@ -276,7 +276,8 @@ def test_a_plugin_overriding_force_keeps_its_own_force():
 
 
 def _rollout_cost(ctrl, A, B, mean, delta=None):
-    """Noise-free: the robot alone moves the mass from mean[0]; paper cost (5)/(6) and position errors."""
+    """Noise-free: the robot alone moves the mass from mean[0]; paper cost (5)/(6) (with the plan's
+    terminal cost) and position errors."""
     T = mean.shape[0]
     Q = ctrl.weights_
     xi = mean[0].copy()
@@ -289,7 +290,8 @@ def _rollout_cost(ctrl, A, B, mean, delta=None):
         xi = A @ xi + B @ u
         err.append(np.linalg.norm(xi[:2] - mean[k + 1, :2]))
     z = xi - mean[-1]
-    return J + z @ (Q[-1] * z), np.sqrt(np.mean(np.square(err)))
+    P_end = ctrl.terminal_cost_ if ctrl.terminal == "dare" else np.diag(Q[-1])
+    return J + z @ P_end @ z, np.sqrt(np.mean(np.square(err)))
 
 
 @pytest.mark.parametrize("name", ["lqr", "risk-neutral"])
@@ -326,11 +328,14 @@ def claims():
 END = 3000   # the last 3 s feel the end of the horizon
 
 
-def test_lqr_gains_nearly_constant_away_from_the_end(claims):
+def test_lqr_gains_constant_over_the_whole_horizon(claims):
+    """With the default DARE terminal cost (a) is constant to the last step; the paper's fades at the end."""
     t, ref, P = claims
-    K = P["lqr"].K_[:-END]
+    K = P["lqr"].K_
     assert np.ptp(K, axis=0).max() <= 1e-5 * np.abs(K).max()
-    assert np.abs(P["lqr"].K_[-1]).max() < 0.99 * np.abs(K).max()    # and fall at the end
+    paper = controllers.get("lqr", terminal="paper").plan(A, B, refs.DT, ref)
+    np.testing.assert_allclose(paper.K_[:-END], K[:-END], rtol=1e-5, atol=1e-5 * np.abs(K).max())
+    assert np.abs(paper.K_[-1]).max() < 0.99 * np.abs(K).max()
 
 
 def test_mahalanobis_gains_fall_where_variance_rises(claims):

@@ -14,17 +14,17 @@ from assistlab.controllers.riccati import RiccatiBreakdown, format_bound, guaran
 A, B = refs.plant()
 
 
-def literal_recursion(A, B, Q, R, Su, theta):
+def literal_recursion(A, B, Q, R, Su, theta, terminal=None):
     """Eq. (12)-(13) as printed, with explicit inverses (the code never inverts Pi).
 
     Returns K (T-1, 2, 4), Pi (T, 4, 4) and the breakdown step (or None), found
-    from the eigenvalues of Pi^-1 + W.
+    from the eigenvalues of Pi^-1 + W.  ``terminal`` is Pi[T-1] (default Q[T-1]).
     """
     T = Q.shape[0]
     Rinv = np.linalg.inv(R)
     Pi = np.empty((T, 4, 4))
     K = np.empty((T - 1, 2, 4))
-    Pi[-1] = Q[-1]
+    Pi[-1] = Q[-1] if terminal is None else terminal
     for k in range(T - 2, -1, -1):
         S = np.linalg.inv(Pi[k + 1]) + B @ Rinv @ B.T + theta * Su[k]
         if np.linalg.eigvalsh(0.5 * (S + S.T))[0] <= 0:
@@ -44,19 +44,33 @@ def rel_steps(a, b):
     return np.max(np.sqrt(((a - b) ** 2).sum(axes)) / np.sqrt((b ** 2).sum(axes)))
 
 
+def scipy_terminal(Q_end, sigma_eps_end, theta):
+    """The stationary Pi of eq. (13) by scipy's DARE: W = B (R^-1 + theta Sigma_eps) B' = B R_eff^-1 B'."""
+    R_eff = np.linalg.inv(np.eye(2) + theta * sigma_eps_end)
+    return scipy.linalg.solve_discrete_are(A, B, Q_end, R_eff)
+
+
+@pytest.mark.parametrize("terminal", ["dare", "paper"])
 @pytest.mark.parametrize("theta", [0.0, -2e-3, 2e-3])
 @pytest.mark.parametrize("full", [False, True])
-def test_plan_matches_the_printed_equations(theta, full):
+def test_plan_matches_the_printed_equations(theta, full, terminal):
     ref = refs.random_reference(400, seed=1, correlation=0.4 if full else 0.0, force_correlation=0.3 if full else 0.0)
     name = "risk-neutral" if theta == 0 else ("risk-averse" if theta < 0 else "risk-seeking")
-    c = controllers.get(name, theta=None if theta == 0 else theta, full_covariance=full).plan(A, B, refs.DT, ref)
+    c = controllers.get(name, theta=None if theta == 0 else theta, full_covariance=full,
+                        terminal=terminal).plan(A, B, refs.DT, ref)
     sigma_eps = ref.force_cov if full else np.einsum("tii->ti", ref.force_cov)[:, :, None] * np.eye(2)
     Su = B @ sigma_eps @ B.T                      # Sigma_u = B Sigma_eps B'
-    K, Pi, step = literal_recursion(A, B, full_Q(c), np.eye(2), Su, theta)
+    Q = full_Q(c)
+    P_end = scipy_terminal(Q[-1], sigma_eps[-1], theta)
+    K, Pi, step = literal_recursion(A, B, Q, np.eye(2), Su, theta, P_end if terminal == "dare" else None)
     assert step is None
     assert c.solver_ == ("direct" if full else "axes")
     assert rel_steps(c.K_, K) < 1e-9
     assert rel_steps(c.Pi_, Pi) < 1e-9
+    # past the horizon: the stationary gain of eq. (12) at the last weights, from scipy's Pi
+    W_end = B @ B.T + theta * Su[-1]
+    K_end = B.T @ np.linalg.inv(np.linalg.inv(P_end) + W_end) @ A
+    assert rel_steps(c.K_hold_[None], K_end[None]) < 1e-9
 
 
 @pytest.mark.parametrize("theta", [0.0, -3e-3, 3e-3])
@@ -109,10 +123,11 @@ def test_mahalanobis_full_covariance_is_symmetric_inverse_sqrt():
 
 
 def test_breakdown_names_the_step_of_the_printed_equations():
+    """The paper's terminal cost: the printed recursion from Pi[T-1] = Q[T-1]."""
     ref = refs.random_reference(3000, seed=7, force_peak=25.0)
-    bound = controllers.admissible_theta(A, B, refs.DT, ref)
+    bound = controllers.admissible_theta(A, B, refs.DT, ref, terminal="paper")
     theta = 1.5 * bound
-    c = controllers.get("c", theta=theta)
+    c = controllers.get("c", theta=theta, terminal="paper")
     with pytest.raises(RiccatiBreakdown) as info:
         c.plan(A, B, refs.DT, ref)
     Q = weights.mahalanobis_diag(ref, 1e-2, 1e-3)
@@ -127,7 +142,7 @@ def test_breakdown_names_the_step_of_the_printed_equations():
     assert bound <= float(m.group(3)) <= bound * (1 - 1e-3)   # 4 digits, rounded toward zero
     # the direct 4x4 path (Cholesky test) names the same step
     with pytest.raises(RiccatiBreakdown) as info:
-        controllers.get("c", theta=theta, solver="direct").plan(A, B, refs.DT, ref)
+        controllers.get("c", theta=theta, solver="direct", terminal="paper").plan(A, B, refs.DT, ref)
     assert info.value.step == step
 
 

@@ -193,9 +193,9 @@ class TrialRun:
         log = self.view.arrays(n)
         log["track"] = self.track.polyline()
         ctrl = self.ctrl
-        if ctrl.K_.shape[0]:
-            log["ref_mean"] = ctrl.mean_[np.minimum(np.arange(n), ctrl.mean_.shape[0] - 1)]
-            log["gains"] = ctrl.K_[np.minimum(np.arange(n), ctrl.K_.shape[0] - 1)]
+        # the reference and gains as applied (copies; the stationary gain past the horizon;
+        # phase-aware plugins add phase and phase_rate)
+        log.update(ctrl.applied(n))
         metrics = trial_metrics(log, self.track, DT, self.reached, self.device.limits,
                                 lateral=self.view.lateral(n))
         self.info["coupling_saturation_steps"] = self.device.coupling_saturated

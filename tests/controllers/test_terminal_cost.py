@@ -1,0 +1,71 @@
+"""Terminal cost of the time-indexed plan: ``terminal = "dare"`` (default) and ``"paper"`` (DESIGN.md sec. 2)."""
+
+import control
+import numpy as np
+import pytest
+import reference_builders as refs
+import scipy.linalg
+
+from assistlab import controllers
+from assistlab.controllers import riccati
+
+A, B = refs.plant()
+
+
+def test_lqr_with_dare_terminal_is_the_stationary_lqr_over_the_whole_horizon():
+    """(a) has constant weights: with the DARE terminal every gain is control.dlqr's, to 0.1 %."""
+    ref = refs.random_reference(3000, seed=3)
+    a = controllers.get("a").plan(A, B, refs.DT, ref)
+    K_lqr, _, _ = control.dlqr(A, B, np.diag([1e5, 1e5, 1e4, 1e4]), np.eye(2))
+    rel = np.linalg.norm(a.K_ - K_lqr, axis=(1, 2)) / np.linalg.norm(K_lqr)
+    assert rel.max() < 1e-3
+    np.testing.assert_allclose(a.K_hold_, K_lqr, rtol=1e-9, atol=1e-9 * np.abs(K_lqr).max())
+    # the paper's terminal cost: the gains fade to nearly zero at the last step
+    paper = controllers.get("a", terminal="paper").plan(A, B, refs.DT, ref)
+    assert np.abs(paper.K_[-1]).max() < 0.01 * np.abs(K_lqr).max()
+    assert np.abs(paper.K_[0] - K_lqr).max() < 1e-3 * np.abs(K_lqr).max()
+    # ...but past the horizon both hold the stationary gain, never zero
+    np.testing.assert_allclose(paper.K_hold_, K_lqr, rtol=1e-9, atol=1e-9 * np.abs(K_lqr).max())
+
+
+@pytest.mark.parametrize("theta", [0.0, -0.02, 0.02])
+def test_stationary_solutions_equal_scipy_dare(theta):
+    """Doubling (4x4 and per-axis) against scipy's DARE with R_eff = (R^-1 + theta Sigma_eps)^-1."""
+    Q = np.diag([1e-2 / 2e-6, 1e-2 / 5e-6, 1e-3 / 4e-5, 1e-3 / 1e-4])
+    sigma_eps = np.diag([9.0, 4.0])
+    P_ref = scipy.linalg.solve_discrete_are(A, B, Q, np.linalg.inv(np.eye(2) + theta * sigma_eps))
+    W = B @ (np.eye(2) + theta * sigma_eps) @ B.T
+    P = riccati.stationary_direct(A, W, Q)
+    np.testing.assert_allclose(P, P_ref, rtol=1e-9, atol=1e-9 * np.abs(P_ref).max())
+    A2, b2, r = riccati.axis_blocks(A, B, np.eye(2))
+    for ax, (ip, iv) in enumerate(riccati.AXIS_STATES):
+        p11, p12, p22 = riccati.stationary_axis(A2[ax], b2[ax], 1.0 + theta * sigma_eps[ax, ax], Q[ip, ip], Q[iv, iv])
+        np.testing.assert_allclose([p11, p12, p22], [P_ref[ip, ip], P_ref[ip, iv], P_ref[iv, iv]], rtol=1e-9)
+
+
+def test_stationary_breakdown_is_reported():
+    """Too risk-averse for any horizon: the stationary problem has no solution with Pi^-1 + W > 0."""
+    W = B @ (np.eye(2) - 10.0 * np.eye(2)) @ B.T
+    with pytest.raises(riccati.RiccatiBreakdown):
+        riccati.stationary_direct(A, W, np.diag([1e4, 1e4, 1e3, 1e3]))
+    A2, b2, _ = riccati.axis_blocks(A, B, np.eye(2))
+    with pytest.raises(riccati.RiccatiBreakdown):
+        riccati.stationary_axis(A2[0], b2[0], -9.0, 1e4, 1e3)
+
+
+@pytest.mark.parametrize("name", ["b", "c"])
+def test_past_the_horizon_the_loop_holds_the_stationary_gain(name):
+    ref = refs.random_reference(500, seed=2)
+    ctrl = controllers.get(name).plan(A, B, refs.DT, ref)
+    xi = ref.mean[-1] + np.array([0.01, -0.02, 0.05, 0.0])
+    for k in (ref.T - 1, ref.T + 1000):
+        np.testing.assert_allclose(ctrl.force(k, *xi), -ctrl.K_hold_ @ (xi - ref.mean[-1]), rtol=1e-12)
+    assert np.all(np.abs(np.diagonal(ctrl.K_hold_[:, :2])) > 0)
+    log = ctrl.applied(ref.T + 5)
+    np.testing.assert_array_equal(log["gains"][ref.T - 1:], np.broadcast_to(ctrl.K_hold_, (6, 2, 4)))
+
+
+def test_bad_terminal_is_input_error():
+    from assistlab.models.errors import InputError
+    with pytest.raises(InputError, match="terminal must be one of dare, paper, got 'zero'"):
+        controllers.get("b", terminal="zero")
