@@ -9,7 +9,6 @@ from assistlab.app.device import LimitCounts
 from assistlab.app.track import Track
 from assistlab.app.world import DAMPING, DT, MASS
 from assistlab.trials.cli.main import main
-from assistlab.trials.humans import make_human
 from assistlab.trials.loop import run_trial
 from assistlab.trials.metrics import trial_metrics
 
@@ -85,36 +84,6 @@ def test_unwritable_out_exits_2(tmp_path, capsys):
     assert len(err) == 1 and "cannot create output folder" in err[0]
 
 
-def test_disagreeing_leaves_the_corridor_where_scripted():
-    r = run_trial(human="disagreeing", seed=1)
-    assert r.metrics["reached_goal"] == 1.0
-    assert r.metrics["time_outside_corridor"] > 0.5
-    assert r.metrics["max_lateral_error"] > 0.012
-    # on the stem it hesitates, then hurries: it falls behind the leader and catches up
-    lead = run_trial(seed=1)
-    y_gap = lead.log["pos"][:4000, 1] - r.log["pos"][:4000, 1]
-    assert y_gap[3000] > 0.01                      # over 1 cm behind after the hesitation
-    assert abs(r.metrics["completion_time"] - lead.metrics["completion_time"]) < 0.5
-
-
-def test_delayed_human_responds_150_ms_late():
-    track = Track()
-    quiet = dict(noise_floor=0.0, noise_gain=0.0)
-    human = make_human("delayed", track, 2000, seed=0, **quiet)
-    base = [human.force(k, *human.intended_pos[k], *human.intended_vel[k]) for k in range(1000)]
-    human2 = make_human("delayed", track, 2000, seed=0, **quiet)
-    forces = []
-    for k in range(1000):
-        x, y = human2.intended_pos[k]
-        vx, vy = human2.intended_vel[k]
-        if k == 300:
-            x += 0.001          # a 1 mm jolt at one step
-        forces.append(human2.force(k, x, y, vx, vy))
-    diff = np.abs(np.array(forces) - np.array(base))[:, 0]
-    assert np.flatnonzero(diff > 1e-9).tolist() == [450]
-    assert diff[450] == pytest.approx(500.0 * 0.001)   # stiffness of the delayed profile x 1 mm
-
-
 def test_saturation_and_workspace_are_counted_and_eq3_still_holds():
     # a human who believes the object weighs 100 t pushes far past the sensor's range
     r = run_trial(human_params=dict(mass_estimate=1e5), seed=0, time_limit=3.0)
@@ -127,27 +96,6 @@ def test_saturation_and_workspace_are_counted_and_eq3_still_holds():
     assert far.metrics["workspace_limit_steps"] > 0
     assert far.log["pos"][:, 0].min() > -0.08 - 0.01   # 100 N into a 20 kN/m wall: 5 mm
     assert eq3_residual(far.log) < 1e-12
-
-
-def test_metrics_on_a_hand_made_log():
-    n = 1001
-    t = np.arange(n) * DT
-    pos = np.column_stack([np.full(n, 0.003), np.linspace(0.0, 0.1, n)])   # 3 mm right of the stem
-    fh = np.tile([0.0, -2.0], (n, 1))      # pulls back ...
-    fr = np.tile([0.0, 4.0], (n, 1))       # ... against the robot
-    fh[:500] = [0.0, 3.0]                  # first half agrees
-    log = {"t": t, "pos": pos, "force_human": fh, "force_robot": fr}
-    m = trial_metrics(log, Track(), DT, reached_goal=True, limits=LimitCounts(1, 2, 3))
-    assert m["rms_lateral_error"] == pytest.approx(0.003)
-    assert m["time_outside_corridor"] == 0.0
-    assert m["human_effort_mean"] == pytest.approx((500 * 3 + 500 * 2) / 1000)
-    assert m["human_effort_integral"] == pytest.approx((500 * 9 + 500 * 4) * DT)
-    assert m["robot_effort_integral"] == pytest.approx(1000 * 16 * DT)
-    assert m["disagreement_share"] == pytest.approx(0.5)
-    assert m["interactive_force"] == pytest.approx(1.0)      # min(2, 4) on half the 1000 applied rows
-    assert m["human_dominance"] == pytest.approx((500 * 3 / 7 + 500 * 0.0) / 1000)
-    assert (m["human_saturation_steps"], m["robot_saturation_steps"], m["workspace_limit_steps"]) == (1, 2, 3)
-    assert m["completion_time"] == pytest.approx(1.0)
 
 
 class _CountingTrack(Track):

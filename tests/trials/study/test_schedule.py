@@ -35,7 +35,13 @@ def test_orders_cover_every_condition_each_repetition():
 def test_random_order_is_seeded_and_differs_between_participants():
     a = condition_order(5, 2, "random", 7, 0)
     assert a == condition_order(5, 2, "random", 7, 0)
-    assert a != condition_order(5, 2, "random", 7, 1) or a != condition_order(5, 2, "random", 8, 0)
+    # each on its own: another participant (same study seed) and another study seed (same
+    # participant) both get another order; 5! ** 2 orders make a chance match ~1e-4
+    assert a != condition_order(5, 2, "random", 7, 1)
+    assert a != condition_order(5, 2, "random", 8, 0)
+    # and the participants of one study do not share an order
+    orders = [tuple(condition_order(5, 2, "random", 7, p)) for p in range(6)]
+    assert len(set(orders)) == 6
 
 
 def test_latin_square_counterbalances_first_condition_across_participants():

@@ -1,0 +1,61 @@
+"""A small two-participant study (acquisition, practice, two conditions): its file and helpers to compare results.
+
+Shared by the study tests (``import small_study``); the study runs in a few seconds without recordings.
+"""
+
+import csv
+
+import numpy as np
+
+STUDY = """
+[study]
+name = "t"
+seed = 3
+
+[[participants]]
+id = "S01"
+human = "leader"
+
+[[participants]]
+id = "S02"
+human = "delayed"
+params = { stiffness = 450.0 }
+
+[acquisition]
+states = 8
+
+[[conditions]]
+name = "b"
+controller = "risk-neutral"
+
+[[conditions]]
+name = "c"
+controller = "c"
+theta = -0.001
+
+[evaluation]
+repetitions = 2
+order = "latin-square"
+practice = 1
+"""
+
+
+def write(tmp_path, text, name="study.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def rows(out):
+    with open(out / "trials.csv", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def same_results(a, b):
+    ra = sorted(rows(a), key=lambda x: x["path"])
+    rb = sorted(rows(b), key=lambda x: x["path"])
+    assert ra == rb
+    for x in ra:
+        with np.load(a / x["path"] / "trial.npz") as fa, np.load(b / x["path"] / "trial.npz") as fb:
+            for key in fa.files:
+                np.testing.assert_array_equal(fa[key], fb[key])
