@@ -143,20 +143,7 @@ def run_trial(controller="none", *, human="leader", reference: Reference | None 
         raise InputError(f"{reference.source}: dt={reference.dt} s, but the trial runs at dt={dt} s")
     ctrl.plan(A, B, dt, reference)
 
-    if isinstance(human, ScriptedHuman):
-        person, profile = human, "custom"
-        duration = person.params.duration
-    else:
-        profile = human
-        hp = profile_params(human, **(human_params or {}))
-        lost = sum(s.get("duration", 0.0) * {"pause": 1, "hurry": -1}.get(s["kind"], 0) for s in hp.segments)
-        duration = hp.duration + max(lost, 0.0)
-    limit = float(time_limit) if time_limit is not None else duration + EXTRA_TIME
-    if not (math.isfinite(limit) and 0 < limit <= MAX_TIME_LIMIT):
-        raise InputError(f"time limit must be a number of seconds in (0, {MAX_TIME_LIMIT:g}], got {time_limit!r}")
-    n_max = int(round(limit / dt)) + 1
-    if not isinstance(human, ScriptedHuman):
-        person = make_human(human, track, n_max, np.random.SeedSequence(seed), dt, **(human_params or {}))
+    person, profile, n_max = trial_person(human, track, seed, dt, human_params, time_limit)
 
     info = dict(info or {}, controller=ctrl.name, theta=getattr(ctrl, "theta_", 0.0), human=profile,
                 human_params=_jsonable(person.params), seed=seed, dt=dt)
@@ -187,6 +174,48 @@ def run_trial(controller="none", *, human="leader", reference: Reference | None 
     t_end = time.perf_counter()
     seconds = {"setup": t_loop - t_start, "loop": t_after - t_loop, "after": t_end - t_after, "steps": n}
     return TrialResult(log=log, metrics=metrics, info=info, seconds=seconds)
+
+
+def trial_person(human, track: Track, seed: int, dt: float, human_params: dict | None = None,
+                 time_limit: float | None = None):
+    """The person of a trial and the trial's length in rows (also used by assistlab.trials.env).
+
+    Parameters
+    ----------
+    human : str or ScriptedHuman
+        A profile name, or a prepared human (profile ``"custom"``).
+    track : Track
+    seed : int
+        Seeds the person's noise (``numpy.random.SeedSequence(seed)``).
+    dt : float
+        Control period, s.
+    human_params : dict, optional
+        Overrides of the profile's parameters.
+    time_limit : float, optional
+        s; default: the intended duration (plus any time lost in pauses) plus ``EXTRA_TIME``.
+
+    Returns
+    -------
+    person : ScriptedHuman
+    profile : str
+    n_max : int
+        Rows the trial may log: ``round(limit / dt) + 1``.
+    """
+    if isinstance(human, ScriptedHuman):
+        person, profile = human, "custom"
+        duration = person.params.duration
+    else:
+        profile = human
+        hp = profile_params(human, **(human_params or {}))
+        lost = sum(s.get("duration", 0.0) * {"pause": 1, "hurry": -1}.get(s["kind"], 0) for s in hp.segments)
+        duration = hp.duration + max(lost, 0.0)
+    limit = float(time_limit) if time_limit is not None else duration + EXTRA_TIME
+    if not (math.isfinite(limit) and 0 < limit <= MAX_TIME_LIMIT):
+        raise InputError(f"time limit must be a number of seconds in (0, {MAX_TIME_LIMIT:g}], got {time_limit!r}")
+    n_max = int(round(limit / dt)) + 1
+    if not isinstance(human, ScriptedHuman):
+        person = make_human(human, track, n_max, np.random.SeedSequence(seed), dt, **(human_params or {}))
+    return person, profile, n_max
 
 
 def _at_goal(row, goal) -> bool:

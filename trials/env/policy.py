@@ -1,0 +1,75 @@
+"""Controller plugins as policies: the paper's baselines (a)-(d), and any third-party plugin.
+
+:class:`ControllerPolicy` plans a plugin exactly as ``run_trial`` does (the
+world's own ``(A, B)`` at 1 ms, the environment's reference) and answers an
+observation with the plugin's robot force of eq. (7) at the observation's
+step, ``u_r[k] = -K[k] (xi[k] - mean[k])`` (minus its feed-forward, if
+planned).  At a control period of 1 ms the environment then runs the trial
+``run_trial`` runs; at 10 ms the same force is held for ten physics steps.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from assistlab import controllers
+from assistlab.app.world import DT, discrete_model
+from assistlab.models.errors import InputError
+from assistlab.trials.env.ptrack import OBS_SLICES
+
+_POS, _VEL, _TIME = OBS_SLICES["pos"], OBS_SLICES["vel"], OBS_SLICES["time"].start
+
+
+class ControllerPolicy:
+    """A controller plugin answering the environment's observations.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        A ``PTrack-v0`` environment (wrapped or not): its reference is planned on.
+    controller : str or assistlab.controllers.Controller
+        A registry name or alias (``none``, ``lqr``/``a``, ``risk-neutral``/``b``,
+        ``risk-averse``/``c``, ``risk-seeking``/``d``, third-party names), or a
+        configured instance.
+    **params
+        The plugin's parameters (``theta``, ``risk``, ``feedforward``, ...).
+
+    Attributes
+    ----------
+    controller_ : Controller
+        The planned plugin.
+
+    Examples
+    --------
+    >>> policy = ControllerPolicy(env, "risk-averse", risk=0.5)    # doctest: +SKIP
+    >>> action = policy(obs)                                        # doctest: +SKIP
+    """
+
+    def __init__(self, env, controller="lqr", **params):
+        base = env.unwrapped
+        ctrl = controllers.get(controller, **params) if isinstance(controller, str) else controller
+        if not isinstance(ctrl, controllers.Controller):
+            raise InputError(f"controller must be a plugin name or a Controller, got {controller!r}")
+        if params and not isinstance(controller, str):
+            raise InputError("ControllerPolicy: parameters go with a plugin name, not with a configured instance")
+        reference = getattr(base, "reference", None)
+        if ctrl.needs_reference and reference is None:
+            raise InputError(f"controller '{ctrl.name}' needs a reference: make the environment with one")
+        A, B = discrete_model(dt=DT)      # the (A, B) the world integrates, as run_trial plans with
+        self.controller_ = ctrl.plan(A, B, DT, reference)
+        self._force = ctrl.loop_force()
+        self.name = ctrl.name
+
+    def __call__(self, obs) -> np.ndarray:
+        """The robot force ``(fx, fy)``, N, for one observation (shape ``(OBS_SIZE,)``).
+
+        For a vector environment's batch ``(n, OBS_SIZE)`` each row is answered
+        alone (time-indexed plans hold no state between calls).
+        """
+        obs = np.asarray(obs, dtype=np.float64)
+        if obs.ndim == 2:
+            return np.array([self(row) for row in obs])
+        x, y = obs[_POS].tolist()
+        vx, vy = obs[_VEL].tolist()
+        k = int(round(float(obs[_TIME]) / DT))
+        return np.array(self._force(k, x, y, vx, vy), dtype=np.float64)

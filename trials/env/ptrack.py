@@ -1,0 +1,442 @@
+"""``PTrackEnv``: the trial loop of :mod:`assistlab.trials.loop`, seen from the robot's side.
+
+Every physics step k of an episode does what ``run_trial``'s loop does, in its
+order (DESIGN.md sec. 3): the device's state ``xi[k]``; the person's force
+``u_h[k]`` through the force sensor; the robot force (the agent's action, held
+over the control period, through the device's 60 N saturation and its workspace
+wall: :meth:`~assistlab.app.device.SimulatedDevice.command_robot`); row k of the
+log; the goal test on ``xi[k]``; then one 1 ms step of the world (eq. 3).
+Same world, device, person (:func:`assistlab.trials.loop.trial_person`), log
+layout (:class:`assistlab.trials.loop.LogView`) and metrics
+(:func:`assistlab.trials.metrics.trial_metrics`): at a control period of 1 ms a
+controller plugin's force as the action reproduces ``run_trial`` bit for bit.
+
+The agent acts where the loop's controller does: after the person's force of
+the current step is known, so the observation carries it.  The goal test runs
+as soon as a step reaches a state, so the step that arrives returns
+``terminated``; the log's last row (the goal state) holds the action in force
+then, where ``run_trial`` logs its controller's answer: that row's forces are
+never applied, and the metrics leave them out.
+
+Module documentation for users: :mod:`assistlab.trials.env`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+from assistlab.app.device import ROBOT_FORCE_MAX, SimulatedDevice
+from assistlab.app.track import Track
+from assistlab.app.window import SceneState, Window
+from assistlab.app.world import DT, World
+from assistlab.models.errors import InputError
+from assistlab.models.reference import Reference
+from assistlab.trials.env.defaults import default_reference
+from assistlab.trials.env.person import check_population, draw, population_rng
+from assistlab.trials.loop import GOAL_RADIUS, GOAL_SPEED, LOG_COLUMNS, LogView, TrialResult, trial_person
+from assistlab.trials.metrics import trial_metrics
+
+#: the observation's layout: (name, size, unit, meaning), in order (see :data:`OBS_SLICES`)
+OBS_FIELDS = (
+    ("pos", 2, "m", "handle position x, y (xi[0:2])"),
+    ("vel", 2, "m/s", "handle velocity vx, vy (xi[2:4])"),
+    ("force_human", 2, "N", "the person's force as the sensor reads it (saturated at 100 N), applied from now on"),
+    ("ref_mean", 4, "m, m/s", "task model's predicted state mean [x, y, vx, vy] at the current phase"),
+    ("ref_var_pos", 2, "m^2", "predicted position variances, diag of cov[0:2, 0:2]"),
+    ("ref_var_vel", 2, "m^2/s^2", "predicted velocity variances, diag of cov[2:4, 2:4]"),
+    ("ref_var_force", 2, "N^2", "predicted force variances, diag of Sigma_eps = force_cov"),
+    ("phase", 1, "s", "phase tau: nominal time of the reference the person is at (= time for phase 'time')"),
+    ("phase_rate", 1, "1", "d tau / d t (1 for phase 'time')"),
+    ("time", 1, "s", "time since the episode began, k * 1 ms"),
+)
+OBS_SLICES: dict[str, slice] = {}
+_at = 0
+for _name, _size, _unit, _doc in OBS_FIELDS:
+    OBS_SLICES[_name] = slice(_at, _at + _size)
+    _at += _size
+OBS_SIZE = _at
+del _at, _name, _size, _unit, _doc
+
+#: default reward weights: per N of the person's force, per m of error, per N of the robot's force, each per s
+REWARD_WEIGHTS = {"human": 1.0, "error": 1000.0, "robot": 0.1}
+ERROR_TARGETS = ("intent", "track")
+PHASES = ("time",)
+DEFAULT_CONTROL_PERIOD = 0.01   #: s, 10 physics steps
+RENDER_FPS = 50                 #: frames per second of simulated time in "human" mode
+
+
+def _number(value) -> bool:
+    return isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _steps_per_action(control_period) -> int:
+    if not _number(control_period) or control_period <= 0:
+        raise InputError(f"control_period must be a positive number of seconds, got {control_period!r}")
+    n = int(round(control_period / DT))
+    if n < 1 or abs(n * DT - control_period) > 1e-9:
+        raise InputError(f"control_period must be a whole number of {DT * 1e3:g} ms physics steps, got {control_period!r} s")
+    return n
+
+
+def _weights(reward_weights) -> dict:
+    weights = dict(REWARD_WEIGHTS)
+    if reward_weights is None:
+        return weights
+    if not isinstance(reward_weights, dict):
+        raise InputError(f"reward_weights must be a dict with keys {', '.join(REWARD_WEIGHTS)}, got {reward_weights!r}")
+    unknown = sorted(set(reward_weights) - set(REWARD_WEIGHTS))
+    if unknown:
+        raise InputError(f"reward_weights: unknown key(s) {', '.join(unknown)}; known: {', '.join(REWARD_WEIGHTS)}")
+    for key, value in reward_weights.items():
+        if not _number(value) or value < 0:
+            raise InputError(f"reward_weights.{key} must be a finite number >= 0, got {value!r}")
+        weights[key] = float(value)
+    return weights
+
+
+def _reference(reference) -> Reference | None:
+    if reference is None or isinstance(reference, Reference):
+        pass
+    elif isinstance(reference, str) and reference == "default":
+        reference = default_reference()
+    elif isinstance(reference, (str, Path)):
+        reference = Reference.load(reference)
+    else:
+        raise InputError(f"reference must be 'default', None, a Reference or a reference .npz path, got {reference!r}")
+    if reference is not None and abs(reference.dt - DT) > 1e-12:
+        raise InputError(f"{reference.source}: dt={reference.dt} s, but the environment simulates at dt={DT} s")
+    return reference
+
+
+def _reference_rows(reference: Reference | None) -> list[tuple]:
+    """Per reference step the 10 observation values ``ref_mean, ref_var_pos, ref_var_vel, ref_var_force``."""
+    if reference is None:
+        return [(0.0,) * 10]
+    var = np.diagonal(reference.cov, axis1=1, axis2=2)
+    fvar = np.diagonal(reference.force_cov, axis1=1, axis2=2)
+    return [tuple(row) for row in np.hstack([reference.mean, var, fvar]).tolist()]
+
+
+class PTrackEnv(gym.Env):
+    """The 'p' task with a simulated person; the agent is the assisting robot.
+
+    Spaces, reward, options and an example: :mod:`assistlab.trials.env`.
+
+    Parameters
+    ----------
+    render_mode : {None, "rgb_array", "human"}
+    human : str
+        Profile of :data:`assistlab.trials.humans.PROFILES`.
+    human_params : dict, optional
+        Fixed overrides of the profile's parameters (SI units).
+    population : dict, optional
+        Parameters drawn per episode from the episode's seed
+        (:mod:`assistlab.trials.env.person`).
+    intent : list of dict, optional
+        The person's intended deviations: disagreement segments of
+        :func:`assistlab.trials.humans.intended_trajectory` (``pause``, ``hurry``,
+        ``offset``), replacing the profile's; ``None`` keeps the profile's.
+    reference : "default", Reference, path or None
+        The task model's prediction in the observation; ``"default"``: the demo
+        participant's model (:func:`assistlab.trials.env.defaults.default_reference`);
+        ``None``: zeros in those slots.
+    control_period : float
+        s; a whole number of 1 ms physics steps (default 10 ms).
+    reward_weights : dict, optional
+        ``human`` (1/N), ``error`` (1/m), ``robot`` (1/N), each per s.
+    error_to : {"intent", "track"}
+        The error of the reward: distance to where the person means to be at that
+        time, or the lateral distance to the track's centre line.
+    time_limit : float, optional
+        s; default as ``run_trial``: the person's intended duration plus 15 s.
+    phase : {"time"}
+        How the reference is indexed in the observation (the paper's clock).
+    record : path, optional
+        A folder: episode i is written to ``episode-{i:05d}.rrd`` in the usual layout.
+    render_size : (int, int)
+        Frame size, px.
+    track : Track, optional
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": RENDER_FPS}
+
+    def __init__(self, render_mode: str | None = None, *, human: str = "leader", human_params: dict | None = None,
+                 population: dict | None = None, intent: list | None = None, reference="default",
+                 control_period: float = DEFAULT_CONTROL_PERIOD, reward_weights: dict | None = None,
+                 error_to: str = "intent", time_limit: float | None = None, phase: str = "time",
+                 record=None, render_size=(640, 480), track: Track | None = None):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise InputError(f"render_mode must be None, 'human' or 'rgb_array', got {render_mode!r}")
+        if error_to not in ERROR_TARGETS:
+            raise InputError(f"error_to must be one of {', '.join(ERROR_TARGETS)}, got {error_to!r}")
+        if phase not in PHASES:
+            raise InputError(f"phase must be one of {', '.join(PHASES)}, got {phase!r}")
+        if not isinstance(human, str):
+            raise InputError(f"human must be a profile name, got {human!r}")
+        if human_params is not None and not isinstance(human_params, dict):
+            raise InputError(f"human_params must be a dict, got {human_params!r}")
+        self.render_mode = render_mode
+        self.track = track or Track()
+        self.human = human
+        self.human_params = dict(human_params or {})
+        if intent is not None:
+            if not isinstance(intent, (list, tuple)):
+                raise InputError(f"intent must be a list of segments (dicts), got {intent!r}")
+            self.human_params["segments"] = [dict(s) for s in intent]
+        self.population = check_population(population, human, self.human_params)
+        self.time_limit = time_limit
+        self.reference = _reference(reference)
+        self.control_period = _steps_per_action(control_period) * DT
+        self.steps_per_action = _steps_per_action(control_period)
+        self.reward_weights = _weights(reward_weights)
+        self.error_to = error_to
+        self.phase = phase
+        self.record = Path(record) if record is not None else None
+        self.render_size = tuple(int(v) for v in render_size)
+        # a person and a time limit are checked now (and the log's length known) rather than at the first reset
+        trial_person(human, self.track, 0, DT, self._draw_params(0), time_limit)
+
+        self.action_space = gym.spaces.Box(-ROBOT_FORCE_MAX, ROBOT_FORCE_MAX, (2,), np.float64)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float64)
+        self._ref_rows = _reference_rows(self.reference)
+        self._window = None
+        self._episodes = 0
+        self._recorder = None
+        self._active = False
+        self.metrics: dict | None = None
+
+    # -- episode ------------------------------------------------------------------
+    def _draw_params(self, seed: int) -> dict:
+        """The person's parameter overrides for episode ``seed``: the fixed ones, then the population's draw."""
+        if not self.population:
+            return dict(self.human_params)
+        return dict(self.human_params, **draw(self.population, population_rng(seed)))
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Start an episode: a new person (profile, drawn parameters, noise) from the episode's seed.
+
+        With ``seed`` the episode is the one ``run_trial(seed=seed)`` runs with the
+        same person; without, the seed is drawn from the environment's generator
+        (seeded by the last ``reset(seed=...)``, else from entropy).
+        ``info`` holds ``seed``, ``human`` and ``human_params``.
+        """
+        super().reset(seed=seed)
+        if options:
+            raise InputError(f"PTrack-v0: reset() takes no options, got {sorted(options)}")
+        self._end_recording(complete=False)
+        episode_seed = int(seed) if seed is not None else int(self.np_random.integers(2**63 - 1))
+        params = self._draw_params(episode_seed)
+        person, profile, n_max = trial_person(self.human, self.track, episode_seed, DT, params, self.time_limit)
+        self._person = person
+        self._human_force = person.force
+        intended = getattr(person, "intended_pos", None)
+        if intended is None and self.error_to == "intent":
+            raise InputError(f"human '{profile}' has no intended path: use error_to='track'")
+        self._intended = intended
+        self._ix, self._iy = (intended[:, 0].tolist(), intended[:, 1].tolist()) if intended is not None else ([], [])
+        # a fresh world and device, as run_trial makes them
+        self._world = World(dt=DT, start=self.track.start)
+        self._device = SimulatedDevice(self._world)
+        self._n_max = n_max
+        self._buf = np.empty((n_max, len(LOG_COLUMNS)))
+        self._log_view = LogView(self._buf, self.track)
+        self._k = 0
+        self._rows = 0
+        self._return = 0.0
+        self._active = True
+        self.metrics = None
+        self.episode_seed = episode_seed
+        self.info = {"controller": "agent", "theta": 0.0, "human": profile,
+                     "human_params": _jsonable(person.params), "seed": episode_seed, "dt": DT}
+        x, y, vx, vy = self._xi = self._device.state()
+        self._fh = self._device.sense_human(*self._human_force(0, x, y, vx, vy))
+        self._fr = (0.0, 0.0)
+        self._begin_recording()
+        self._wall_start = None
+        self._last_frame_k = None
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), {"seed": episode_seed, "human": profile, "human_params": self.info["human_params"]}
+
+    def _observation(self) -> np.ndarray:
+        k = self._k
+        rows = self._ref_rows
+        t = k * DT
+        # phase "time": tau = t, the reference held past its end (as the controllers hold it)
+        return np.array(self._xi + self._fh + rows[k if k < len(rows) else -1] + (t, 1.0, t))
+
+    def step(self, action):
+        """Apply the robot force ``action`` (N) for one control period (zero-order hold).
+
+        Returns ``obs, reward, terminated, truncated, info``; at the episode's end
+        ``info["metrics"]`` holds the trial metrics of
+        :func:`assistlab.trials.metrics.trial_metrics`.
+        """
+        if not self._active:
+            raise InputError("PTrack-v0: call reset() before step() (the episode has ended or not begun)")
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (2,):
+            raise InputError(f"PTrack-v0: the action is a robot force (fx, fy) in N, shape (2,), got shape {a.shape}")
+        fx, fy = a.tolist()
+        if not (math.isfinite(fx) and math.isfinite(fy)):
+            raise InputError(f"PTrack-v0: the action must be finite, got {a.tolist()}")
+
+        device, buf = self._device, self._buf
+        state, sense, command, advance = device.state, device.sense_human, device.command_robot, device.step
+        human = self._human_force
+        goal = self.track.goal
+        gx, gy = float(goal[0]), float(goal[1])
+        r2, v2 = GOAL_RADIUS**2, GOAL_SPEED**2
+        n_max, dt = self._n_max, DT
+        to_intent = self.error_to == "intent"
+        ix, iy = self._ix, self._iy
+        n_int = len(ix)
+        reached = [] if not to_intent else None
+        k = self._k
+        x, y, vx, vy = self._xi
+        hx, hy = self._fh
+        rx, ry = self._fr
+        effort_h = effort_r = error = 0.0
+        terminated = truncated = False
+        for _ in range(self.steps_per_action):
+            # steps 3-6 of the loop for row k; steps 1-2 (state, person) were done on arriving at k
+            rx, ry = command(fx, fy)
+            buf[k] = (k * dt, x, y, vx, vy, hx, hy, rx, ry)
+            effort_h += math.hypot(hx, hy)
+            effort_r += math.hypot(rx, ry)
+            advance()
+            k += 1
+            x, y, vx, vy = state()
+            if to_intent:
+                i = k if k < n_int else n_int - 1
+                error += math.hypot(x - ix[i], y - iy[i])
+            else:
+                reached.append((x, y))
+            if k == n_max:               # the loop's last row was k - 1: the time limit
+                truncated = True
+                break
+            hx, hy = sense(*human(k, x, y, vx, vy))
+            if (x - gx) ** 2 + (y - gy) ** 2 < r2 and vx * vx + vy * vy < v2:
+                # the loop logs the goal row, then stops: its forces are never applied
+                rx, ry = command(fx, fy)
+                buf[k] = (k * dt, x, y, vx, vy, hx, hy, rx, ry)
+                terminated = True
+                break
+        self._rows = k + 1 if terminated else k
+        self._k = k
+        self._xi = (x, y, vx, vy)
+        self._fr = (rx, ry)
+        if not to_intent:
+            error = float(np.sum(np.abs(self.track.project(np.array(reached))[1])))
+        w = self.reward_weights
+        reward = -dt * (w["human"] * effort_h + w["error"] * error + w["robot"] * effort_r)
+        self._return += reward
+        self._record_rows()
+        info = {}
+        if terminated or truncated:
+            info["metrics"] = self._finish(reached_goal=terminated)
+            if truncated:
+                # the observation still shows the person's force at the state the episode ends in
+                hx, hy = sense(*human(k, x, y, vx, vy))
+        self._fh = (hx, hy)
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), reward, terminated, truncated, info
+
+    def _finish(self, reached_goal: bool) -> dict:
+        n = self._rows
+        log = self.trial_log()
+        self.metrics = trial_metrics(log, self.track, DT, reached_goal, self._device.limits,
+                                     lateral=self._log_view.lateral(n))
+        self.metrics["return"] = self._return
+        self._active = False
+        self._end_recording(complete=True)
+        return dict(self.metrics)
+
+    # -- the episode as a trial ---------------------------------------------------
+    def trial_log(self) -> dict:
+        """The episode's rows so far in the trial-file layout (DESIGN.md sec. 3), copied.
+
+        ``t, pos, vel, force_human, force_robot, track``, and ``intent_pos`` for a
+        scripted person.  Row k: the state at step k and the forces applied from k to k+1.
+        """
+        n = self._rows
+        log = self._log_view.arrays(n)
+        log["track"] = self.track.polyline()
+        if self._intended is not None:
+            log["intent_pos"] = self._intended[np.minimum(np.arange(n), len(self._intended) - 1)]
+        return log
+
+    def result(self) -> TrialResult:
+        """The finished episode as a :class:`~assistlab.trials.loop.TrialResult` (``.save(folder)`` writes it)."""
+        if self.metrics is None:
+            raise InputError("PTrack-v0: the episode has not ended yet")
+        metrics = {k: v for k, v in self.metrics.items() if k != "return"}
+        return TrialResult(log=self.trial_log(), metrics=metrics, info=dict(self.info))
+
+    # -- recording ----------------------------------------------------------------
+    def _begin_recording(self) -> None:
+        pass
+
+    def _record_rows(self) -> None:
+        pass
+
+    def _end_recording(self, complete: bool) -> None:
+        pass
+
+    # -- rendering ----------------------------------------------------------------
+    def _scene(self) -> SceneState:
+        x, y = self._xi[0], self._xi[1]
+        s, lat = self.track.project(np.array([x, y]))
+        rows = self._rows
+        trail = self._buf[max(0, rows - 2000):rows:20, 1:3] if rows else None
+        fh, fr = self._fh, self._fr
+        hud = [("agent", "robot (PTrack-v0)"), ("time", f"{self._k * DT:.2f} s"),
+               ("forces", f"human {math.hypot(*fh):.1f} N  robot {math.hypot(*fr):.1f} N"),
+               ("return", f"{self._return:.2f}")]
+        return SceneState(pos=(x, y), force_human=fh, force_robot=fr, k=self._k, trail=trail,
+                          outside=abs(float(lat)) > 0.5 * self.track.width, progress=float(s) / self.track.length,
+                          hud=hud)
+
+    def render(self):
+        """``"rgb_array"``: the frame, (height, width, 3) uint8; ``"human"``: draw it in the window (None)."""
+        if self.render_mode is None:
+            gym.logger.warn("PTrack-v0: render() without a render_mode; make the env with render_mode='rgb_array'")
+            return None
+        if self._window is None:
+            self._window = Window(self.track, self.reference, render_mode=self.render_mode, size=self.render_size,
+                                  title="assistlab PTrack-v0")
+        if self.render_mode == "rgb_array":
+            self._window.draw(self._scene())
+            return self._window.pixels()
+        # "human": at most RENDER_FPS frames per simulated second, paced to the wall clock
+        self._window.events()
+        k = self._k
+        if self._last_frame_k is not None and k - self._last_frame_k < 1.0 / (RENDER_FPS * DT):
+            return None
+        now = time.perf_counter()
+        if self._wall_start is None:
+            self._wall_start = now - k * DT
+        ahead = k * DT - (now - self._wall_start)
+        if ahead > 0:
+            time.sleep(ahead)
+        self._window.draw(self._scene())
+        self._last_frame_k = k
+        return None
+
+    def close(self):
+        self._end_recording(complete=False)
+        if self._window is not None:
+            self._window.close()
+            self._window = None
+        super().close()
+
+
+def _jsonable(params) -> dict:
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(params).items()}
