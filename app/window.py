@@ -322,7 +322,7 @@ class Window:
         idx = np.arange(0, ref.T, stride)
         mean = ref.mean[idx, :2]
         # across the track at the mean's projection: the mean's own direction is
-        # undefined where it stands still (as assistlab.trials.recording.recorder.reference_tube does)
+        # undefined where it stands still (as assistlab.trials.recording.layout.reference_tube does)
         normal = self.track.normal(self.track.project(mean)[0])
         cov = ref.cov[idx, :2, :2]
         sigma = np.sqrt(np.maximum(np.einsum("ni,nij,nj->n", normal, cov, normal), 0.0))

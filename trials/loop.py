@@ -32,25 +32,25 @@ from assistlab.models.fileio import atomic_savez, atomic_write_text
 from assistlab.models.reference import Reference
 from assistlab.trials.humans import ScriptedHuman, make_human, profile_params
 from assistlab.trials.metrics import trial_metrics
+from assistlab.trials.schema import BUFFER_ARRAYS, LOG_COLUMNS, TRIAL_ARRAYS
 
 GOAL_RADIUS = 0.005   #: m, a quarter of the corridor width
 GOAL_SPEED = 0.01     #: m/s
 EXTRA_TIME = 15.0     #: s allowed past the human's intended duration
 MAX_TIME_LIMIT = 3600.0  #: s; the log is preallocated (72 B a step), so an hour is 260 MB
 
-#: columns of the log buffer; one row per step
-LOG_COLUMNS = ("t", "x", "y", "vx", "vy", "hx", "hy", "rx", "ry")
 
 
 class Recorder(Protocol):
-    """What ``run_trial(record=...)`` drives (assistlab.trials.recording.recorder implements it).
+    """What ``run_trial(record=...)`` drives (assistlab.trials.recording.writer.Recorder implements it).
 
     ``chunk`` and ``end`` get :meth:`LogView.views`: the trial arrays of the
-    rows so far, plus ``lateral (n,)``, the signed lateral error (m) that the
-    metrics use too, computed once per row when asked for (assistlab.trials.recording.recorder
-    does not: its recorder process projects the rows itself, beside the trial).
-    ``chunk(..., last=True)`` comes once the trial has ended, before the
-    metrics: a recorder sends its rest then, so that writing it overlaps the metrics.
+    rows so far (keys of :data:`assistlab.trials.schema.TRIAL_ARRAYS`), plus
+    ``lateral (n,)``, the signed lateral error (m) that the metrics use too,
+    computed once per row when asked for.  ``chunk`` comes every
+    ``chunk_steps`` rows, and ``chunk(..., last=True)`` once the trial has
+    ended, before the metrics; ``end`` also gets the arrays made after the
+    loop (such as ``intent_pos``).
     """
 
     chunk_steps: int
@@ -170,7 +170,7 @@ def run_trial(controller="none", *, human="leader", reference: Reference | None 
             record.end(log_view.views(log_view.rows), None, complete=False)
         raise
     if record is not None:
-        record.end(log_view.views(n), metrics, complete=True)
+        record.end(log_view.views(n, extra=log), metrics, complete=True)
     t_end = time.perf_counter()
     seconds = {"setup": t_loop - t_start, "loop": t_after - t_loop, "after": t_end - t_after, "steps": n}
     return TrialResult(log=log, metrics=metrics, info=info, seconds=seconds)
@@ -283,16 +283,20 @@ class LogView:
         return self._lateral[:n]
 
     def arrays(self, n: int) -> dict:
+        """The buffer's trial-file arrays (:data:`assistlab.trials.schema.BUFFER_ARRAYS`) of rows < n, copied."""
         b = self.buf[:n]
-        return {"t": b[:, 0].copy(), "pos": b[:, 1:3].copy(), "vel": b[:, 3:5].copy(),
-                "force_human": b[:, 5:7].copy(), "force_robot": b[:, 7:9].copy()}
+        return {key: b[:, cols].copy() for key, cols in BUFFER_ARRAYS.items()}
 
-    def views(self, n: int) -> Rows:
+    def views(self, n: int, extra: dict | None = None) -> Rows:
         """Like :meth:`arrays` without the copies, plus ``lateral`` on first access (for the
-        recorder: rows < n never change)."""
+        recorder: rows < n never change), plus the per-row trial arrays of ``extra`` (the
+        finished log) that the buffer does not hold."""
         b = self.buf[:n]
-        return Rows(self, n, t=b[:, 0], pos=b[:, 1:3], vel=b[:, 3:5], force_human=b[:, 5:7],
-                    force_robot=b[:, 7:9])
+        rows = Rows(self, n, **{key: b[:, cols] for key, cols in BUFFER_ARRAYS.items()})
+        for key, value in (extra or {}).items():
+            if key in TRIAL_ARRAYS and key not in rows:
+                rows[key] = value
+        return rows
 
 
 class Rows(dict):

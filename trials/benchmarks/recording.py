@@ -1,17 +1,19 @@
 """Cost of the Rerun recording, as a ratio of the trial's own run time, in one process.
 
 The same trial (same controller, reference and seed) runs with and without a
-:class:`assistlab.trials.recording.recorder.Recorder`, alternately (25 of each); the best of each is compared,
+:class:`assistlab.trials.recording.writer.Recorder`, alternately (25 of each); the best of each is compared,
 so a loaded machine slows both alike, and the median over the pairs is shown
-beside it.  The recording is written by the recorder process
-(:mod:`assistlab.trials.recording.service`) beside the trial; the overhead is what the
-trial's process spends on it (the copy of its rows, the plan, the recording id)
-plus its wait at the end for the file's last rows and footer.  The recorder's
-own CPU time per trial and its start-up (once per process) are shown too.
+beside it.  The recording is written in the trial's own process (a
+``send_columns`` call per entity and chunk); Rerun's own threads encode and
+write the file beside it, so the CPU time of the process is shown too.  The
+first recording of a process also pays for importing ``rerun`` and storing the
+blueprint (shown once).
 """
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -23,8 +25,7 @@ from assistlab.app.world import DAMPING, DT, MASS
 from assistlab.models.reference import Reference
 from assistlab.trials.benchmarks import Row
 from assistlab.trials.loop import run_trial
-from assistlab.trials.recording import service as recorder_service
-from assistlab.trials.recording.recorder import Recorder
+from assistlab.trials.recording.writer import Recorder
 
 TITLE = "Rerun recording (overhead on the trial)"
 TARGET = 0.25   #: recording costs at most this fraction of the trial's own run time
@@ -83,17 +84,15 @@ def overhead(controller: str, reference, repeats: int, folder: Path) -> dict:
     ``wall_ratio`` compares the best of each (the target's measure: a loaded
     machine only ever adds time); ``paired_ratio`` is the median over the
     back-to-back pairs, which shows how much the best-of figure can be trusted;
-    ``recorder_cpu`` is the recorder process's CPU time per recorded trial (s);
-    ``inside`` the median wall time the trial spent in the Recorder's own calls (s):
-    the serial part of the overhead, without what sharing the machine adds.
+    ``cpu_ratio`` counts the CPU time of all the process's threads (Rerun's
+    encoder and file writer included); ``inside`` is the median wall time the
+    trial spent in the Recorder's own calls (s).
     """
     times = {"plain": [], "recorded": []}
     inside = []
     steps = size = 0
     _timed(controller, reference, None)  # warm up (imports, first file)
     _timed(controller, reference, Recorder(folder / "warm.rrd"))
-    recorder = recorder_service.get()
-    cpu0 = recorder.ping()[0]
     for i in range(repeats):
         # alternate which runs first, so that neither always follows the other
         for kind in (("plain", "recorded") if i % 2 == 0 else ("recorded", "plain")):
@@ -103,25 +102,36 @@ def overhead(controller: str, reference, repeats: int, folder: Path) -> dict:
             if record is not None:
                 size = record.path.stat().st_size
                 inside.append(record.inside)
-    recorder_cpu = (recorder.ping()[0] - cpu0) / repeats
     plain, recorded = np.array(times["plain"]), np.array(times["recorded"])
     (pw, pc), (rw, rc) = plain.min(axis=0), recorded.min(axis=0)
     return {"steps": steps, "plain": pw, "recorded": rw, "wall_ratio": (rw - pw) / pw,
-            "cpu_ratio": (rc - pc) / pc, "recorder_cpu": recorder_cpu, "plain_cpu": pc, "bytes": size,
-            "inside": float(np.median(inside)),
+            "cpu_ratio": (rc - pc) / pc, "bytes": size, "inside": float(np.median(inside)),
             "paired_ratio": float(np.median((recorded[:, 0] - plain[:, 0]) / plain[:, 0]))}
 
 
-def start_up(repeats: int = 3) -> float:
-    """Best time from starting a recorder process to its first answer (s): once per process."""
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        process = recorder_service.RecorderProcess()
-        process.ping()
-        best = min(best, time.perf_counter() - t0)
-        process.shutdown()
-    return best
+#: a fresh interpreter's first recording, against the same trial without one
+_FIRST = """
+import sys, tempfile, time
+t0 = time.perf_counter()
+from assistlab.trials.loop import run_trial
+if sys.argv[1] == "record":
+    from assistlab.trials.recording.writer import Recorder
+    with tempfile.TemporaryDirectory() as tmp:
+        run_trial("none", seed=1, time_limit=0.5, record=Recorder(tmp + "/a.rrd"))
+else:
+    run_trial("none", seed=1, time_limit=0.5)
+print(time.perf_counter() - t0)
+"""
+
+
+def first_recording(repeats: int = 3) -> float:
+    """What the first recording of a process adds (importing rerun, storing the blueprint), s: best of
+    ``repeats`` fresh interpreters with a short recorded trial, minus the best without recording."""
+    best = {}
+    for kind in ("plain", "record"):
+        best[kind] = min(float(subprocess.run([sys.executable, "-c", _FIRST, kind], capture_output=True, text=True,
+                                              check=True).stdout) for _ in range(repeats))
+    return best["record"] - best["plain"]
 
 
 def run(quick: bool = False) -> list[Row]:
@@ -139,13 +149,10 @@ def run(quick: bool = False) -> list[Row]:
                 Row(f"{label}: recording overhead (wall)", m["wall_ratio"] * 100, "%",
                     f"<= {TARGET * 100:g}", ok),
                 Row(f"{label}: recording overhead (wall, median of {repeats} pairs)", m["paired_ratio"] * 100, "%"),
-                Row(f"{label}: time in the Recorder's calls (begin, hand-overs, end wait), median",
-                    m["inside"] * 1e3, "ms"),
-                Row(f"{label}: the same / trial without recording", m["inside"] / m["plain"] * 100, "%"),
-                Row(f"{label}: recording overhead (CPU, trial process)", m["cpu_ratio"] * 100, "%"),
-                Row(f"{label}: recorder process CPU per trial (beside the trial)", m["recorder_cpu"] * 1e3, "ms"),
-                Row(f"{label}: recorder process CPU / trial CPU", m["recorder_cpu"] / m["plain_cpu"] * 100, "%"),
+                Row(f"{label}: time in the Recorder's calls (begin, chunks, end), median", m["inside"] * 1e3, "ms"),
+                Row(f"{label}: recording overhead (CPU, all threads of the process)", m["cpu_ratio"] * 100, "%"),
                 Row(f"{label}: file size", m["bytes"] / 1e6, "MB"),
             ]
-        rows.append(Row("recorder process start-up (once per process)", start_up() * 1e3, "ms"))
+        rows.append(Row("first recording of a process (import rerun, blueprint), extra", first_recording(1 if quick else 3) * 1e3,
+                        "ms"))
     return rows

@@ -93,7 +93,7 @@ def run(quick: bool = False) -> list[Row]:
     seconds = 3.0 if quick else 60.0
     with tempfile.TemporaryDirectory() as tmp:
         try:
-            import assistlab.trials.recording.recorder  # noqa: F401
+            import assistlab.trials.recording.writer  # noqa: F401
             folder = Path(tmp)
         except ImportError:
             folder = None

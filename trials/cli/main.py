@@ -17,7 +17,7 @@ import os
 import sys
 
 from assistlab.models.errors import InputError
-from assistlab.trials.recording.service import RecordingError
+from assistlab.trials.recording.layout import RecordingError
 
 #: verb name -> module under assistlab.trials.commands, in the order ``--help`` lists them
 VERBS = {
@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"assistlab {args.verb}: interrupted", file=sys.stderr)
         return 130
-    except RecordingError as exc:   # the recorder process died or refused (disk full, ...)
+    except RecordingError as exc:   # Rerun refused to open or write a recording
         print(f"assistlab {args.verb}: recording failed: {exc}", file=sys.stderr)
         return 1
     except (FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError) as exc:

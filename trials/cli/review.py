@@ -54,8 +54,8 @@ def _one_line(rec) -> str:
 
 
 def run(args) -> int:
+    from assistlab.trials.recording.layout import display_available
     from assistlab.trials.recording.reader import read_recording
-    from assistlab.trials.recording.recorder import display_available
 
     files = recordings(args.target)
     if args.at is not None and args.screenshot is None:

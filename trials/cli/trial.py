@@ -45,7 +45,7 @@ def run(args) -> int:
     with output_dir(args.out) as out:
         recorder = None
         if not args.no_record:
-            from assistlab.trials.recording.recorder import Recorder
+            from assistlab.trials.recording.writer import Recorder
 
             recorder = Recorder(out / "trial.rrd", live=args.live)
         result = run_trial(args.controller, human=args.human, reference=reference, seed=args.seed,

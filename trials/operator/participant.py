@@ -82,7 +82,7 @@ class OperatorSession:
     def run(self, spec: TrialSpec, reference_path: str | None, total: int) -> dict:
         """One trial at the window; returns its row, or raises KeyboardInterrupt on Esc."""
         from assistlab.trials.operator.session import operator_recorder, operator_trial
-        from assistlab.trials.recording.recorder import app_id_for
+        from assistlab.trials.recording.layout import app_id_for
 
         loop = self._open()
         folder = fresh_folder(self.out, spec)

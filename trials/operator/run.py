@@ -23,9 +23,10 @@ from assistlab.app.track import Track
 from assistlab.app.world import DT, World
 from assistlab.models.errors import InputError
 from assistlab.models.reference import Reference
-from assistlab.trials.loop import GOAL_RADIUS, GOAL_SPEED, LOG_COLUMNS, LogView, TrialResult
+from assistlab.trials.loop import GOAL_RADIUS, GOAL_SPEED, LogView, TrialResult
 from assistlab.trials.metrics import trial_metrics
 from assistlab.trials.operator.clock import RecordWorker
+from assistlab.trials.schema import LOG_COLUMNS
 
 TRAIL_SECONDS = 3.0        #: s of trail behind the object
 
@@ -209,7 +210,7 @@ class TrialRun:
             except BaseException:
                 record.end(self.view.views(n), None, complete=False)
                 raise
-            record.end(self.view.views(n), metrics if complete else None, complete=complete)
+            record.end(self.view.views(n, extra=log), metrics if complete else None, complete=complete)
         return TrialResult(log=log, metrics=metrics, info=dict(self.info))
 
     def abort(self) -> None:

@@ -1,23 +1,27 @@
-"""Recordings of operator trials: the Rerun recording plus the rendered window.
+"""Recordings of real-time operator sessions: the Rerun recording plus the rendered window.
 
-:class:`OperatorRecorder` is a :class:`assistlab.trials.recording.recorder.Recorder` that also
+:class:`OperatorRecorder` is a :class:`assistlab.trials.recording.writer.Recorder` that also
 takes the window's frames (``frame(k, jpeg)``, which the frame loop calls at
 ``CAPTURE_RATE`` through its ``capture``), so a reviewer sees what the person saw.
+The session streams into it from a thread of its own
+(:class:`assistlab.trials.operator.clock.RecordWorker`): chunks of rows and
+frames are written while the frame loop sleeps, never inside a frame; with
+``live=True`` they also stream to a Rerun viewer as they come.
 """
 
 from __future__ import annotations
 
-from assistlab.trials.recording.recorder import Recorder
+from assistlab.trials.recording.writer import Recorder
 
-#: rows handed to the recorder at a time in operator sessions (every ~15 frames); the
-#: recorder batches them further (at most ``max_wait`` s apart), in the worker thread
+#: rows handed to the recorder at a time in operator sessions (every ~15 frames, 4 a second),
+#: written by the worker thread
 OPERATOR_CHUNK_STEPS = 250
 #: entity of the window's frames
 FRAME_ENTITY = "/window/frame"
 
 
 class OperatorRecorder(Recorder):
-    """A :class:`assistlab.trials.recording.recorder.Recorder` that also logs the window as drawn.
+    """A :class:`assistlab.trials.recording.writer.Recorder` that also logs the window as drawn.
 
     Parameters
     ----------
@@ -48,7 +52,7 @@ class OperatorRecorder(Recorder):
 
 
 def operator_recorder(path, *, frames: bool = True, **kwargs) -> OperatorRecorder:
-    """A :class:`assistlab.trials.recording.recorder.Recorder` for ``path`` that also takes the rendered window.
+    """A :class:`assistlab.trials.recording.writer.Recorder` for ``path`` that also takes the rendered window.
 
     Its ``frame(k, jpeg)`` logs one JPEG under ``/window/frame``
     (``rr.EncodedImage``, ``image/jpeg``) at ``sim_time = k dt`` and ``tick = k``,

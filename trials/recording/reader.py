@@ -1,6 +1,7 @@
 """Reading a trial's Rerun recording back: the trial arrays, its properties, a summary.
 
-The inverse of :mod:`assistlab.trials.recording.recorder`.  ``read_recording(path)`` streams the
+The inverse of :mod:`assistlab.trials.recording.writer`, through the same schema
+(:mod:`assistlab.trials.schema`).  ``read_recording(path)`` streams the
 file's chunks with ``rerun.chunk.RrdReader`` (it works on files without a
 footer too, i.e. written by a process that was killed) and returns a
 :class:`Recording`; ``Recording.trial_log()`` rebuilds the trial-file arrays of
@@ -8,7 +9,9 @@ DESIGN.md sec. 3 bit for bit:
 
 - ``pos``, ``vel``, ``force_human``, ``force_robot`` from the float64 signals;
 - ``t = tick * dt`` (the loop computes ``k * dt`` the same way);
-- ``ref_mean`` and ``gains (N,2,4)`` from ``/signals/ref/*`` and ``/signals/gain/*``;
+- every other per-row array of ``schema.TRIAL_ARRAYS`` whose signals the file
+  holds (``ref_mean`` and ``gains (N,2,4)`` from ``/signals/ref/*`` and
+  ``/signals/gain/*``, ``phase``, ``intent_pos``, ...), by ``schema.unpack``;
 - ``track`` from the Track parameters stored as a property.
 
 Importing this module registers the ``.rrd`` demonstration loader with
@@ -25,11 +28,12 @@ from pathlib import Path
 
 import numpy as np
 
+from assistlab.app.track import Track
 from assistlab.models import demonstrations
 from assistlab.models.errors import InputError
+from assistlab.trials import schema
+from assistlab.trials.schema import MEASURED
 
-#: signals that every recorded trial has; their common length is the trial's
-MEASURED = ("/signals/pos", "/signals/vel", "/signals/force/human", "/signals/force/robot")
 _PROPERTIES = "/__properties"
 _ROW_ID = "rerun.controls.RowId"
 
@@ -130,25 +134,14 @@ class Recording:
         if dt is None:
             raise InputError(f"{src}: property trial.dt is missing")
         log = {"t": np.arange(n) * float(dt)}
-        for key, entity in (("pos", "/signals/pos"), ("vel", "/signals/vel"),
-                            ("force_human", "/signals/force/human"), ("force_robot", "/signals/force/robot")):
-            log[key] = self.signals[entity][:n].copy()
+        for key in schema.TRIAL_ARRAYS:
+            if key != "t":
+                values = schema.unpack(key, self.signals, n)
+                if values is not None:
+                    log[key] = values
         track = self.properties.get("track")
         if track:
-            from assistlab.app.track import Track
-
             log["track"] = Track(**{k: float(v) for k, v in track.items()}).polyline()
-        if all(e in self.signals and self.signals[e].shape[0] >= n
-               for e in ("/signals/ref/pos", "/signals/ref/vel")):
-            log["ref_mean"] = np.hstack([self.signals["/signals/ref/pos"][:n], self.signals["/signals/ref/vel"][:n]])
-        if all(e in self.signals and self.signals[e].shape[0] >= n
-               for e in ("/signals/gain/pos", "/signals/gain/vel")):
-            gp, gv = self.signals["/signals/gain/pos"][:n], self.signals["/signals/gain/vel"][:n]
-            K = np.empty((n, 2, 4))
-            # inverse of assistlab.trials.recording.recorder._GAIN_POS / _GAIN_VEL
-            K[:, 0, 0], K[:, 1, 1], K[:, 0, 1], K[:, 1, 0] = gp.T
-            K[:, 0, 2], K[:, 1, 3], K[:, 0, 3], K[:, 1, 2] = gv.T
-            log["gains"] = K
         return log
 
     def incomplete_reasons(self) -> list[str]:

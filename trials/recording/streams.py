@@ -1,7 +1,7 @@
 """Opening and closing one Rerun recording stream per trial, without leaks (rerun-sdk 0.41).
 
-Used by the recorder process (:mod:`assistlab.trials.recording.service`), which writes every
-recording of its trial process and lives as long as that process.
+Used by :mod:`assistlab.trials.recording.writer`, which writes every recording of a
+process in that process; the one module that touches rerun's private API.
 
 Two things in rerun-sdk 0.41 make the plain path (``rec.set_sinks(FileSink(path),
 default_blueprint=bp)`` per trial, then ``rec.disconnect()``) unfit for a study
@@ -21,7 +21,7 @@ recording's default blueprint.  Sending stored chunks also replaces about 25
 the same blueprint store id and rows, as it holds the same layout; the viewer keeps
 one blueprint per application id anyway.  This needs four functions of
 ``rerun_bindings`` and ``RecordingStream._from_native``, which the public API does
-not expose; the project pins ``rerun-sdk==0.41.*``, and ``tests/test_recording.py``
+not expose; the project pins ``rerun-sdk==0.41.*``, and ``tests/trials/recording/test_streams.py``
 checks the written blueprint store against rerun's own path and that threads do not
 pile up.
 """
@@ -90,6 +90,7 @@ def open_stream(app_id: str, recording_id: str, sinks: list, blueprint_key, buil
     import rerun as rr
     from rerun import bindings
 
+    _forked()
     key = (app_id, blueprint_key)
     if key not in _STREAMS:
         _STREAMS[key] = _BlueprintStream(app_id, blueprint_chunks(blueprint_key, build_blueprint))
@@ -98,29 +99,31 @@ def open_stream(app_id: str, recording_id: str, sinks: list, blueprint_key, buil
     return rec
 
 
-#: False in a process forked from one that had blueprint streams: rerun cannot free those
-#: (their in-memory sink refers back to them), and every flush in the child then fails with
-#: "Fork detected during flush", so such a child leaves its closed streams be
+#: the process that made the blueprint streams in ``_STREAMS``: a process forked from it holds
+#: copies that rerun cannot free (their in-memory sink refers back to them), and every flush there
+#: fails with "Fork detected during flush"; such a child makes its own and leaves closed streams be
+_OWNER = os.getpid()
 _CAN_RELEASE = True
 
 
-def _after_fork_in_child() -> None:
-    global _CAN_RELEASE
-    if _STREAMS or not _CAN_RELEASE:
-        _CAN_RELEASE = False
-    _STREAMS.clear()   # the parent's: this process makes its own
-
-
-os.register_at_fork(after_in_child=_after_fork_in_child)
+def _forked() -> bool:
+    """True (once and for good) in a process forked from one that had blueprint streams."""
+    global _OWNER, _CAN_RELEASE
+    if os.getpid() != _OWNER:
+        if _STREAMS:
+            _CAN_RELEASE = False
+        _STREAMS.clear()   # the parent's: this process makes its own
+        _OWNER = os.getpid()
+    return not _CAN_RELEASE
 
 
 def release_closed_streams() -> None:
     """Let rerun free the threads of recording streams nothing refers to any more.
 
     Does nothing in a process forked after blueprint streams were made (see
-    ``_CAN_RELEASE``); ``assistlab study --workers`` therefore spawns its workers.
+    ``_forked``); ``assistlab study --workers`` therefore spawns its workers.
     """
-    if not _CAN_RELEASE:
+    if _forked():
         return
     from rerun import bindings
 

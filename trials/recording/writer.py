@@ -1,209 +1,291 @@
-"""The Rerun side of a trial recording: rows in, ``.rrd`` out (runs in the recorder process).
+"""Writing a trial's Rerun recording in the trial's own process: rows in, ``.rrd`` out.
 
-:class:`RecordingWriter` writes one recording in the layout that
-:mod:`assistlab.trials.recording.recorder` documents.  It runs inside the recorder process
-(:mod:`assistlab.trials.recording.service`), which reads the trial's rows from shared
-memory: the trial's own process never calls Rerun, so Rerun's encoding, its
-writer threads and the file's open and close run beside the trial on another
-core instead of inside it.
+:class:`Recorder` is what ``run_trial(record=...)`` drives (the
+:class:`assistlab.trials.loop.Recorder` protocol).  It writes the layout of
+:mod:`assistlab.trials.recording.layout`: at :meth:`Recorder.begin` the
+properties and the static scene; at every :meth:`Recorder.chunk` (the loop
+calls it every ``chunk_steps`` rows) the new rows of every 1 kHz signal of
+:data:`assistlab.trials.schema.SIGNALS` whose array the trial has, one
+``send_columns`` call per entity on the ``sim_time`` (integer ns) and ``tick``
+timelines, and the world entities at display rate; at :meth:`Recorder.end`
+the rest, the status and the metrics, then the footer.
 
-Everything here imports ``rerun``; :mod:`assistlab.trials.recording.recorder` (the trial's side)
-does not.
+Which signals: the log's own arrays (``pos``, ``vel``, the forces, and any
+optional per-row array of :data:`assistlab.trials.schema.TRIAL_ARRAYS` the log
+holds, e.g. ``phase``), the lateral error (projected once per row, shared with
+the metrics), and the plan's schedules: ``ref_mean`` and ``gains`` from the
+controller's ``mean_`` and ``K_`` and the variances from the reference, each
+row k taken as the loop applies it (the last row held past the end).
+
+Faults: an exception or Ctrl-C reaches :meth:`Recorder.end`, which writes the
+rest, marks the trial ``interrupted`` and closes the file.  A killed process
+leaves a file without footer, still ``running``, holding the chunks Rerun had
+written out (its file sink writes in a thread of its own, within milliseconds
+of each ``send_columns``); :mod:`assistlab.trials.recording.reader` also reads a
+file cut inside a message.
+
+Real-time sessions use the same class from a thread of their own
+(:class:`assistlab.trials.operator.clock.RecordWorker`), see
+:mod:`assistlab.trials.recording.live`.
 """
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
-import pyarrow as pa
 import rerun as rr
 
-from assistlab.trials.recording import streams as rerun_streams
-from assistlab.trials.recording.recorder import (
+from assistlab.app.track import Track
+from assistlab.models.errors import InputError
+from assistlab.trials import schema
+from assistlab.trials.recording import streams
+from assistlab.trials.recording.layout import (
+    APP_ID,
     ARROW_SCALE,
+    CHUNK_STEPS,
     DISPLAY_RATE,
+    HUMAN_COLOR,
     MASS_RADIUS,
-    PLAN_SIGNALS,
-    SIGNALS,
+    ROBOT_COLOR,
+    SERIES_COLORS,
     VIEWER_PORT,
+    RecordingError,
     cached,
+    check_live,
     default_blueprint,
+    default_recording_id,
+    reference_digest,
+    reference_tube,
+    track_params,
+    trial_properties,
     viewer_listening,
 )
-
-# the forces view holds human and robot together: their own names and hues, those of the
-# operator window's arrows (assistlab.app.window.COLORS), x full and y lighter
-_HUMAN = (64, 214, 230)
-_ROBOT = (255, 122, 72)
-_COLORS = {"x": (31, 119, 180), "y": (214, 39, 40), "xy": (150, 150, 150), "yx": (90, 90, 90),
-           "lateral": (44, 160, 44), "human x": _HUMAN, "human y": (170, 240, 248),
-           "robot x": _ROBOT, "robot y": (255, 190, 160)}
-
-#: the 1 kHz signals taken from the trial's log, in order: entity -> log key
-LOG_SIGNALS = {"/signals/pos": "pos", "/signals/vel": "vel", "/signals/force/human": "force_human",
-               "/signals/force/robot": "force_robot", "/signals/error": "lateral"}
+from assistlab.trials.recording.viewer import viewer_executable
 
 
-class RecordingWriter:
-    """One open recording: properties and scene at construction, rows as they come, then close.
+class Recorder:
+    """Write one trial into a Rerun ``.rrd`` while it runs, in this process.
 
     Parameters
     ----------
-    spec : dict
-        What :meth:`assistlab.trials.recording.recorder.Recorder.begin` worked out: ``path``,
-        ``app_id``, ``recording_id``, ``live``, ``window_view``, ``dt`` (s),
-        ``properties`` (str/int/float each), ``name``, ``track`` (the Track's
-        parameters), ``tube_key`` and ``tube`` (the reference's mean path and
-        2-sigma edges, (M, 2) each, or None) and ``plan_paths`` (the plan's
-        1 kHz entities, in order).
+    path : path-like
+        The ``.rrd`` file to write (overwritten).
+    app_id : str
+        Rerun application id; all trials of a study share one
+        (:func:`assistlab.trials.recording.layout.app_id_for`).
+    recording_id : str, optional
+        Unique per trial.  Default: derived in :meth:`begin` from the app id and
+        what makes the trial (:func:`assistlab.trials.recording.layout.default_recording_id`),
+        so the same trial run twice gets the same id, and another trial another one.
+    live : bool
+        Also stream to the Rerun viewer listening on port ``VIEWER_PORT``, or to
+        one spawned there (which needs a display).
+    chunk_steps : int
+        Rows between the loop's calls of :meth:`chunk`; each call writes its rows,
+        so a killed process loses at most about this many.
+    properties : dict, optional
+        Extra trial properties (participant, condition, trial_index, ...); they
+        override the keys of the same name in run_trial's ``info``.
+
+    Attributes
+    ----------
+    path : Path
+    rows_sent : int
+        Rows of the trial log written so far.
+    status : str
+        ``"new"``, ``"running"``, ``"complete"`` or ``"interrupted"``.
     """
 
-    def __init__(self, spec: dict):
-        self.path = spec["path"]
-        self._dt_ns = int(round(spec["dt"] * 1e9))
-        self._stride = max(1, int(round(1.0 / (DISPLAY_RATE * spec["dt"]))))
+    #: add the operator window's tab (``/window/frame``) to the blueprint
+    window_view = False
+
+    def __init__(self, path, *, app_id: str = APP_ID, recording_id: str | None = None, live: bool = False,
+                 chunk_steps: int = CHUNK_STEPS, properties: dict | None = None):
+        self.path = Path(path)
+        if self.path.suffix != ".rrd":
+            raise InputError(f"{self.path}: a recording file must end in .rrd")
+        if self.path.is_dir():
+            raise InputError(f"{self.path}: is a folder, expected a .rrd file")
+        folder = self.path.parent if str(self.path.parent) else Path(".")
+        if not folder.is_dir() or not os.access(folder, os.W_OK):
+            raise InputError(f"{self.path}: folder {folder} does not exist or is not writable")
+        if isinstance(chunk_steps, bool) or not isinstance(chunk_steps, int) or chunk_steps < 1:
+            raise InputError(f"chunk_steps must be a positive integer, got {chunk_steps!r}")
+        if live:
+            check_live()
+        self.app_id = app_id
+        #: None until :meth:`begin` derives it, unless given
+        self.recording_id = recording_id or None
+        self.live = bool(live)
+        self.chunk_steps = chunk_steps
+        self.properties = dict(properties or {})
         self.rows_sent = 0
-        self._track = _track(spec["track"])
-        sinks = [rr.FileSink(self.path)]
-        if spec["live"]:
-            if not viewer_listening():
-                # before the sink connects (what it sends to no listener is lost); rr.spawn does
-                # nothing without an enabled recording, and this project never makes a global
-                # one (rr.init): a throwaway stream stands in (released with the others)
-                from assistlab.trials.recording.viewer import viewer_executable
+        self.status = "new"
+        self._rec = None
 
-                rr.spawn(connect=False, port=VIEWER_PORT, recording=rr.RecordingStream(spec["app_id"]),
-                         executable_path=viewer_executable())
-            sinks.append(rr.GrpcSink())
-        window = bool(spec["window_view"])
-        self._rec = rerun_streams.open_stream(spec["app_id"], spec["recording_id"], sinks, ("window", window),
-                                              lambda: default_blueprint(window=window))
-        self._scalars = rr.Scalars.descriptor_scalars()
-        self._positions = rr.Points2D.descriptor_positions()
-        self._origins = rr.Arrows2D.descriptor_origins()
-        self._vectors = rr.Arrows2D.descriptor_vectors()
-        self._vec2_type = rr.components.Position2DBatch([[0.0, 0.0]]).as_arrow_array().type
-        self._offsets = {}
-        self.signal_paths = (*LOG_SIGNALS, *spec["plan_paths"])
+    # -- protocol ---------------------------------------------------------------
+    def begin(self, info: dict, track, reference, controller) -> None:
+        """Open the file: the properties, the recording's name and the static scene go first."""
+        self.info = dict(info)
+        self.info.update(self.properties)
+        dt = float(self.info.get("dt", 1e-3))
+        self._dt_ns = int(round(dt * 1e9))
+        self._stride = max(1, int(round(1.0 / (DISPLAY_RATE * dt))))
+        if self.recording_id is None:
+            self.recording_id = default_recording_id(self.app_id, self.info, track, reference, controller)
+        self._plan = plan_schedules(reference, controller)
+        self._sent: dict[str, int] = {}
+        self.rows_sent = 0
+        props, name = trial_properties(self.info)
+        tparams = track_params(track)
+        rec = self._open()
         try:
-            # as chunks: they take the record batches' direct path to the file, so they come first
-            self._rec.send_chunks([_property("trial", spec["properties"]), _property("track", spec["track"])])
-            self._rec.send_recording_name(spec["name"])
-            chunks = _scene_chunks(spec["track"])
-            if spec["tube"] is not None:
-                chunks = chunks + _reference_chunks(spec["tube_key"], spec["tube"])
-            self._rec.send_chunks(chunks + _style_chunks(self.signal_paths))
+            rec.send_chunks([_property("trial", props), _property("track", tparams)])
+            rec.send_recording_name(name)
+            chunks = _scene_chunks(track)
+            if reference is not None:
+                chunks = chunks + _reference_chunks(reference, track)
+            rec.send_chunks(chunks)
         except BaseException:
-            self._disconnect()
+            # the loop calls end() only once the trial runs: close the file here
+            self._close(rec)
             raise
+        self._rec = rec
+        self.status = "running"
 
-    def rows(self, k0: int, k1: int, log: dict, plan: dict) -> None:
-        """Send rows ``k0:k1``: every 1 kHz signal, and the world at display rate.
+    def chunk(self, log: dict, k0: int, k1: int, last: bool = False) -> None:
+        """Write the rows not yet written, up to ``k1`` (``log``: the trial arrays of rows < k1)."""
+        if self._rec is not None and k1 > self.rows_sent:
+            self._write(self._rec, log, k1)
 
-        ``log`` holds the rows ``k0:k1`` of ``pos``, ``vel``, ``force_human`` and
-        ``force_robot`` ((n, 2) each; the lateral error is projected here); ``plan`` maps
-        each schedule of ``assistlab.trials.recording.recorder.PLAN_SIGNALS`` to all its rows
-        ((T, width)), the last of which is held past its end, as the loop does.
-        One Arrow record batch carries all 1 kHz signals and one the world
-        entities: Rerun splits each into one chunk per entity (the ``rerun:*`` field metadata name entity, archetype
-        and component), at a fraction of the cost of one ``send_columns`` per entity.
+    def end(self, log: dict, metrics: dict | None, complete: bool) -> None:
+        """Write the rows not yet written, the final status (and the metrics); close the file.
+
+        Never raises on behalf of the recording when the trial itself failed: the
+        trial's exception is the one that matters.
         """
-        if k1 <= k0:
+        rec, self._rec = self._rec, None
+        if rec is None:
             return
-        ticks = np.arange(k0, k1, dtype=np.int64)
-        log = dict(log, lateral=self._track.project(log["pos"])[1])
-        columns = []
-        for path, key in LOG_SIGNALS.items():
-            columns.append(self._scalar_column(path, log[key]))
-        taken = {}
-        for name, source in plan.items():
-            n = source.shape[0]
-            taken[name] = source[k0:k1] if k1 <= n else source[np.minimum(ticks, n - 1)]
-        for path in self.signal_paths[len(LOG_SIGNALS):]:
-            name, cols = PLAN_SIGNALS[path]
-            columns.append(self._scalar_column(path, taken[name][:, cols]))
-        self._rec.send_record_batch(self._batch(ticks, columns), index=["sim_time", "tick"])
-        # world entities at display rate: the rows k with k % stride == 0
-        first = -(-k0 // self._stride) * self._stride
-        if first < k1:
-            shown = np.arange(first, k1, self._stride)
-            sel = shown - k0
-            p = self._vec2(log["pos"][sel])
-            columns = [("/world/mass", self._positions, p, 1), ("/world/force/human", self._origins, p, 1),
-                       ("/world/force/robot", self._origins, p, 1)]
-            for name, key in (("human", "force_human"), ("robot", "force_robot")):
-                columns.append((f"/world/force/{name}", self._vectors, self._vec2(ARROW_SCALE * log[key][sel]), 1))
-            self._rec.send_record_batch(self._batch(shown, columns), index=["sim_time", "tick"])
-        self.rows_sent = k1
-
-    def jpeg(self, entity: str, k: int, jpeg: bytes) -> None:
-        """One JPEG image (``rr.EncodedImage``) under ``entity`` at ``sim_time = k dt``, ``tick = k``."""
-        ticks = np.array([k], dtype=np.int64)
-        index = [rr.TimeColumn("sim_time", duration=(ticks * self._dt_ns).astype("timedelta64[ns]")),
-                 rr.TimeColumn("tick", sequence=ticks)]
-        self._rec.send_columns(entity, index, rr.EncodedImage.columns(blob=[jpeg], media_type=["image/jpeg"]))
-
-    def close(self, status: str, metrics: dict | None) -> int:
-        """Write the final status (and the metrics), then close the file (footer); returns the rows sent."""
+        status = "complete" if complete else "interrupted"
+        failure = None
+        try:
+            self._write(rec, log, int(log["t"].shape[0]))
+        except Exception as exc:   # close with what was written
+            status, failure = "interrupted", exc
         try:
             chunks = [_property("trial", {"status": status, "rows": np.int64(self.rows_sent)})]
             if metrics:
                 chunks.append(_property("metrics", {k: float(v) for k, v in metrics.items()}))
-            self._rec.send_chunks(chunks)
+            rec.send_chunks(chunks)
+        except Exception as exc:
+            status, failure = "interrupted", failure or exc
         finally:
-            self._disconnect()
-        return self.rows_sent
+            self._close(rec)
+        self.status = status
+        if failure is not None and complete:
+            raise RecordingError(f"{self.path}: {failure}") from failure
 
-    def _disconnect(self) -> None:
-        rec, self._rec = self._rec, None
-        if rec is not None:
-            rec.disconnect()
+    def send_jpeg(self, entity: str, k: int, jpeg: bytes) -> bool:
+        """Log one JPEG image (``rr.EncodedImage``) under ``entity`` at ``sim_time = k dt``, ``tick = k``.
 
-    def _scalar_column(self, path: str, block: np.ndarray):
-        block = np.ascontiguousarray(block, dtype=np.float64)
-        width = 1 if block.ndim == 1 else block.shape[1]
-        return path, self._scalars, pa.array(block.reshape(-1), type=pa.float64()), width
+        Returns False (sends nothing) while the file is not open (before :meth:`begin`, after :meth:`end`).
+        """
+        rec = self._rec
+        if rec is None:
+            return False
+        rec.send_columns(entity, self._index(np.array([k], dtype=np.int64)),
+                         rr.EncodedImage.columns(blob=[bytes(jpeg)], media_type=["image/jpeg"]))
+        return True
 
-    def _vec2(self, xy: np.ndarray):
-        """(n, 2) -> the arrow array of n Vec2D (float32, as the viewer stores positions)."""
-        flat = pa.array(np.ascontiguousarray(xy, dtype=np.float32).reshape(-1), type=pa.float32())
-        return pa.FixedSizeListArray.from_arrays(flat, type=self._vec2_type)
+    def signal_paths(self) -> list[str]:
+        """The ``/signals/...`` entities written so far."""
+        return [e for e in schema.SIGNALS if e in self._sent]
 
-    def _batch(self, ticks: np.ndarray, columns):
-        """A record batch: the ``sim_time`` (int ns) and ``tick`` timelines, then one list column per
-        (entity, component descriptor, flat values, instances per row)."""
-        n = ticks.shape[0]
-        arrays = [pa.array(ticks * self._dt_ns, type=pa.int64()).view(pa.duration("ns")),
-                  pa.array(ticks, type=pa.int64())]
-        fields = list(_TIMELINE_FIELDS)
-        for path, descriptor, values, width in columns:
-            key = (width, n)
-            if key not in self._offsets:
-                self._offsets[key] = pa.array(np.arange(0, width * n + 1, width, dtype=np.int32))
-            arrays.append(pa.ListArray.from_arrays(self._offsets[key], values))
-            fields.append(_component_field(path, descriptor, values.type))
-        return pa.RecordBatch.from_arrays(arrays, schema=pa.schema(fields))
+    # -- helpers ----------------------------------------------------------------
+    def _open(self):
+        try:
+            sinks = [rr.FileSink(str(self.path))]
+            if self.live:
+                if not viewer_listening():
+                    # before the sink connects (what it sends to no listener is lost); rr.spawn does
+                    # nothing without an enabled recording, and this project never makes a global
+                    # one (rr.init): a throwaway stream stands in (released with the others)
+                    rr.spawn(connect=False, port=VIEWER_PORT, recording=rr.RecordingStream(self.app_id),
+                             executable_path=viewer_executable())
+                sinks.append(rr.GrpcSink())
+            window = bool(self.window_view)
+            return streams.open_stream(self.app_id, self.recording_id, sinks, ("window", window),
+                                       lambda: default_blueprint(window=window))
+        except (RuntimeError, ValueError, OSError) as exc:
+            raise RecordingError(f"{self.path}: cannot open the recording ({exc})") from None
+
+    def _close(self, rec) -> None:
+        rec.disconnect()   # flushes, writes the footer
+        del rec
+        streams.release_closed_streams()
+
+    def _index(self, ticks: np.ndarray) -> list:
+        return [rr.TimeColumn("sim_time", duration=(ticks * self._dt_ns).astype("timedelta64[ns]")),
+                rr.TimeColumn("tick", sequence=ticks)]
+
+    def _write(self, rec, log: dict, k1: int) -> None:
+        """Rows up to ``k1`` of every signal the trial has, then of the world at display rate."""
+        indexes = {}
+        for signal in schema.SIGNALS.values():
+            key = signal.key
+            if key in self._plan:
+                source = self._plan[key]
+            elif key == "lateral" or key in log:   # lateral: projected on first access (loop.Rows)
+                source = None
+            else:
+                continue
+            k0 = self._sent.get(signal.entity, 0)
+            if k1 <= k0:
+                continue
+            rows = schema.held(source, k0, k1) if source is not None else log[key][k0:k1]
+            if signal.entity not in self._sent:
+                rec.send_chunks(_style_chunks(signal.entity))
+            if k0 not in indexes:
+                indexes[k0] = self._index(np.arange(k0, k1, dtype=np.int64))
+            rec.send_columns(signal.entity, indexes[k0], rr.Scalars.columns(scalars=signal.take(rows)))
+            self._sent[signal.entity] = k1
+        k0 = self.rows_sent
+        if k1 <= k0:
+            return
+        # world entities at display rate: the rows k with k % stride == 0
+        shown = np.arange(-(-k0 // self._stride) * self._stride, k1, self._stride, dtype=np.int64)
+        if shown.size:
+            index = self._index(shown)
+            pos = log["pos"][shown]
+            rec.send_columns("/world/mass", index, rr.Points2D.columns(positions=pos))
+            for name, key in (("human", "force_human"), ("robot", "force_robot")):
+                rec.send_columns(f"/world/force/{name}", index,
+                                 rr.Arrows2D.columns(origins=pos, vectors=ARROW_SCALE * log[key][shown]))
+        self.rows_sent = k1
 
 
-# -- record-batch fields, built once per process ---------------------------------------
+def plan_schedules(reference, controller) -> dict:
+    """The plan's per-step arrays, by schema key: ``ref_mean (T, 4)`` and ``gains (T-1, 2, 4)`` from
+    the controller's ``mean_`` and ``K_``, ``state_var (T, 4)`` and ``force_var (T, 2)`` from the
+    reference's covariances (their diagonals).  Row k of a trial is row ``min(k, len - 1)``
+    (:func:`assistlab.trials.schema.held`), as the loop applies and logs them."""
+    K = getattr(controller, "K_", None)
+    mean = getattr(controller, "mean_", None)
+    plan = {}
+    if mean is not None and mean.shape[0]:
+        plan["ref_mean"] = mean
+    if K is not None and K.shape[0]:
+        plan["gains"] = K
+    if reference is not None:
+        plan["state_var"] = np.diagonal(reference.cov, axis1=1, axis2=2)
+        plan["force_var"] = np.diagonal(reference.force_cov, axis1=1, axis2=2)
+    return plan
 
-_TIMELINE_FIELDS = (pa.field("sim_time", pa.duration("ns")), pa.field("tick", pa.int64()))
-_FIELDS: dict = {}
 
-
-def _component_field(path: str, descriptor, value_type):
-    """The list field of one component column, with the ``rerun:*`` metadata naming its entity."""
-    key = (path, descriptor.component, value_type)
-    if key not in _FIELDS:
-        _FIELDS[key] = pa.field(f"{path}:{descriptor.component}", pa.list_(value_type),
-                                metadata={"rerun:kind": "data", "rerun:entity_path": path,
-                                          "rerun:archetype": descriptor.archetype,
-                                          "rerun:component": descriptor.component,
-                                          "rerun:component_type": descriptor.component_type})
-    return _FIELDS[key]
-
-
-# -- static chunks, cached (assistlab.trials.recording.recorder.cached): a study records many trials of one track
-# and a few references --
+# -- static chunks, cached (layout.cached): a study records many trials of one track and a few references --
 
 def _property(name: str, values: dict):
     """The recording property ``name`` holding ``values`` (str, int or float each).
@@ -220,15 +302,8 @@ def _static(path: str, archetype, instances: int, **fields):
     return rr.chunk.Chunk.from_columns(path, [], archetype.columns(**fields).partition([instances]))
 
 
-def _track(track_params: dict):
-    from assistlab.app.track import Track
-
-    return cached(("track", tuple(sorted(track_params.items()))), lambda: (Track(**track_params),))
-
-
-def _scene_chunks(track_params: dict) -> list:
+def _scene_chunks(track: Track) -> list:
     def build():
-        track = _track(track_params)
         left, right = track.corridor()
         return ([
             # the 2D view draws y downwards; mirror the world so that the 'p' stands upright
@@ -239,24 +314,26 @@ def _scene_chunks(track_params: dict) -> list:
                     colors=[(60, 60, 60)] * 2, radii=[0.0003] * 2),
             # light: the viewer's background is dark
             _static("/world/mass", rr.Points2D, 1, radii=[MASS_RADIUS], colors=[(235, 235, 235)]),
-            _static("/world/force/human", rr.Arrows2D, 1, colors=[_HUMAN], radii=[0.0006]),
-            _static("/world/force/robot", rr.Arrows2D, 1, colors=[_ROBOT], radii=[0.0006]),
+            _static("/world/force/human", rr.Arrows2D, 1, colors=[HUMAN_COLOR], radii=[0.0006]),
+            _static("/world/force/robot", rr.Arrows2D, 1, colors=[ROBOT_COLOR], radii=[0.0006]),
         ],)
-    return cached(("scene", tuple(sorted(track_params.items()))), build)
+    return cached(("scene", tuple(sorted(track_params(track).items()))), build)
 
 
-def _reference_chunks(key, tube) -> list:
-    mean, edges = tube
-    return cached(("reference", key), lambda: ([
-        _static("/world/reference/mean", rr.LineStrips2D, 1, strips=[mean], colors=[(148, 103, 189)],
-                radii=[0.0003]),
-        _static("/world/reference/tube", rr.LineStrips2D, 2, strips=list(edges), colors=[(197, 176, 213)] * 2,
-                radii=[0.0002] * 2),
-    ],))
-
-
-def _style_chunks(paths: tuple) -> list:
+def _reference_chunks(reference, track: Track) -> list:
     def build():
-        return ([_static(path, rr.SeriesLines, len(SIGNALS[path][0]), names=list(SIGNALS[path][0]),
-                         colors=[_COLORS[n] for n in SIGNALS[path][0]]) for path in paths],)
-    return cached(("styles", paths), build)
+        mean, edges = reference_tube(reference, track)
+        return (reference, [
+            _static("/world/reference/mean", rr.LineStrips2D, 1, strips=[mean], colors=[(148, 103, 189)],
+                    radii=[0.0003]),
+            _static("/world/reference/tube", rr.LineStrips2D, 2, strips=list(edges), colors=[(197, 176, 213)] * 2,
+                    radii=[0.0002] * 2),
+        ])
+    key = ("reference", reference_digest(reference), tuple(sorted(track_params(track).items())))
+    return cached(key, build)
+
+
+def _style_chunks(entity: str) -> list:
+    names = schema.SIGNALS[entity].names
+    return cached(("style", entity), lambda: ([_static(entity, rr.SeriesLines, len(names), names=list(names),
+                                                       colors=[SERIES_COLORS[n] for n in names])],))

@@ -137,7 +137,8 @@ def execute_trial(study: Study, spec: TrialSpec, out: str, reference_path: str |
     info = trial_info(study, spec)
     recorder = None
     if record:
-        from assistlab.trials.recording.recorder import Recorder, app_id_for
+        from assistlab.trials.recording.layout import app_id_for
+        from assistlab.trials.recording.writer import Recorder  # imports rerun: only when recording
         recorder = Recorder(folder / "trial.rrd", app_id=app_id_for(study.name),
                             recording_id=f"{study.name}/{spec.path}", properties=info)
     result = run_trial(spec.controller, human=spec.human, reference=reference, seed=spec.seed,
@@ -317,8 +318,8 @@ class _Pool:
             except (OSError, TimeoutError, ValueError) as exc:
                 raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
         elif workers > 1:
-            # spawned, not forked: a worker starts clean, with its own recorder process
-            # (assistlab.trials.recording.service), and no copy of the parent's sockets and threads
+            # spawned, not forked: a worker starts clean, without a copy of the parent's Rerun
+            # streams and threads (assistlab.trials.recording.streams)
             self.executor = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint,
                                                 mp_context=multiprocessing.get_context("spawn"))
 

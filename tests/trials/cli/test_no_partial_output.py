@@ -22,9 +22,9 @@ from assistlab.trials.cli.main import main
 from assistlab.trials.humans import ScriptedHuman, profile_params
 from assistlab.trials.loop import EXTRA_TIME, run_trial
 from assistlab.trials.recording.reader import read_recording
-from assistlab.trials.recording.recorder import Recorder
+from assistlab.trials.recording.writer import Recorder
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]     # the repository (tests/trials/cli/this file)
 UNWRITABLE = Path("/proc")     # exists, and nobody (root included) can create files in it
 
 
@@ -242,7 +242,7 @@ def test_recording_id_is_deterministic(tmp_path):
 def test_recording_id_tells_controller_parameters_apart(tmp_path):
     from assistlab import controllers
     from assistlab.app.world import discrete_model
-    from assistlab.trials.recording.recorder import default_recording_id
+    from assistlab.trials.recording.layout import default_recording_id
 
     ref = refs.random_reference(500, seed=2)
     A, B = discrete_model(dt=ref.dt)
@@ -261,7 +261,7 @@ def test_recording_id_sees_the_plan_and_not_memory_addresses():
     two runs of the same trial (no repr with a memory address)."""
     from assistlab import controllers
     from assistlab.app.world import discrete_model
-    from assistlab.trials.recording.recorder import default_recording_id
+    from assistlab.trials.recording.layout import default_recording_id
 
     ref = refs.random_reference(300, seed=4)
     A, B = discrete_model(dt=ref.dt)

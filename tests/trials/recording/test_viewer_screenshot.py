@@ -13,7 +13,7 @@ import pytest
 from assistlab.trials.benchmarks.recording import track_reference
 from assistlab.trials.cli.main import main
 from assistlab.trials.loop import run_trial
-from assistlab.trials.recording.recorder import Recorder
+from assistlab.trials.recording.writer import Recorder
 
 
 @pytest.fixture(scope="module")
@@ -96,7 +96,7 @@ def test_live_streams_a_trial_into_a_running_viewer(viewer, tmp_path):
     which then holds the recording with both timelines, up to the trial's last step."""
     from rerun.experimental import ViewerClient
 
-    from assistlab.trials.recording.recorder import VIEWER_PORT, viewer_listening
+    from assistlab.trials.recording.layout import VIEWER_PORT, viewer_listening
     from assistlab.trials.recording.viewer import _quiet_viewer_env, viewer_executable
 
     if viewer_listening():

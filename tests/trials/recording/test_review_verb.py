@@ -6,8 +6,12 @@ import numpy as np
 import pytest
 import rerun as rr
 
+from assistlab.trials.benchmarks import recording
 from assistlab.trials.cli.main import main
+from assistlab.trials.loop import run_trial
+from assistlab.trials.recording.layout import app_id_for, viewer_listening
 from assistlab.trials.recording.reader import read_recording
+from assistlab.trials.recording.writer import Recorder
 
 
 @pytest.fixture(autouse=True)
@@ -47,8 +51,6 @@ def test_no_record_writes_no_rrd(tmp_path):
 
 def test_live_without_display_is_refused_before_writing(tmp_path, no_display, capsys):
     out = tmp_path / "live"
-    from assistlab.trials.recording.recorder import viewer_listening
-
     if viewer_listening():
         pytest.skip("a Rerun viewer listens on port 9876 here: --live would stream to it")
     assert main(["trial", "--out", str(out), "--live"]) == 2
@@ -92,18 +94,14 @@ def test_review_empty_folder(tmp_path, capsys):
     assert "no .rrd recordings" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_bench_recording_quick():
-    from assistlab.trials.benchmarks import recording
-
     rows = recording.run(quick=True)
     assert any(r.target for r in rows)
     assert all(np.isfinite(r.value) for r in rows)
 
 
 def test_review_notes_mixed_application_ids(tmp_path, capsys):
-    from assistlab.trials.loop import run_trial
-    from assistlab.trials.recording.recorder import Recorder, app_id_for
-
     for name in ("a", "b"):
         (tmp_path / name).mkdir()
         run_trial("none", seed=1, record=Recorder(tmp_path / name / "trial.rrd", app_id=app_id_for(name)))
