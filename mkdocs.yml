@@ -24,6 +24,7 @@ nav:
       - Study file and output: reference/study-file.md
       - File formats: reference/file-formats.md
       - Rerun recordings: reference/recordings.md
+      - Gymnasium environment: reference/gymnasium.md
       - Python API:
           - Overview: reference/api/index.md
           - assistlab.models: reference/api/models.md
@@ -32,6 +33,7 @@ nav:
           - assistlab.trials: reference/api/trials.md
           - assistlab.trials.study: reference/api/study.md
           - assistlab.trials.recording: reference/api/recording.md
+          - assistlab.trials.env: reference/api/env.md
   - Explanation:
       - The trial, the world and the track: explanation/trial.md
       - The Riccati recursion: explanation/riccati.md
