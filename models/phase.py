@@ -1,0 +1,400 @@
+"""Online phase estimation: where in the task the person is, from what the model was learned on.
+
+The phase ``tau`` is the nominal time of the reference (s) at which the person
+is; ``rate = dtau/dt`` (1 at the demonstrated pace, 0 in a pause, 2 at twice
+the pace).  Two estimators, both updated at ``1 / period`` Hz (100 Hz by
+default) from the observation ``o = [x, y, vx, vy, u_x, u_y]`` (the state and
+the total force, the task model's features without time), never from the clock:
+
+:class:`ForwardPhase` ("hmm")
+    The forward variable of the task model's left-to-right HMM with explicit
+    state durations: a hidden semi-Markov model (Rabiner 1989, sec. IV.D;
+    Calinon et al. 2011, "Encoding the time and space constraints of a task in
+    explicit-duration hidden Markov model", IROS, whose online forward variable
+    pbdlib implements) written as its expanded-state HMM (Russell & Cook 1987,
+    "Experimental evaluation of duration modelling techniques for automatic
+    speech recognition", ICASSP): state i is a chain of ``n_i`` stages that
+    each stay with probability ``q_i``, so that its duration is ``n_i`` plus a
+    negative binomial, at least ``n_i`` updates and ``n_i / (1 - q_i)`` on
+    average.  ``n_i = 1, q_i = a_ii`` is the plain HMM (``durations="geometric"``),
+    whose normalised forward variable equals hmmlearn's filtering posterior.
+    The forward recursion (Rabiner eq. 19-20, normalised each update)::
+
+        alpha[t](s) = b_i(o_t) (q_s alpha[t-1](s) + (1 - q_{s-1}) alpha[t-1](s-1)),   s a stage of state i
+
+    plus a small probability ``restart`` per update of starting again (the
+    left-to-right chain could not go back otherwise).  The phase within a
+    state comes from the state's joint Gaussian over ``[t, o]`` (GMR the other
+    way round): ``t_i(o) = mu_t + S_to S_oo^-1 (o - mu_o)``, clipped to the
+    state's nominal window ``mu_t +- 2 sigma_t``, and
+    ``tau = sum_i gamma_i t_i(o)`` with ``gamma_i`` the state's posterior.
+
+:class:`PathPhase` ("path")
+    The baseline: the nearest point of the reference's mean path, searched
+    forward only (within ``window`` s of nominal time ahead of the last
+    estimate).
+
+Both estimate the rate from the observed velocity projected on the path's
+phase derivative ``p'(tau) = d mean_pos / d tau``, regularised by the
+low-passed derivative of tau where the path is slow::
+
+    rate = (p'(tau) . v + eps^2 r_d) / (|p'(tau)|^2 + eps^2),   r_d = low-pass(d tau / d t)
+
+so that a pause gives ``rate ~ 0`` at once and the start and end of the task,
+where ``p'`` vanishes, fall back on the phase's own progress.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from assistlab.models.errors import InputError
+
+#: the observation the estimators use: the task model's features without time
+OBS_FEATURES = ("x", "y", "vx", "vy", "u_x", "u_y")
+#: default update period of the estimators, s (100 Hz)
+PERIOD = 0.01
+#: speed (m/s per unit rate) below which the path's derivative stops deciding the rate
+RATE_EPS = 0.01
+#: the rate is clipped to [0, MAX_RATE]
+MAX_RATE = 3.0
+
+
+@dataclass(frozen=True)
+class PhaseModel:
+    """The task model's HMM in SI units, as the phase estimators use it.
+
+    Attributes
+    ----------
+    means : ndarray (K, 7)
+        State means over ``[t, x, y, vx, vy, u_x, u_y]`` (s, m, m/s, N).
+    covars : ndarray (K, 7, 7)
+        State covariances, symmetric positive definite.
+    transmat : ndarray (K, K)
+        Left-to-right transitions per frame of ``frame`` s.
+    frame : float
+        The transitions' frame period, s (1 / the task model's fit rate).
+    duration : float
+        Nominal duration of the task, s.
+    """
+
+    means: np.ndarray
+    covars: np.ndarray
+    transmat: np.ndarray
+    frame: float
+    duration: float
+
+    def __post_init__(self):
+        K = np.shape(self.means)[0] if np.ndim(self.means) == 2 else -1
+        if np.shape(self.means) != (K, 7) or np.shape(self.covars) != (K, 7, 7) or np.shape(self.transmat) != (K, K):
+            raise InputError(f"phase model: shapes means {np.shape(self.means)}, covars {np.shape(self.covars)}, "
+                             f"transmat {np.shape(self.transmat)} do not fit (K, 7), (K, 7, 7), (K, K)")
+        for key in ("means", "covars", "transmat"):
+            if not np.all(np.isfinite(getattr(self, key))):
+                raise InputError(f"phase model: {key} contains NaN or inf")
+        if not (self.frame > 0 and self.duration > 0):
+            raise InputError(f"phase model: frame and duration must be positive, got {self.frame}, {self.duration}")
+
+    @property
+    def n_states(self) -> int:
+        return self.means.shape[0]
+
+    @classmethod
+    def from_task_model(cls, model) -> PhaseModel:
+        """From a fitted :class:`assistlab.models.task_model.TaskModel` (standardised features -> SI)."""
+        std, mu = model.scaler_std_, model.scaler_mean_
+        frame = 1.0 / model.fit_rate if model.fit_rate else float(np.median(model.durations_ / model.lengths_))
+        return cls(means=model.means_ * std + mu, covars=model.covars_ * np.outer(std, std),
+                   transmat=np.array(model.transmat_), frame=float(frame), duration=float(model.duration))
+
+    def arrays(self) -> dict:
+        """The fields as ``phase_*`` arrays (for a reference file)."""
+        return {"phase_means": self.means, "phase_covars": self.covars, "phase_transmat": self.transmat,
+                "phase_frame": np.float64(self.frame), "phase_duration": np.float64(self.duration)}
+
+    @classmethod
+    def from_arrays(cls, data) -> PhaseModel | None:
+        """The inverse of :meth:`arrays`; None when ``data`` has no phase model."""
+        if "phase_means" not in data:
+            return None
+        return cls(means=np.asarray(data["phase_means"], dtype=float), covars=np.asarray(data["phase_covars"], dtype=float),
+                   transmat=np.asarray(data["phase_transmat"], dtype=float), frame=float(data["phase_frame"]),
+                   duration=float(data["phase_duration"]))
+
+
+class _RateFilter:
+    """The rate estimate of the module docstring, from the path's phase derivative table."""
+
+    def __init__(self, dt_tau: float, dpos: np.ndarray, period: float, tau_rate: float):
+        self._dt = float(dt_tau)
+        self._d = (dpos[:, 0].tolist(), dpos[:, 1].tolist())
+        self._n = dpos.shape[0]
+        self._gain = min(1.0, period / tau_rate)
+        self._period = period
+        self.reset()
+
+    def reset(self):
+        self.r_d = 1.0
+        self.rate = 1.0
+
+    def dpos(self, tau: float) -> tuple[float, float]:
+        i = min(max(int(round(tau / self._dt)), 0), self._n - 1)
+        return self._d[0][i], self._d[1][i]
+
+    def update(self, dtau: float, tau: float, vx: float, vy: float) -> float:
+        self.r_d += self._gain * (dtau / self._period - self.r_d)
+        px, py = self.dpos(tau)
+        eps2 = RATE_EPS * RATE_EPS
+        r = (px * vx + py * vy + eps2 * self.r_d) / (px * px + py * py + eps2)
+        self.rate = min(max(r, 0.0), MAX_RATE)
+        return self.rate
+
+
+class ForwardPhase:
+    """Online phase from the HMM's forward variable with explicit durations (module docstring).
+
+    Parameters
+    ----------
+    model : PhaseModel
+    dpos : ndarray (T, 2), optional
+        ``d mean_pos / d tau`` on the nominal grid ``tau = j dt_tau`` (m per s
+        of phase), for the rate; without it the rate is the low-passed phase derivative.
+    dt_tau : float
+        Spacing of ``dpos``, s.
+    period : float
+        Update period, s.
+    durations : {"explicit", "geometric"}
+        "explicit": each state a chain of stages, duration at least
+        ``min_fraction`` of its mean (HSMM); "geometric": the plain HMM, its
+        self-transition converted to the update period (``a_ii^(period / frame)``).
+    min_fraction : float
+        With "explicit": the shortest duration of a state as a fraction of its
+        mean (0.4 copes with a person 2.5 times as fast as the demonstrations).
+    restart : float
+        Probability per update of starting the task again.
+    tau_rate : float
+        Time constant of the phase-derivative low-pass, s.
+    observe : tuple of str
+        The features of :data:`OBS_FEATURES` the emissions use (the marginal
+        of the states' Gaussians).  Default position only: velocity and force
+        scale with the person's pace (by the rate and its square), so at
+        another pace they would pull the estimate towards the states where
+        the demonstrations moved as fast, which is the wrong place.
+
+    Attributes
+    ----------
+    tau : float
+        The phase, s of nominal time.
+    rate : float
+        ``dtau/dt``.
+    gamma : ndarray (K,)
+        Posterior of the states after the last update.
+    """
+
+    def __init__(self, model: PhaseModel, dpos=None, dt_tau: float = 1e-3, *, period: float = PERIOD,
+                 durations: str = "explicit", min_fraction: float = 0.4, restart: float = 1e-6,
+                 tau_rate: float = 0.2, observe=("x", "y")):
+        if durations not in ("explicit", "geometric"):
+            raise InputError(f"durations must be 'explicit' or 'geometric', got {durations!r}")
+        if not (period > 0 and 0 < min_fraction <= 1 and 0 <= restart < 1):
+            raise InputError(f"phase estimator: bad period {period}, min_fraction {min_fraction} or restart {restart}")
+        self.model = model
+        self.period = float(period)
+        self.durations = durations
+        self.restart = float(restart)
+        K = model.n_states
+        bad = [f for f in observe if f not in OBS_FEATURES]
+        if bad or not observe:
+            raise InputError(f"observe must name features of {', '.join(OBS_FEATURES)}, got {observe!r}")
+        self.observe = tuple(observe)
+        self._obs = np.array([OBS_FEATURES.index(f) for f in observe])
+        idx = 1 + self._obs                                             # in [t, o]
+        mu, S = model.means, model.covars
+        # emission over the observed features (the marginal of [t, o]), as whitening rows: |L^-1 (o - mu)|^2
+        S_oo = S[np.ix_(np.arange(K), idx, idx)]
+        L = np.linalg.cholesky(S_oo)
+        self._Linv = np.linalg.inv(L)                                   # (K, d, d)
+        self._mu_o = mu[:, idx].copy()
+        self._log_norm = -np.log(np.diagonal(L, axis1=1, axis2=2)).sum(axis=1)
+        # phase within a state: t_i(o) = mu_t + S_to S_oo^-1 (o - mu_o), clipped to mu_t +- 2 sigma_t
+        self._slope = np.linalg.solve(S_oo, S[:, idx, 0:1])[:, :, 0]    # (K, d)
+        self._offset = mu[:, 0] - np.einsum("kj,kj->k", self._slope, self._mu_o)
+        sd_t = np.sqrt(S[:, 0, 0])
+        self._mu_t = mu[:, 0].copy()
+        self._t_lo = np.clip(mu[:, 0] - 2 * sd_t, 0.0, model.duration)
+        self._t_hi = np.clip(mu[:, 0] + 2 * sd_t, 0.0, model.duration)
+        # the expanded chain: stages per state, their stay probabilities
+        a = np.clip(np.diag(model.transmat), 0.0, 1.0)
+        if durations == "geometric":
+            n = np.ones(K, dtype=int)
+            q = a ** (self.period / model.frame)
+        else:
+            mean_updates = model.frame / np.maximum(1.0 - a, 1e-12) / self.period    # mean stay, updates
+            mean_updates = np.minimum(mean_updates, 10.0 * model.duration / self.period)
+            n = np.maximum(1, np.floor(min_fraction * mean_updates)).astype(int)
+            q = 1.0 - n / np.maximum(mean_updates, n)
+        q[-1] = 1.0                                    # the last state is absorbing
+        self._state_of = np.repeat(np.arange(K), n)    # stage -> state
+        stay = np.repeat(q, n)
+        # inside a state the stages move on with probability 1 - q_i; the last stage of the
+        # last state stays (q = 1 there); every other stage except its state's last also has q_i
+        self._stay = stay
+        self._move = 1.0 - stay
+        self._stay[-1], self._move[-1] = 1.0, 0.0
+        self._first = np.concatenate([[0], np.cumsum(n)[:-1]])
+        self.stages = n
+        self._n_stages = int(n.sum())
+        self._rate = _RateFilter(dt_tau, np.zeros((2, 2)) if dpos is None else np.asarray(dpos, dtype=float),
+                                 self.period, tau_rate)
+        self.reset()
+
+    def reset(self) -> None:
+        """Start of the task: all mass on the first stage of the first state."""
+        self._alpha = None
+        self.tau = 0.0
+        self.rate = 1.0
+        self.gamma = np.zeros(self.model.n_states)
+        self.gamma[0] = 1.0
+        self._rate.reset()
+
+    def log_emission(self, o: np.ndarray) -> np.ndarray:
+        """``log N(o | mu_o,i, S_oo,i)`` of the observed features of ``o (6,)``, up to a constant common
+        to all states, shape (K,)."""
+        y = np.einsum("kij,kj->ki", self._Linv, o[self._obs] - self._mu_o)
+        return self._log_norm - 0.5 * np.einsum("ki,ki->k", y, y)
+
+    def step(self, o: np.ndarray) -> np.ndarray:
+        """One forward update with observation ``o (6,)``; returns the stage posterior (normalised)."""
+        logb = self.log_emission(o)
+        b = np.exp(logb - logb.max())[self._state_of]
+        alpha = self._alpha
+        if alpha is None:
+            pred = np.zeros(self._n_stages)
+            pred[0] = 1.0
+        else:
+            pred = alpha * self._stay
+            pred[1:] += alpha[:-1] * self._move[:-1]
+            if self.restart:
+                pred *= 1.0 - self.restart
+                pred[0] += self.restart
+        alpha = pred * b
+        total = alpha.sum()
+        if not total > 0:               # nothing explains o: start over from the prediction
+            alpha = pred
+            total = alpha.sum()
+        alpha /= total
+        self._alpha = alpha
+        return alpha
+
+    def update(self, o) -> tuple[float, float]:
+        """Update with ``o = [x, y, vx, vy, u_x, u_y]``; returns ``(tau, rate)``."""
+        o = np.asarray(o, dtype=float)
+        alpha = self.step(o)
+        gamma = np.bincount(self._state_of, weights=alpha, minlength=self.model.n_states)
+        t_i = np.clip(self._offset + self._slope @ o[self._obs], self._t_lo, self._t_hi)
+        tau = float(gamma @ t_i)
+        self.gamma = gamma
+        dtau = tau - self.tau
+        self.tau = tau
+        self.rate = self._rate.update(dtau, tau, float(o[2]), float(o[3]))
+        return self.tau, self.rate
+
+    def filter(self, observations) -> np.ndarray:
+        """State posteriors after each of ``observations (N, 6)``, shape (N, K) (from a reset).
+
+        This is the filtering posterior ``p(state at j | o_0..o_j)``: for the plain HMM
+        (``durations="geometric"``, ``restart=0``) hmmlearn's forward pass on each prefix, normalised.
+        """
+        self.reset()
+        out = np.empty((len(observations), self.model.n_states))
+        for j, o in enumerate(np.asarray(observations, dtype=float)):
+            out[j] = np.bincount(self._state_of, weights=self.step(o), minlength=self.model.n_states)
+        return out
+
+
+class PathPhase:
+    """The baseline: nearest point of the reference's mean path, moving forward only.
+
+    Parameters
+    ----------
+    pos : ndarray (T, 2)
+        The mean path on the nominal grid ``tau = j dt_tau``, m.
+    dpos : ndarray (T, 2)
+        Its phase derivative, for the rate.
+    dt_tau : float
+    period : float
+        Update period, s.
+    window : float
+        How far ahead (s of nominal time) the search looks.
+    tau_rate : float
+    """
+
+    def __init__(self, pos, dpos, dt_tau: float = 1e-3, *, period: float = PERIOD, window: float = 1.0,
+                 tau_rate: float = 0.2):
+        self._pos = np.asarray(pos, dtype=float)
+        self._dt = float(dt_tau)
+        self._w = max(1, int(round(window / dt_tau)))
+        self.period = float(period)
+        self._rate = _RateFilter(dt_tau, np.asarray(dpos, dtype=float), self.period, tau_rate)
+        self.reset()
+
+    def reset(self) -> None:
+        self._j = 0
+        self.tau = 0.0
+        self.rate = 1.0
+        self._rate.reset()
+
+    def update(self, o) -> tuple[float, float]:
+        """Update with ``o = [x, y, vx, vy, ...]``; returns ``(tau, rate)``."""
+        j0 = self._j
+        seg = self._pos[j0:j0 + self._w + 1]
+        d = (seg[:, 0] - o[0]) ** 2 + (seg[:, 1] - o[1]) ** 2
+        self._j = j0 + int(np.argmin(d))
+        tau = self._j * self._dt
+        dtau = tau - self.tau
+        self.tau = tau
+        self.rate = self._rate.update(dtau, tau, float(o[2]), float(o[3]))
+        return self.tau, self.rate
+
+
+def gmr_input_derivative(priors, means, covars, s) -> np.ndarray:
+    """``d mean(s) / d s`` of Gaussian mixture regression on a scalar input (:mod:`assistlab.models.gmr`).
+
+    With ``h_k`` the responsibilities and ``m_k(s) = mu_o,k + S_os,k / S_ss,k (s - mu_s,k)``::
+
+        d mean / d s = sum_k h_k' m_k + h_k S_os,k / S_ss,k,
+        h_k' = h_k (g_k - sum_j h_j g_j),   g_k = -(s - mu_s,k) / S_ss,k.
+
+    Parameters and shapes as :func:`assistlab.models.gmr.condition_on_input`;
+    returns ``(T, O)``.
+    """
+    priors = np.asarray(priors, dtype=float)
+    means = np.asarray(means, dtype=float)
+    covars = np.asarray(covars, dtype=float)
+    s = np.atleast_1d(np.asarray(s, dtype=float))
+    mu_s, var_s = means[:, 0], covars[:, 0, 0]
+    slope = covars[:, 1:, 0] / var_s[:, None]                           # (K, O)
+    ds = s[:, None] - mu_s[None, :]                                     # (T, K)
+    log_h = np.log(priors / priors.sum())[None, :] - 0.5 * np.log(2 * np.pi * var_s)[None, :] - 0.5 * ds**2 / var_s
+    log_h -= log_h.max(axis=1, keepdims=True)
+    h = np.exp(log_h)
+    h /= h.sum(axis=1, keepdims=True)
+    g = -ds / var_s[None, :]
+    dh = h * (g - (h * g).sum(axis=1, keepdims=True))
+    m_k = means[None, :, 1:] + slope[None, :, :] * ds[:, :, None]       # (T, K, O)
+    return np.einsum("tk,tko->to", dh, m_k) + h @ slope
+
+
+def phase_derivative(model, tau, dt_tau: float) -> np.ndarray:
+    """``d mean_pos / d tau`` of a task model's GMR at phases ``tau (T,)``, shape (T, 2), m/s.
+
+    Zero where the task model clips time (outside its demonstrated span), as its mean is held there.
+    """
+    tau = np.asarray(tau, dtype=float)
+    s = (tau - model.scaler_mean_[0]) / model.scaler_std_[0]
+    dz = gmr_input_derivative(model.priors_, model.means_, model.covars_, s)     # d z_o / d s
+    d = dz[:, :2] * model.scaler_std_[1:3] / model.scaler_std_[0]
+    inside = (tau >= 0.0) & (tau <= float(np.max(model.durations_)))
+    return d * inside[:, None]
