@@ -3,14 +3,17 @@
 Tolerances, and why:
 
 * Synthetic demonstrations from a known time-varying Gaussian (8 demonstrations,
-  4 s, 40 states): the GMR mean is within 0.5 sigma(t) of the true mean at every
-  step, the GMR position variance within a factor [0.5, 2.5] of the true variance
-  at every step and within [0.8, 1.25] on geometric average.  The pointwise band
-  is wide because 40 Gaussians approximate a curved mean: inside each state the
-  regression on time is linear, and where EM re-times states the residual of the
-  trend shows up as variance (we measured 0.95-1.25 with the defaults, where EM
-  stops after 2 iterations, and 0.7-1.8 when forcing 150 iterations); the
-  average shows that there is no bias.
+  4 s, 40 states), whose population moments are exact at every step (see
+  ``_gaussian_demos``): position, velocity and force each have a closed-form mean
+  and variance.  Bounds are about twice what the fit reaches (measured with the
+  defaults, inside 0.2-3.8 s): mean errors of 0.073 sigma (position), 0.076 sigma
+  (velocity), 0.043 sigma (force, 0.155 N) allow 0.15, 0.15 and 0.09 sigma; a
+  reference looked up 10 ms early or late is off by 0.44, 0.19 and 0.12 sigma and
+  fails.  Variance ratios to the truth: position 0.95-1.25 (EM re-times states and
+  the residual of the curved mean's trend shows up as variance), velocity
+  0.94-1.10, force 0.94-1.09, geometric means 1.00-1.05; the bounds are [0.8, 1.5]
+  for position and [0.8, 1.25] for velocity and force at every step, [0.9, 1.12]
+  on geometric average, so a variance off by a factor of 2 (or 1.3) fails.
 * Disagreement: where two demonstrations diverge by 3 cm the position variance
   is at least 5x (the issue's criterion; we measured about 60x) the largest variance
   where they coincide.  Same for the force variance with a 20 N force difference
@@ -104,30 +107,77 @@ def gaussian_model():
     return demos, model, model.reference()
 
 
-def test_mean_and_variance_match_the_known_gaussian(gaussian_model):
+def _true_moments(t):
+    """Per-axis truth of ``_gaussian_demos``: means (T, 2) and variances (T,) of position,
+    velocity and force.
+
+    With e = a cos(om t) + b sin(om t) and a, b orthonormal over the demonstrations,
+    var(e) = 1, var(e') = om^2, cov(e, e') = 0; differentiating x = m + s e twice and
+    f = M x'' + D x' (the plant):
+    var(x) = s^2,  var(v) = s'^2 + om^2 s^2,
+    var(f) = (M (s'' - om^2 s) + D s')^2 + om^2 (2 M s' + D s)^2,  cov(x, v) = s s'.
+    """
+    om = 2 * np.pi / 1.5
+    m, dm, ddm, s, ds, dds = _truth(t)
+    var = {"pos": s**2, "vel": ds**2 + om**2 * s**2,
+           "force": (M * (dds - om**2 * s) + D * ds) ** 2 + om**2 * (2 * M * ds + D * s) ** 2}
+    mean = {"pos": m, "vel": dm, "force": M * ddm + D * dm}
+    return mean, var, s * ds
+
+
+def _moments_of(ref):
+    mean = {"pos": ref.mean[:, :2], "vel": ref.mean[:, 2:], "force": ref.force_mean}
+    var = {"pos": np.stack([ref.cov[:, 0, 0], ref.cov[:, 1, 1]], 1),
+           "vel": np.stack([ref.cov[:, 2, 2], ref.cov[:, 3, 3]], 1),
+           "force": np.stack([ref.force_cov[:, 0, 0], ref.force_cov[:, 1, 1]], 1)}
+    return mean, var
+
+
+#: the first and last 5 % of the 4 s see only one side of the data
+INNER = (0.2, 3.8)
+#: largest mean error allowed, in true standard deviations (about 2x the measured 0.073, 0.076, 0.043)
+MEAN_TOL = {"pos": 0.15, "vel": 0.15, "force": 0.09}
+#: band of the variance ratio to the truth at every step (measured 0.95-1.25, 0.94-1.10, 0.94-1.09)
+VAR_BAND = {"pos": (0.8, 1.5), "vel": (0.8, 1.25), "force": (0.8, 1.25)}
+#: band of the geometric mean of that ratio (measured 1.00-1.05)
+GEO_BAND = (0.9, 1.12)
+
+
+@pytest.mark.parametrize("signal", ["pos", "vel", "force"])
+def test_means_match_the_known_gaussian(gaussian_model, signal):
     _, _, ref = gaussian_model
-    t = ref.t
-    m, dm, _, s, _, _ = _truth(t)
-    inner = (t > 0.2) & (t < 3.8)  # the first and last 5% see only one side of the data
-    err = np.abs(ref.mean[:, :2] - m) / s[:, None]
-    assert err[inner].max() < 0.5
-    ratio = np.stack([ref.cov[:, 0, 0], ref.cov[:, 1, 1]], 1) / s[:, None] ** 2
-    assert 0.5 < ratio[inner].min() and ratio[inner].max() < 2.5
-    geo = np.exp(np.mean(np.log(ratio[inner]), axis=0))
-    assert np.all((0.8 < geo) & (geo < 1.25)), geo
+    inner = (ref.t > INNER[0]) & (ref.t < INNER[1])
+    true_mean, true_var, _ = _true_moments(ref.t)
+    mean, _ = _moments_of(ref)
+    err = np.abs(mean[signal] - true_mean[signal]) / np.sqrt(true_var[signal])[:, None]
+    assert err[inner].max() < MEAN_TOL[signal], (signal, err[inner].max())
+
+
+@pytest.mark.parametrize("signal", ["pos", "vel", "force"])
+def test_variances_match_the_known_gaussian(gaussian_model, signal):
+    _, _, ref = gaussian_model
+    inner = (ref.t > INNER[0]) & (ref.t < INNER[1])
+    _, true_var, _ = _true_moments(ref.t)
+    _, var = _moments_of(ref)
+    ratio = var[signal][inner] / true_var[signal][inner, None]
+    lo, hi = VAR_BAND[signal]
+    assert lo < ratio.min() and ratio.max() < hi, (signal, ratio.min(), ratio.max())
+    geo = np.exp(np.mean(np.log(ratio), axis=0))
+    assert np.all((GEO_BAND[0] < geo) & (geo < GEO_BAND[1])), (signal, geo)
+
+
+def test_position_velocity_covariance_and_the_variance_bump(gaussian_model):
+    _, _, ref = gaussian_model
+    inner = (ref.t > INNER[0]) & (ref.t < INNER[1])
+    _, true_var, true_pv = _true_moments(ref.t)
+    # cov(x, v) = s s' per axis (measured within 0.07 s sqrt(var v)); zero across the axes
+    scale = np.sqrt(true_var["pos"] * true_var["vel"])[inner]
+    for i in range(2):
+        assert (np.abs(ref.cov[inner, i, i + 2] - true_pv[inner]) / scale).max() < 0.15
+        assert (np.abs(ref.cov[inner, i, 1 - i]) / true_var["pos"][inner]).max() < 0.15
     # the heteroscedastic bump: variance at the peak (2 s) >> at the flanks (0.5 s, 3.5 s)
     k = lambda time: int(round(time / ref.dt))  # noqa: E731
     assert ref.cov[k(2.0), 0, 0] > 8 * max(ref.cov[k(0.5), 0, 0], ref.cov[k(3.5), 0, 0])
-
-
-def test_velocity_and_force_means_follow_the_truth(gaussian_model):
-    _, _, ref = gaussian_model
-    t = ref.t
-    m, dm, ddm, s, ds, _ = _truth(t)
-    inner = (t > 0.2) & (t < 3.8)
-    # peak speeds 0.08 m/s and forces about 10 N: a few percent of the signal
-    assert np.abs(ref.mean[inner, 2:] - dm[inner]).max() < 5e-3
-    assert np.abs(ref.force_mean[inner] - (M * ddm + D * dm)[inner]).max() < 1.0
 
 
 def test_reference_covariances_are_symmetric_psd(gaussian_model):
