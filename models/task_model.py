@@ -237,7 +237,7 @@ class TaskModel:
 
     # -- files ------------------------------------------------------------------------------
     def save(self, path) -> None:
-        """Write ``MODEL.npz`` atomically (keys: :data:`FORMAT` layout, see README)."""
+        """Write ``MODEL.npz`` atomically (keys: :data:`FORMAT` layout, see docs/reference/file-formats.md)."""
         atomic_savez(
             path, format=np.array(FORMAT), version=np.int64(VERSION), features=np.array(FEATURES),
             states=np.int64(self.states), means=self.means_, covars=self.covars_,

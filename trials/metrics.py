@@ -1,4 +1,4 @@
-"""Trial metrics from the pHRI literature, each defined here and in the README ("Metrics").
+"""Trial metrics from the pHRI literature, each defined here and in docs/explanation/metrics.md.
 
 All are computed after the trial, vectorised over the log, from the arrays of
 the trial-file layout (DESIGN.md sec. 3).  Row k holds the state at step k and

@@ -13,7 +13,7 @@ HELP = "run (or resume) a study: acquisition, practice and evaluation trials, in
 
 
 def add_arguments(p):
-    p.add_argument("study", type=Path, help="the study file (TOML; see README, 'Study file')")
+    p.add_argument("study", type=Path, help="the study file (TOML; see docs/reference/study-file.md)")
     p.add_argument("--out", type=Path, required=True, help="output folder; re-run the same command to resume")
     p.add_argument("--workers", type=worker_count, default=None,
                    help=f"local worker processes, at most {WORKERS_PER_CPU} per CPU ({max_workers()} here; default: 1)")

@@ -95,7 +95,7 @@ def tables(summary: list[dict]) -> tuple[str, str, str]:
     md += ["| " + " | ".join(c) + " |" for c in cells]
     md.append("")
     md.append("Mean ± half-width of the 95 % confidence interval of the mean (Student's t). "
-              "RMS errors in mm; see README, 'Metrics'.")
+              "RMS errors in mm; definitions in docs/explanation/metrics.md.")
     return text, buf.getvalue(), "\n".join(md) + "\n"
 
 

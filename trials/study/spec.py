@@ -3,7 +3,7 @@
 Every message names the file and the key, e.g.
 ``study.toml: conditions[2].controller: unknown controller 'risk-avers' (did you mean 'risk-averse'?)``,
 and is raised before anything runs.  Keys beyond the contract are documented
-in the README ("Study file").
+in docs/reference/study-file.md.
 """
 
 from __future__ import annotations
