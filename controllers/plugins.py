@@ -5,44 +5,58 @@ name            alias  distance     Q (per axis: pos, vel)        theta
 ==============  =====  ===========  ============================  ===========
 lqr             a      Euclidean    diag(1e5, 1e4), eq. (5)       0
 risk-neutral    b      Mahalanobis  diag(1e-2, 1e-3), eq. (6)     0
-risk-averse     c      Mahalanobis  diag(1e-2, 1e-3)              -beta
-risk-seeking    d      Mahalanobis  diag(1e-2, 1e-3)              +beta
+risk-averse     c      Mahalanobis  diag(1e-2, 1e-3)              -risk |bound|
+risk-seeking    d      Mahalanobis  diag(1e-2, 1e-3)              +risk |bound|
 ==============  =====  ===========  ============================  ===========
 
 All use ``R = I`` and plan with the recursion of :mod:`assistlab.controllers.riccati`.
 
-Choice of beta
---------------
+Choice of theta: risk as a fraction of breakdown
+------------------------------------------------
 In SI units the risk term enters through ``W = B (R^-1 + theta Sigma_eps) B'``
 (with ``Sigma_u = B Sigma_eps B'``): what matters is the dimensionless
-``theta * Sigma_eps * R`` (R in N^-2), and near steady state the gains scale
-roughly by ``(1 + theta sigma_F^2 R)^-1/2``.  The paper's ``beta = 2e-7`` in SI
+``theta * Sigma_eps * R`` (R in N^-2).  The paper's ``beta = 2e-7`` in SI
 units would give ``theta sigma_F^2 R = 2e-5`` at a 10 N force spread: a
 0.001 % change, invisible; it must be in the paper's own (unstated) scaling.
 
 The force variance of a learned model depends on the people and on how many
-demonstrations disagree: our scripted pipeline gives force std of 0.2-3 N,
-real disagreements 10-20 N.  A fixed beta that shows on the first (0.05 N^-2)
-breaks down on the second, and one that suits the second (1e-3) changes the
-first by 0.06 %.  So the default is ``beta="auto"``:
+demonstrations disagree, so no fixed SI theta suits two models.  (c) and (d)
+therefore take ``risk`` (dimensionless, in [0, 1]) and use
 
-    beta = AUTO_FRACTION / max_k lambda_max(R^1/2 Sigma_eps[k] R^1/2),   AUTO_FRACTION = 0.5,
+    theta = -risk |theta*|  for (c),    theta = +risk |theta*|  for (d),      DEFAULT_RISK = 0.5,
 
-half of the closed-form admissible bound of the reference planned
-(:func:`assistlab.controllers.riccati.guaranteed_theta`).  Then ``R^-1 + theta Sigma_eps``
-stays positive definite, so no horizon can break down, and where the force
-variance peaks ``theta sigma_F^2 R`` is -0.5 for (c) and +0.5 for (d):
-steady-state gains of (c) about sqrt(2) = 1.41 times those of (b), of (d)
-about 0.82 times; where the force variance is a tenth of its peak, within
-about +-2.5 %.  (The spread follows the
-force variance relative to its peak, as in the paper's Fig. 10.)  A fixed SI
-beta can be passed instead, e.g. ``beta=1e-3`` N^-2 for force spreads of
-10-20 N (+5 % / -5 % at 10 N, +29 % / -15 % at 20 N, admissible at every horizon
-below 31.6 N); an explicit ``theta`` overrides both.
+where ``theta*`` is the bisected admissible bound of the plan actually used
+(:meth:`RiccatiController.admissible_theta`: this reference, horizon, weights
+and terminal cost): ``risk = 1`` is the edge of the "neurotic breakdown"
+(eq. (12)-(13): ``Pi[k+1]^-1 + W[k]`` stops being positive definite), so
+"risk-averse" means the same distance to breakdown for every participant.
+
+Measured on the demo's task model (``assistlab demo``, seed 1; bound
+theta* = -0.735 N^-2, about 3.3 times the closed-form ``-1 / max sigma_F^2``
+= -0.221 of :func:`assistlab.controllers.riccati.guaranteed_theta`), the
+position-gain ratios at each axis's force-variance peak are
+
+    ========  ==============  ==============  ==============  ==============
+    risk      (c)/(b) y-peak  (c)/(b) x-peak  (d)/(b) y-peak  (d)/(b) x-peak
+    ========  ==============  ==============  ==============  ==============
+    0.3       1.28            1.10            0.83            0.92
+    0.5       1.58            1.18            0.74            0.87
+    0.8       2.53            1.32            0.65            0.81
+    ========  ==============  ==============  ==============  ==============
+
+(the y peak, 4.53 N^2 at t = 3.26 s, is the model's largest force variance;
+the x peak is 1.95 N^2 at 6.62 s); tests/trials/study/test_demo_risk.py holds
+the default to (c)/(b) >= 1.3 at the largest peak.  Close to ``risk = 1`` the
+gains grow without bound near the step that breaks down.
+
+An explicit ``theta`` overrides ``risk``; ``beta`` (a positive number, N^-2,
+or ``"auto"``: half the closed-form bound, the previous default) gives
+``theta = -+beta`` instead.
 """
 
 from __future__ import annotations
 
+import hashlib
 import numbers
 
 import numpy as np
@@ -55,10 +69,17 @@ from assistlab.models.errors import InputError
 from assistlab.models.numeric import real_array
 from assistlab.models.reference import Reference
 
-#: default |theta| of (c) and (d): "auto", see the module docstring
-DEFAULT_BETA = "auto"
+#: default fraction of the admissible bound that (c) and (d) use as |theta|, see the module docstring
+DEFAULT_RISK = 0.5
+#: no fixed |theta| by default: (c), (d) take ``risk`` of the bound
+DEFAULT_BETA = None
 #: with ``beta="auto"``: beta = AUTO_FRACTION / max_k lambda_max(R Sigma_eps[k])
 AUTO_FRACTION = 0.5
+#: bisected bounds by problem (a digest of the plant, weights, covariances and terminal cost):
+#: the bisection replans ~20 times (~1 s at T = 12,000), and a study plans the same
+#: participant's model for (c), (d) and every repetition
+_BOUND_CACHE: dict[bytes, float] = {}
+_BOUND_CACHE_SIZE = 64
 
 _SOLVERS = ("auto", "axes", "direct")
 _TERMINALS = ("dare", "paper")
@@ -115,12 +136,14 @@ class RiccatiController(Controller):
         Input weight, N^-2; a number means ``R * I``.
     theta : float, optional
         Risk sensitivity of eq. (10)-(13), N^-2 (negative: risk-averse).  The
-        plugin's default when omitted: 0, -beta or +beta.
-    beta : "auto" or float
-        |theta| default for (c), (d), N^-2; see the module docstring.  "auto"
-        (default) takes AUTO_FRACTION of the closed-form admissible bound of the
-        reference planned (theta = 0 if it has no force variance at all, where
-        theta has no effect).
+        plugin's default when omitted: 0 for (a), (b); ``-+risk |theta*|`` for (c), (d).
+    risk : float, optional
+        (c), (d) only: |theta| as a fraction in [0, 1] of the admissible bound
+        ``theta*`` of the plan (module docstring); default ``DEFAULT_RISK``.
+        theta = 0 where the reference has no force variance (theta has no effect).
+    beta : None, "auto" or float
+        A fixed |theta| for (c), (d) instead of ``risk``, N^-2; "auto" takes
+        AUTO_FRACTION of the closed-form bound.  Default None (use ``risk``).
     full_covariance : bool
         Use the full 4x4 state covariance (symmetric inverse square root) and
         the full force covariance instead of their diagonals (Mahalanobis only).
@@ -151,6 +174,9 @@ class RiccatiController(Controller):
         The force covariance used, N^2.
     solver_ : str
         "axes" or "direct".
+    risk_bound_ : float
+        The admissible bound ``theta*`` that ``risk`` scaled (NaN when theta
+        did not come from ``risk``).
     K_hold_ : ndarray, shape (2, 4)
         The stationary gain at the last weights, held past the horizon.
     terminal_cost_ : ndarray, shape (4, 4)
@@ -161,15 +187,16 @@ class RiccatiController(Controller):
     #: "euclidean" (eq. 5) or "mahalanobis" (eq. 6)
     distance = "mahalanobis"
     #: sign of the default theta: -1 risk-averse, +1 risk-seeking, 0 neutral
-    risk = 0
+    risk_sign = 0
     default_wp = 1e-2
     default_wv = 1e-3
 
     def __init__(self, wp: float | None = None, wv: float | None = None, R=1.0, theta: float | None = None,
                  beta=DEFAULT_BETA, full_covariance: bool = False, feedforward: bool = False,
-                 solver: str = "auto", *, terminal: str = "dare"):
+                 solver: str = "auto", *, terminal: str = "dare", risk: float | None = None):
         try:
             self._configure(wp, wv, R, theta, beta, full_covariance, feedforward, solver)
+            self.risk = self._risk(risk)
             if not (isinstance(terminal, str) and terminal in _TERMINALS):
                 raise InputError(f"terminal must be one of {', '.join(_TERMINALS)}, got {_show(terminal)}")
             self.terminal = terminal
@@ -181,23 +208,23 @@ class RiccatiController(Controller):
         self.wp = self.default_wp if wp is None else _positive("wp", wp)
         self.wv = self.default_wv if wv is None else _positive("wv", wv)
         self.R = _weight_matrix(R)
-        if not (isinstance(beta, str) and beta == "auto"):
+        if beta is not None and not (isinstance(beta, str) and beta == "auto"):
             try:
                 beta = _positive("beta", beta)
             except InputError:
-                raise InputError(f"beta must be a positive number or \"auto\", got {_show(beta)}") from None
+                raise InputError(f"beta must be a positive number, \"auto\" or None, got {_show(beta)}") from None
         self.beta = beta
         if theta is not None:
             if isinstance(theta, (bool, np.bool_)) or not isinstance(theta, numbers.Real) \
                     or not np.isfinite(theta):
                 raise InputError(f"theta must be a finite number, got {_show(theta)}")
             theta = float(theta)
-            if self.risk == 0 and theta != 0.0:
+            if self.risk_sign == 0 and theta != 0.0:
                 raise InputError(f"{self.name} has theta = 0 (got {theta:g}); use risk-averse (theta < 0) "
                                  "or risk-seeking (theta > 0)")
-            if self.risk < 0 and not theta < 0:
+            if self.risk_sign < 0 and not theta < 0:
                 raise InputError(f"risk-averse needs theta < 0, got {theta:g}")
-            if self.risk > 0 and not theta > 0:
+            if self.risk_sign > 0 and not theta > 0:
                 raise InputError(f"risk-seeking needs theta > 0, got {theta:g}")
         self.theta = theta
         self.full_covariance = _flag("full_covariance", full_covariance)
@@ -218,17 +245,54 @@ class RiccatiController(Controller):
             return weights.mahalanobis_full(reference, self.wp, self.wv)
         return weights.mahalanobis_diag(reference, self.wp, self.wv)
 
-    def resolve_theta(self, reference: Reference) -> float:
-        """The theta used for ``reference``: the explicit one, or the plugin default."""
+    def _risk(self, risk) -> float | None:
+        if risk is None:
+            return DEFAULT_RISK if self.risk_sign else None
+        if isinstance(risk, (bool, np.bool_)) or not isinstance(risk, numbers.Real) or not 0.0 <= risk <= 1.0:
+            raise InputError(f"risk must be a number in [0, 1] (a fraction of the admissible bound), got {_show(risk)}")
+        if self.risk_sign == 0:
+            raise InputError(f"{self.name} has theta = 0; risk applies to risk-averse and risk-seeking")
+        return float(risk)
+
+    def resolve_theta(self, reference: Reference, A=None, B=None, problem=None) -> float:
+        """The theta used for ``reference``: the explicit one, or the plugin default.
+
+        The ``risk`` default needs the plant ``A, B`` (and the planning
+        ``problem`` of :meth:`_problem`, built here when omitted) for the bisected bound.
+        """
+        self.risk_bound_ = float("nan")
         if self.theta is not None:
             return self.theta
-        if self.risk == 0:
+        if self.risk_sign == 0:
             return 0.0
         beta = self.beta
         if isinstance(beta, str):
             bound = riccati.guaranteed_theta(self.R, weights.force_covariance(reference, self.full_covariance))
             beta = AUTO_FRACTION * abs(bound) if np.isfinite(bound) else 0.0
-        return self.risk * beta if beta else 0.0
+        elif beta is None:
+            if A is None or B is None:
+                raise TypeError("resolve_theta needs the plant A, B for the risk fraction of the bound")
+            if problem is None:
+                problem = self._problem(A, B, reference)
+            bound = self._cached_bound(A, B, problem)
+            self.risk_bound_ = bound
+            beta = self.risk * abs(bound) if np.isfinite(bound) else 0.0
+        return self.risk_sign * beta if beta else 0.0
+
+    def _cached_bound(self, A, B, problem) -> float:
+        """:meth:`_bound`, remembered per problem (the affine drift ``c`` does not change Pi)."""
+        Q, sigma_eps, _, blocks, use_axes = problem
+        problem = (Q, sigma_eps, None, blocks, use_axes)
+        h = hashlib.blake2b(digest_size=20)
+        for part in (A, B, self.R, Q, sigma_eps):
+            h.update(np.ascontiguousarray(part, dtype=float).tobytes())
+        h.update(repr((Q.shape, use_axes, getattr(self, "terminal", None), self.solver)).encode())
+        key = h.digest()
+        if key not in _BOUND_CACHE:
+            if len(_BOUND_CACHE) >= _BOUND_CACHE_SIZE:
+                _BOUND_CACHE.pop(next(iter(_BOUND_CACHE)))
+            _BOUND_CACHE[key] = self._bound(A, B, problem)
+        return _BOUND_CACHE[key]
 
     @staticmethod
     def _check_plant(A, B, dt, reference):
@@ -317,7 +381,7 @@ class RiccatiController(Controller):
         """
         A, B = self._check_plant(A, B, dt, reference)
         problem = self._problem(A, B, reference)
-        theta = self.resolve_theta(reference)
+        theta = self.resolve_theta(reference, A, B, problem)
         try:
             sol = self._solve(A, B, *problem, theta)
         except riccati.RiccatiBreakdown as exc:
@@ -391,7 +455,7 @@ class LQR(RiccatiController):
 
     name = "lqr"
     distance = "euclidean"
-    risk = 0
+    risk_sign = 0
     default_wp = 1e5
     default_wv = 1e4
 
@@ -400,21 +464,21 @@ class RiskNeutral(RiccatiController):
     """(b) Risk-neutral with the Mahalanobis distance, eq. (6): theta = 0."""
 
     name = "risk-neutral"
-    risk = 0
+    risk_sign = 0
 
 
 class RiskAverse(RiccatiController):
-    """(c) Risk-averse with the Mahalanobis distance: theta = -beta (stiffer where disagreement is expected)."""
+    """(c) Risk-averse with the Mahalanobis distance: theta = -risk |theta*| (stiffer where disagreement is expected)."""
 
     name = "risk-averse"
-    risk = -1
+    risk_sign = -1
 
 
 class RiskSeeking(RiccatiController):
-    """(d) Risk-seeking with the Mahalanobis distance: theta = +beta (softer where disagreement is expected)."""
+    """(d) Risk-seeking with the Mahalanobis distance: theta = +risk |theta*| (softer where disagreement is expected)."""
 
     name = "risk-seeking"
-    risk = +1
+    risk_sign = +1
 
 
 register(LQR, "a")

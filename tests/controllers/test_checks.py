@@ -30,7 +30,7 @@ def test_steady_state_equals_augmented_dare(name):
     # the risk-averse case really exercises an indefinite R~
     ctrl = controllers.get(name)
     _, Rt = checks.augmented_input(B, np.eye(2), -1e-3 if name == "risk-averse" else 1e-3, 100.0 * np.eye(2))
-    assert (np.linalg.eigvalsh(Rt)[0] < 0) == (ctrl.risk < 0)
+    assert (np.linalg.eigvalsh(Rt)[0] < 0) == (ctrl.risk_sign < 0)
 
 
 @pytest.mark.parametrize("name", [
@@ -77,12 +77,13 @@ def test_gains_writes_the_documented_file(ref_path, tmp_path, capsys):
     assert main(["gains", "--reference", str(ref_path), "--controller", "c", "--out", str(out)]) == 0
     data = load_npz(out)
     assert data["K"].shape == (2999, 2, 4)
-    s_max = np.einsum("tii->ti", Reference.load(ref_path).force_cov).max()
-    assert float(data["theta"]) == pytest.approx(-0.5 / s_max, rel=1e-12)
+    # the default risk = 0.5 of the bisected admissible bound of this plan
+    assert float(data["theta"]) == pytest.approx(0.5 * float(data["admissible_theta"]), rel=1e-12)
     assert str(data["controller"]) == "risk-averse"
     assert data["mean"].shape == (3000, 4) and data["t"].shape == (3000,)
     assert data["ff"].shape == (2999, 2) and data["Pi"].shape == (3000, 4, 4)
-    assert float(data["admissible_theta"]) < 2 * float(data["theta"])
+    s_max = np.einsum("tii->ti", Reference.load(ref_path).force_cov).max()
+    assert float(data["admissible_theta"]) < -1.0 / s_max       # beyond the closed-form sufficient bound
     planned = controllers.get("c").plan(A, B, refs.DT, Reference.load(ref_path))
     np.testing.assert_array_equal(data["K"], planned.K_)
     assert "risk-averse" in capsys.readouterr().out

@@ -7,7 +7,7 @@ import pytest
 import reference_builders as refs
 
 from assistlab import controllers
-from assistlab.controllers.plugins import DEFAULT_BETA, LQR, RiskAverse, RiskNeutral, RiskSeeking
+from assistlab.controllers.plugins import DEFAULT_BETA, DEFAULT_RISK, LQR, RiskAverse, RiskNeutral, RiskSeeking
 from assistlab.models.errors import InputError
 
 A, B = refs.plant()
@@ -71,10 +71,10 @@ def test_paper_defaults():
     for ctrl in (a, b, c, d):
         np.testing.assert_array_equal(ctrl.R, np.eye(2))
         assert not ctrl.full_covariance and not ctrl.feedforward
-    beta = 0.5 / np.einsum("tii->ti", ref.force_cov).max()     # "auto": half the closed-form bound
-    assert DEFAULT_BETA == "auto"
+    bound = controllers.admissible_theta(A, B, refs.DT, ref)   # risk 0.5 of the bisected bound
+    assert DEFAULT_BETA is None and DEFAULT_RISK == 0.5
     assert (a.theta_, b.theta_) == (0.0, 0.0)
-    assert c.theta_ == pytest.approx(-beta, rel=1e-12) and d.theta_ == pytest.approx(beta, rel=1e-12)
+    assert c.theta_ == pytest.approx(0.5 * bound, rel=1e-12) and d.theta_ == pytest.approx(-0.5 * bound, rel=1e-12)
     assert a.K_.shape == (299, 2, 4) and a.mean_.shape == (300, 4) and a.ff_.shape == (299, 2)
     np.testing.assert_array_equal(a.mean_, ref.mean)
     np.testing.assert_array_equal(a.ff_, 0.0)
@@ -83,7 +83,7 @@ def test_paper_defaults():
 def test_beta_auto_is_a_fraction_of_the_closed_form_bound():
     ref = refs.random_reference(300, seed=2, force_peak=20.0, force_correlation=0.5)
     R = np.array([[2.0, 0.3], [0.3, 1.0]])
-    c = controllers.get("c", R=R, full_covariance=True).plan(A, B, refs.DT, ref)
+    c = controllers.get("c", R=R, full_covariance=True, beta="auto").plan(A, B, refs.DT, ref)
     lam = max(np.linalg.eigvals(R @ s).real.max() for s in ref.force_cov)
     assert c.theta_ == pytest.approx(-0.5 / lam, rel=1e-12)
     d = controllers.get("d", beta=2e-3).plan(A, B, refs.DT, ref)
@@ -132,9 +132,8 @@ def test_bad_parameters_are_input_errors(name, params, match):
     ({"wp": "abc"}, "wp must be a positive number, got 'abc'"),
     ({"wv": [1e-3]}, r"wv must be a positive number, got \[0.001\]"),
     ({"wv": float("nan")}, "wv must be a positive number, got nan"),
-    ({"beta": "abc"}, "beta must be a positive number or \"auto\", got 'abc'"),
-    ({"beta": None}, "beta must be a positive number or \"auto\", got None"),
-    ({"beta": float("nan")}, "beta must be a positive number or \"auto\", got nan"),
+    ({"beta": "abc"}, "beta must be a positive number, \"auto\" or None, got 'abc'"),
+    ({"beta": float("nan")}, "beta must be a positive number, \"auto\" or None, got nan"),
     ({"theta": "-0.1"}, "theta must be a finite number, got '-0.1'"),
     ({"theta": float("nan")}, "theta must be a finite number, got nan"),
     ({"solver": None}, "solver must be one of auto, axes, direct, got None"),
@@ -346,9 +345,11 @@ def test_mahalanobis_gains_fall_where_variance_rises(claims):
     cs = np.concatenate([[0.0], np.cumsum(prec)])
     k = np.arange(T - 1 - END)
     coming = (cs[k + 1000] - cs[k]) / 1000.0
-    for name in ("risk-neutral", "risk-averse", "risk-seeking"):
+    # (c) and (d) also follow the force variance (up to 1.77x and 0.73x (b)'s gain at the 9 s bump
+    # with the default risk = 0.5): the position-variance correlation is weaker there
+    for name, least in (("risk-neutral", 0.8), ("risk-averse", 0.65), ("risk-seeking", 0.75)):
         Kx = P[name].K_[: T - 1 - END, 0, 0]
-        assert np.corrcoef(Kx, coming)[0, 1] > 0.8, name
+        assert np.corrcoef(Kx, coming)[0, 1] > least, name
         t_min = t[np.argmin(Kx)]
         assert 3.0 < t_min < 5.0, (name, t_min)     # the lowest gain precedes the variance peak (5 s)
         assert Kx.min() < 0.6 * Kx[:1000].min()
@@ -375,8 +376,9 @@ def test_spread_largest_where_force_variance_high_and_small_where_low(claims):
     low |= (cs[k + 2500] - cs[k]) / 2500 <= 2.5                # ...or within the coming 2.5 s
     low &= std[:n] <= 2.5
     assert low.sum() > 3000
-    assert at_bump.min() > 0.04 and at_bump.max() > 0.1
-    assert spread[low].max() < 0.03
+    # default risk = 0.5 of the bisected bound: (c) - (d) up to 1.03 of (b) at the bump, 0.05 elsewhere
+    assert at_bump.min() > 0.1 and at_bump.max() > 0.5
+    assert spread[low].max() < 0.06
     assert at_bump.max() > 10 * spread[low].max()
     assert t[np.argmax(spread)] == pytest.approx(9.0, abs=1.0)
 
@@ -386,7 +388,7 @@ def test_default_beta_plans_realistic_references(seed):
     """Force std 2 N up to 25 N in disagreement segments, 20 s: the defaults never break down."""
     ref = refs.random_reference(20000, seed=seed, force_peak=25.0)
     c = controllers.get("risk-averse").plan(A, B, refs.DT, ref)
-    assert controllers.admissible_theta(A, B, refs.DT, ref) < 2 * c.theta_ < 0
+    assert c.theta_ == pytest.approx(0.5 * controllers.admissible_theta(A, B, refs.DT, ref), rel=1e-12)
     fixed = controllers.get("risk-averse", beta=1e-3).plan(A, B, refs.DT, ref)   # the SI alternative
     assert fixed.theta_ == -1e-3
 

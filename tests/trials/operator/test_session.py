@@ -12,6 +12,8 @@ import pytest
 from assistlab.app.input_devices import KeyboardInput, MouseInput
 from assistlab.app.track import Track
 from assistlab.app.window import COLORS, Window
+from assistlab.app.world import discrete_model
+from assistlab.controllers import admissible_theta
 from assistlab.models.reference import Reference
 from assistlab.trials.cli.main import main
 from assistlab.trials.loop import run_trial
@@ -368,9 +370,9 @@ def _keys_1_to_4(window, theta):
 @pytest.mark.parametrize("theta", [-1e-3, 2e-3])
 def test_play_theta_goes_to_the_controller_of_its_sign_and_every_key_still_switches(window, theta):
     planned = _keys_1_to_4(window, theta)
-    # the other of (c), (d) keeps beta="auto": half the closed-form bound 1 / (R sigma_F^2),
-    # R = 1 N^-2 and the track reference's force variance 4 N^2 on both axes
-    auto = 0.5 / (1.0 * 4.0)
+    # the other of (c), (d) keeps its default: risk 0.5 of the bisected admissible bound
+    A, B = discrete_model(dt=1e-3)
+    auto = 0.5 * abs(admissible_theta(A, B, 1e-3, track_reference(window.track)))
     expected = {"lqr": 0.0, "risk-neutral": 0.0,
                 "risk-averse": theta if theta < 0 else -auto, "risk-seeking": theta if theta > 0 else auto}
     assert planned == pytest.approx(expected, rel=1e-12, abs=0)
