@@ -221,6 +221,12 @@ class ForwardPhase:
         # phase within a state: t_i(o) = mu_t + S_to S_oo^-1 (o - mu_o), clipped to mu_t +- 2 sigma_t
         self._slope = np.linalg.solve(S_oo, S[:, idx, 0:1])[:, :, 0]    # (K, d)
         self._offset = mu[:, 0] - np.einsum("kj,kj->k", self._slope, self._mu_o)
+        # the default (x, y): the 2x2 whitening and the slope as flat arrays, fewer NumPy calls a step
+        self._xy = self.observe == ("x", "y")
+        if self._xy:
+            self._l11, self._l21, self._l22 = self._Linv[:, 0, 0], self._Linv[:, 1, 0], self._Linv[:, 1, 1]
+            self._mx, self._my = self._mu_o[:, 0].copy(), self._mu_o[:, 1].copy()
+            self._sx, self._sy = self._slope[:, 0].copy(), self._slope[:, 1].copy()
         sd_t = np.sqrt(S[:, 0, 0])
         self._mu_t = mu[:, 0].copy()
         self._t_lo = np.clip(mu[:, 0] - 2 * sd_t, 0.0, model.duration)
@@ -234,6 +240,7 @@ class ForwardPhase:
             mean_updates = model.frame / np.maximum(1.0 - a, 1e-12) / self.period    # mean stay, updates
             mean_updates = np.minimum(mean_updates, 10.0 * model.duration / self.period)
             n = np.maximum(1, np.floor(min_fraction * mean_updates)).astype(int)
+            n[-1] = 1                                  # the last state lasts as long as it needs
             q = 1.0 - n / np.maximum(mean_updates, n)
         q[-1] = 1.0                                    # the last state is absorbing
         self._state_of = np.repeat(np.arange(K), n)    # stage -> state
@@ -243,6 +250,7 @@ class ForwardPhase:
         self._stay = stay
         self._move = 1.0 - stay
         self._stay[-1], self._move[-1] = 1.0, 0.0
+        self._move_on = self._move[:-1].copy()
         self._first = np.concatenate([[0], np.cumsum(n)[:-1]])
         self.stages = n
         self._n_stages = int(n.sum())
@@ -262,20 +270,28 @@ class ForwardPhase:
     def log_emission(self, o: np.ndarray) -> np.ndarray:
         """``log N(o | mu_o,i, S_oo,i)`` of the observed features of ``o (6,)``, up to a constant common
         to all states, shape (K,)."""
+        if self._xy:
+            dx = o[0] - self._mx
+            dy = o[1] - self._my
+            y1 = self._l11 * dx
+            y2 = self._l21 * dx
+            y2 += self._l22 * dy
+            return self._log_norm - 0.5 * (y1 * y1 + y2 * y2)
         y = np.einsum("kij,kj->ki", self._Linv, o[self._obs] - self._mu_o)
         return self._log_norm - 0.5 * np.einsum("ki,ki->k", y, y)
 
     def step(self, o: np.ndarray) -> np.ndarray:
         """One forward update with observation ``o (6,)``; returns the stage posterior (normalised)."""
         logb = self.log_emission(o)
-        b = np.exp(logb - logb.max())[self._state_of]
+        logb -= logb.max()
+        b = np.exp(logb, out=logb)[self._state_of]
         alpha = self._alpha
         if alpha is None:
             pred = np.zeros(self._n_stages)
             pred[0] = 1.0
         else:
             pred = alpha * self._stay
-            pred[1:] += alpha[:-1] * self._move[:-1]
+            pred[1:] += alpha[:-1] * self._move_on
             if self.restart:
                 pred *= 1.0 - self.restart
                 pred[0] += self.restart
@@ -292,8 +308,13 @@ class ForwardPhase:
         """Update with ``o = [x, y, vx, vy, u_x, u_y]``; returns ``(tau, rate)``."""
         o = np.asarray(o, dtype=float)
         alpha = self.step(o)
-        gamma = np.bincount(self._state_of, weights=alpha, minlength=self.model.n_states)
-        t_i = np.clip(self._offset + self._slope @ o[self._obs], self._t_lo, self._t_hi)
+        gamma = np.add.reduceat(alpha, self._first)
+        if self._xy:
+            t_i = self._offset + self._sx * o[0]
+            t_i += self._sy * o[1]
+        else:
+            t_i = self._offset + self._slope @ o[self._obs]
+        np.minimum(np.maximum(t_i, self._t_lo, out=t_i), self._t_hi, out=t_i)
         tau = float(gamma @ t_i)
         self.gamma = gamma
         dtau = tau - self.tau
