@@ -83,6 +83,15 @@ DISAGREEMENT = (
     {"kind": "offset", "s0": 0.17, "s1": 0.36, "offset": 0.015},
 )
 
+#: a deviation no demonstration showed (``intent = "novel"`` in evaluation): on the stem
+#: (arc length 2-10 cm), where the second run did not leave the path, the person leans up to
+#: 1.2 cm to the right (outside the 1 cm half-corridor), and later hesitates in the bowl
+#: (a 0.4 s pause at 7 s, where the demonstrations kept the nominal pace)
+NOVEL_DEVIATION = (
+    {"kind": "offset", "s0": 0.02, "s1": 0.10, "offset": -0.012},
+    {"kind": "pause", "t": 7.0, "duration": 0.4},
+)
+
 PROFILES: dict[str, HumanParams] = {
     "leader": HumanParams(),
     "disagreeing": HumanParams(segments=DISAGREEMENT),

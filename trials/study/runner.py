@@ -39,12 +39,12 @@ from assistlab.models.errors import InputError
 from assistlab.models.fileio import atomic_write_text, ensure_writable_dir, load_npz
 from assistlab.models.reference import Reference
 from assistlab.models.task_model import TaskModel, fit_task_model
-from assistlab.trials.humans import DISAGREEMENT
+from assistlab.trials.humans import DISAGREEMENT, profile_params
 from assistlab.trials.loop import run_trial
 from assistlab.trials.study.progress import Progress
 from assistlab.trials.study.results import ResultsFile
 from assistlab.trials.study.schedule import TrialSpec, condition_order, trial_seed
-from assistlab.trials.study.spec import Study
+from assistlab.trials.study.spec import Condition, Study
 
 MANIFEST = "manifest.json"
 RESULTS = "trials.csv"
@@ -87,20 +87,37 @@ def plan_evaluation(study: Study, index: int) -> list[TrialSpec]:
     return specs
 
 
+def _condition(study: Study, spec: TrialSpec) -> Condition | None:
+    """The condition of a practice or evaluation trial (None in acquisition)."""
+    if spec.phase == "acquisition":
+        return None
+    return next((c for c in study.conditions if c.name == spec.condition), None)
+
+
 def _human_params(study: Study, spec: TrialSpec) -> dict:
+    """The scripted person's parameters: acquisition run 2 disagrees; evaluation follows the intent.
+
+    ``"as-demonstrated"``: the participant's own way (run 1's); ``"alternative"``: run 2's
+    disagreement segments instead; ``"novel"``: the participant's own segments plus the
+    condition's deviation, which no demonstration showed.
+    """
     p = study.participants[spec.participant_index]
     params = dict(p.params)
-    if spec.phase == "acquisition" and spec.order == 1:
-        params["segments"] = [dict(s) for s in (p.disagreement if p.disagreement is not None else DISAGREEMENT)]
+    disagreement = [dict(s) for s in (p.disagreement if p.disagreement is not None else DISAGREEMENT)]
+    cond = _condition(study, spec)
+    intent = cond.intent if cond is not None else None
+    if (spec.phase == "acquisition" and spec.order == 1) or intent == "alternative":
+        params["segments"] = disagreement
+    elif intent == "novel":
+        own = profile_params(p.human, **params).segments
+        params["segments"] = [dict(s) for s in own] + cond.deviation_segments()
     return params
 
 
 def controller_params(study: Study, spec: TrialSpec) -> dict:
     """The plugin parameters of the trial's condition (none in acquisition)."""
-    for c in study.conditions:
-        if c.name == spec.condition and spec.phase != "acquisition":
-            return c.controller_params()
-    return {}
+    cond = _condition(study, spec)
+    return cond.controller_params() if cond is not None else {}
 
 
 def fresh_folder(out, spec: TrialSpec) -> Path:
@@ -114,8 +131,10 @@ def fresh_folder(out, spec: TrialSpec) -> Path:
 
 def trial_info(study: Study, spec: TrialSpec) -> dict:
     """The trial properties stored with its log and recording."""
+    cond = _condition(study, spec)
     return {"study": study.name, "participant": spec.participant, "condition": spec.condition,
-            "phase": spec.phase, "repetition": spec.repetition, "trial_index": spec.order}
+            "phase": spec.phase, "repetition": spec.repetition, "trial_index": spec.order,
+            "intent": cond.intent if cond is not None else "acquisition"}
 
 
 def trial_row(spec: TrialSpec, result) -> dict:

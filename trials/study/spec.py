@@ -17,10 +17,15 @@ from pathlib import Path
 
 from assistlab import controllers
 from assistlab.models.errors import InputError
-from assistlab.trials.humans import PROFILES, profile_params
+from assistlab.trials.humans import NOVEL_DEVIATION, PROFILES, profile_params
 from assistlab.trials.loop import MAX_TIME_LIMIT
 
 ORDERS = ("sequential", "random", "latin-square")
+#: what a scripted participant intends in evaluation (and practice): the way of acquisition run 1
+#: (the profile's own), the other variant the demonstrations showed where they disagreed (run 2's
+#: disagreement segments: the binary choice of the paper's Fig. 5), or a deviation the model never
+#: saw (``deviation`` segments, default :data:`assistlab.trials.humans.NOVEL_DEVIATION`)
+INTENTS = ("as-demonstrated", "alternative", "novel")
 MAX_STATES = 200
 OPERATOR = "operator"
 
@@ -28,8 +33,8 @@ _SECTIONS = {
     "study": {"name", "seed", "description"},
     "participants": {"id", "human", "params", "disagreement"},
     "acquisition": {"states"},
-    "conditions": {"name", "controller", "theta", "params"},
-    "evaluation": {"repetitions", "order", "practice", "time_limit"},
+    "conditions": {"name", "controller", "theta", "params", "risk", "intent", "deviation"},
+    "evaluation": {"repetitions", "order", "practice", "time_limit", "intent"},
 }
 
 
@@ -50,18 +55,29 @@ class Participant:
 
 @dataclass(frozen=True)
 class Condition:
-    """An evaluation condition: a controller with optional theta and plugin parameters."""
+    """An evaluation condition: a controller with optional theta, risk and plugin parameters,
+    and what the scripted participant intends (:data:`INTENTS`)."""
 
     name: str
     controller: str
     theta: float | None = None
     params: dict = field(default_factory=dict)
+    risk: float | None = None
+    intent: str = "as-demonstrated"
+    #: the segments a "novel" intent adds to the participant's own (None: NOVEL_DEVIATION)
+    deviation: tuple | None = None
 
     def controller_params(self) -> dict:
         p = dict(self.params)
         if self.theta is not None:
             p["theta"] = self.theta
+        if self.risk is not None:
+            p["risk"] = self.risk
         return p
+
+    def deviation_segments(self) -> list[dict]:
+        """The segments of a "novel" intent."""
+        return [dict(s) for s in (self.deviation if self.deviation is not None else NOVEL_DEVIATION)]
 
 
 @dataclass(frozen=True)
@@ -140,6 +156,14 @@ def _plain_name(src, key, value):
     return value
 
 
+def _intent(src, key, value):
+    if value not in INTENTS:
+        close = difflib.get_close_matches(str(value), INTENTS, n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        _fail(src, key, f"must be one of {', '.join(INTENTS)}, got {value!r}{hint}")
+    return value
+
+
 def load_study(path) -> Study:
     """Read and validate a study file.
 
@@ -212,6 +236,8 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "") -> Study:
         # a 12 s execution fitted at 50 Hz has ~600 frames: more states than that cannot be fitted
         _fail(src, "acquisition.states", f"must be at most {MAX_STATES}, got {states}")
 
+    ev = _table(src, "evaluation", doc.get("evaluation", {}))
+    default_intent = _intent(src, "evaluation.intent", ev.get("intent", "as-demonstrated"))
     conditions = []
     clist = _tables(src, "conditions", doc["conditions"], "[[conditions]]")
     for i, c in enumerate(clist):
@@ -228,7 +254,21 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "") -> Study:
         params = c.get("params", {})
         if not isinstance(params, dict):
             _fail(src, f"{where}.params", "must be a table of controller parameters")
-        cond = Condition(cname, ctrl, theta, dict(params))
+        risk = None if "risk" not in c else _number(src, f"{where}.risk", c["risk"])
+        if "risk" in c and "risk" in params:
+            _fail(src, f"{where}.params.risk", "risk is given twice: keep conditions[].risk only")
+        intent = _intent(src, f"{where}.intent", c["intent"]) if "intent" in c else default_intent
+        deviation = c.get("deviation")
+        if deviation is not None:
+            if intent != "novel":
+                _fail(src, f"{where}.deviation", f"applies to intent = \"novel\" only (this condition's is {intent!r})")
+            _segments(src, f"{where}.deviation", deviation)
+            try:
+                profile_params("leader", segments=deviation)
+            except InputError as exc:
+                _fail(src, f"{where}.deviation", str(exc).replace("human 'leader': ", ""))
+            deviation = tuple(dict(seg) for seg in deviation)
+        cond = Condition(cname, ctrl, theta, dict(params), risk, intent, deviation)
         try:
             controllers.get(ctrl, **cond.controller_params())
         except InputError as exc:
@@ -237,7 +277,6 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "") -> Study:
             _fail(src, f"{where}.name", f"duplicate condition name '{cname}'")
         conditions.append(cond)
 
-    ev = _table(src, "evaluation", doc.get("evaluation", {}))
     _unknown_keys(src, "evaluation", ev, _SECTIONS["evaluation"])
     repetitions = _int(src, "evaluation.repetitions", ev.get("repetitions", 1), 1)
     order = ev.get("order", "sequential")
