@@ -60,8 +60,9 @@ per second of task: over the physics steps k of the control period,
 with ``dt = 1 ms``, ``u_h``, ``u_r`` the forces applied over step k (N), and
 ``e`` the error of the state the step reaches (m): ``error_to="intent"``
 (default) the distance to where the person means to be at that time
-(``||pos - intent_pos||``); ``"track"`` the lateral distance to the track's
-centre line.  ``reward_weights`` default ``{"human": 1.0, "error": 1000.0,
+(``||pos - intent_pos||``); ``"track"`` the lateral error to the track's
+centre line (``|lateral|`` of :meth:`assistlab.app.track.Track.project`, as in the
+metrics' ``rms_lateral_error``; one projection per step, about 0.1-1 ms).  ``reward_weights`` default ``{"human": 1.0, "error": 1000.0,
 "robot": 0.1}`` (1/N, 1/m, 1/N: 1 N of the person's force costs as much as
 1 mm of error or 10 N of the robot's), so the return is about minus
 ``duration x (human_effort_mean + 1000 x mean error + 0.1 x robot_effort_mean)``
@@ -140,9 +141,7 @@ Example: the four baselines, one episode each
 from gymnasium.envs.registration import register, registry
 
 from assistlab.trials.env.policy import ControllerPolicy
-from assistlab.trials.env.ptrack import OBS_FIELDS, OBS_SIZE, OBS_SLICES, REWARD_WEIGHTS, PTrackEnv
-
-ENV_ID = "assistlab/PTrack-v0"
+from assistlab.trials.env.ptrack import ENV_ID, OBS_FIELDS, OBS_SIZE, OBS_SLICES, REWARD_WEIGHTS, PTrackEnv
 
 if ENV_ID not in registry:
     register(id=ENV_ID, entry_point="assistlab.trials.env.ptrack:PTrackEnv")

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import time
+import weakref
 from dataclasses import asdict
 from pathlib import Path
 
@@ -69,6 +70,7 @@ ERROR_TARGETS = ("intent", "track")
 PHASES = ("time",)
 DEFAULT_CONTROL_PERIOD = 0.01   #: s, 10 physics steps
 RENDER_FPS = 50                 #: frames per second of simulated time in "human" mode
+ENV_ID = "assistlab/PTrack-v0"
 
 
 def _number(value) -> bool:
@@ -198,6 +200,8 @@ class PTrackEnv(gym.Env):
         self.error_to = error_to
         self.phase = phase
         self.record = Path(record) if record is not None else None
+        if self.record is not None and not self.record.is_dir():
+            raise InputError(f"record: {self.record} is not a folder (episodes are written into it)")
         self.render_size = tuple(int(v) for v in render_size)
         # a person and a time limit are checked now (and the log's length known) rather than at the first reset
         trial_person(human, self.track, 0, DT, self._draw_params(0), time_limit)
@@ -205,9 +209,9 @@ class PTrackEnv(gym.Env):
         self.action_space = gym.spaces.Box(-ROBOT_FORCE_MAX, ROBOT_FORCE_MAX, (2,), np.float64)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float64)
         self._ref_rows = _reference_rows(self.reference)
-        self._window = None
         self._episodes = 0
         self._recorder = None
+        self._flushed = 0
         self._active = False
         self.metrics: dict | None = None
 
@@ -382,13 +386,35 @@ class PTrackEnv(gym.Env):
 
     # -- recording ----------------------------------------------------------------
     def _begin_recording(self) -> None:
-        pass
+        """Open ``episode-{i:05d}.rrd`` in the ``record`` folder (the layout of ``run_trial``'s recordings)."""
+        self._recorder = None
+        if self.record is None:
+            return
+        # here, not at the top: rerun takes seconds to import, and only recording environments need it
+        from assistlab.trials.recording.writer import Recorder
+        index = self._episodes
+        self._episodes += 1
+        recorder = Recorder(self.record / f"episode-{index:05d}.rrd", properties={"episode": index, "env": ENV_ID})
+        recorder.begin(self.info, self.track, self.reference, None)
+        self._recorder, self._flushed = recorder, 0
 
     def _record_rows(self) -> None:
-        pass
+        recorder = self._recorder
+        if recorder is not None and self._rows - self._flushed >= recorder.chunk_steps:
+            recorder.chunk(self._log_view.views(self._rows), self._flushed, self._rows)
+            self._flushed = self._rows
 
     def _end_recording(self, complete: bool) -> None:
-        pass
+        """Close the episode's recording: complete with the metrics, or ``interrupted`` (reset or close mid-episode)."""
+        recorder, self._recorder = self._recorder, None
+        if recorder is None:
+            return
+        n = self._rows
+        if complete:
+            recorder.chunk(self._log_view.views(n), self._flushed, n, last=True)
+            recorder.end(self._log_view.views(n, extra=self.trial_log()), self.metrics, complete=True)
+        else:
+            recorder.end(self._log_view.views(n), None, complete=False)
 
     # -- rendering ----------------------------------------------------------------
     def _scene(self) -> SceneState:
@@ -409,14 +435,12 @@ class PTrackEnv(gym.Env):
         if self.render_mode is None:
             gym.logger.warn("PTrack-v0: render() without a render_mode; make the env with render_mode='rgb_array'")
             return None
-        if self._window is None:
-            self._window = Window(self.track, self.reference, render_mode=self.render_mode, size=self.render_size,
-                                  title="assistlab PTrack-v0")
+        window = _shared_window(self)
         if self.render_mode == "rgb_array":
-            self._window.draw(self._scene())
-            return self._window.pixels()
+            window.draw(self._scene())
+            return window.pixels()
         # "human": at most RENDER_FPS frames per simulated second, paced to the wall clock
-        self._window.events()
+        window.events()
         k = self._k
         if self._last_frame_k is not None and k - self._last_frame_k < 1.0 / (RENDER_FPS * DT):
             return None
@@ -426,16 +450,48 @@ class PTrackEnv(gym.Env):
         ahead = k * DT - (now - self._wall_start)
         if ahead > 0:
             time.sleep(ahead)
-        self._window.draw(self._scene())
+        window.draw(self._scene())
         self._last_frame_k = k
         return None
 
     def close(self):
         self._end_recording(complete=False)
-        if self._window is not None:
-            self._window.close()
-            self._window = None
+        _release_window(self)
         super().close()
+
+
+#: pygame has one display per process: the environments of a process that render share one
+#: Window (each draws its own scene, size, track and reference into it, then reads its frame)
+_WINDOW: dict = {"window": None, "mode": None, "users": weakref.WeakSet()}
+
+
+def _shared_window(env: PTrackEnv) -> Window:
+    window = _WINDOW["window"]
+    if window is not None and window.closed:      # the person closed the "human" window
+        window = _WINDOW["window"] = None
+    if window is None:
+        window = Window(env.track, env.reference, render_mode=env.render_mode, size=env.render_size,
+                        title="assistlab PTrack-v0")
+        _WINDOW.update(window=window, mode=env.render_mode)
+    elif _WINDOW["mode"] != env.render_mode:
+        raise InputError(f"PTrack-v0: a process renders in one mode; this one already renders {_WINDOW['mode']!r}")
+    _WINDOW["users"].add(env)
+    if env.render_mode == "rgb_array" and window.size != env.render_size:
+        window.resize(env.render_size)
+    if window.track != env.track or window.reference is not env.reference:
+        window.track = env.track
+        window.set_reference(env.reference)     # rebuilds the static layer (track and tube)
+    return window
+
+
+def _release_window(env: PTrackEnv) -> None:
+    users = _WINDOW["users"]
+    if env not in users:
+        return
+    users.discard(env)
+    if not users and _WINDOW["window"] is not None:
+        _WINDOW["window"].close()
+        _WINDOW.update(window=None, mode=None)
 
 
 def _jsonable(params) -> dict:

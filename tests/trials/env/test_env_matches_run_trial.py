@@ -1,0 +1,99 @@
+"""At a 1 ms control period a plugin's episode in PTrack-v0 is run_trial's trial (issue 16 item 2).
+
+run_trial is the independent implementation here: its own loop (assistlab.trials.loop._simulate)
+calls the controller inside; the environment gets the same force from outside, through
+ControllerPolicy and the observation.  Same controller, person and seed: the trajectory must
+agree to 1e-12 m (it is in fact bit for bit), the forces too, and the metrics.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from assistlab.app.world import DAMPING, DT, MASS
+from assistlab.trials.env import ControllerPolicy, PTrackEnv
+from assistlab.trials.loop import run_trial
+
+
+def episode(env, policy, seed):
+    obs, _ = env.reset(seed=seed)
+    steps = 0
+    while True:
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+        steps += 1
+        if terminated or truncated:
+            return env.unwrapped.trial_log(), info["metrics"], terminated, truncated, steps
+
+
+def assert_same_trial(log, metrics, result):
+    ref = result.log
+    assert log["t"].shape == ref["t"].shape
+    for key in ("t", "pos", "vel", "force_human"):
+        np.testing.assert_allclose(log[key], ref[key], rtol=0, atol=1e-12, err_msg=key)
+    # the last row's robot force is never applied: the environment holds its last action there,
+    # run_trial logs its controller's answer at that state
+    np.testing.assert_allclose(log["force_robot"][:-1], ref["force_robot"][:-1], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(log["intent_pos"], ref["intent_pos"])
+    assert set(result.metrics) <= set(metrics)
+    for key, value in result.metrics.items():
+        if math.isnan(value):
+            assert math.isnan(metrics[key]), key
+        else:
+            assert metrics[key] == pytest.approx(value, rel=1e-12, abs=1e-15), key
+
+
+def eq3_residual(log):
+    """max |xi[k+1] - A xi[k] - B u[k]| of eq. (3), per axis, over the applied rows."""
+    pos, vel = log["pos"], log["vel"]
+    u = log["force_human"] + log["force_robot"]
+    return max(np.abs(pos[1:] - pos[:-1] - DT * vel[:-1]).max(),
+               np.abs(vel[1:] - (1 - DAMPING * DT / MASS) * vel[:-1] - DT / MASS * u[:-1]).max())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller, params, human", [
+    ("lqr", {}, "leader"),
+    ("risk-neutral", {}, "disagreeing"),
+    ("risk-averse", {"feedforward": True}, "delayed"),
+    ("risk-seeking", {}, "leader"),
+    ("none", {}, "delayed"),
+])
+def test_plugin_episode_equals_run_trial(track_reference, controller, params, human):
+    env = PTrackEnv(reference=track_reference, control_period=DT, human=human)
+    log, metrics, terminated, truncated, steps = episode(env, ControllerPolicy(env, controller, **params), seed=7)
+    result = run_trial(controller, human=human, reference=track_reference, seed=7, controller_params=params)
+    assert terminated and not truncated and result.metrics["reached_goal"] == 1.0
+    assert steps == len(log["t"]) - 1        # one action per applied row
+    assert_same_trial(log, metrics, result)
+    assert eq3_residual(log) < 1e-12
+
+
+def test_time_limit_truncates_as_run_trial(track_reference):
+    """A 1.5 s limit: the episode is truncated with run_trial's rows, a delayed person (its buffer) included."""
+    env = PTrackEnv(reference=track_reference, control_period=DT, human="delayed", time_limit=1.5)
+    log, metrics, terminated, truncated, steps = episode(env, ControllerPolicy(env, "risk-averse"), seed=3)
+    result = run_trial("risk-averse", human="delayed", reference=track_reference, seed=3, time_limit=1.5)
+    assert truncated and not terminated and metrics["reached_goal"] == 0.0
+    assert len(log["t"]) == round(1.5 / DT) + 1 == steps
+    assert_same_trial(log, metrics, result)
+    # truncated: every row's forces were applied, the last robot force too
+    np.testing.assert_allclose(log["force_robot"], result.log["force_robot"], rtol=0, atol=1e-12)
+
+
+def test_ten_ms_period_holds_the_action(track_reference):
+    """At 10 ms the device renders the held action (saturated, plus the wall) on ten physics steps."""
+    env = PTrackEnv(reference=track_reference, human="leader", time_limit=1.0)
+    obs, _ = env.reset(seed=1)
+    actions = [np.array([3.0 * np.sin(i), -2.0 + 0.1 * i]) for i in range(20)]
+    for a in actions:
+        env.step(a)
+    log = env.trial_log()
+    assert len(log["t"]) == 200
+    np.testing.assert_array_equal(log["force_robot"], np.repeat(np.array(actions), 10, axis=0))
+    assert eq3_residual(log) < 1e-12
+    # an action outside the 60 N disc is saturated in norm by the device, as a plugin's force is
+    env.step(np.array([120.0, 0.0]))
+    np.testing.assert_allclose(env.trial_log()["force_robot"][-10:], [[60.0, 0.0]] * 10, rtol=0, atol=1e-12)
