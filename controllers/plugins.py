@@ -61,7 +61,7 @@ import numbers
 
 import numpy as np
 
-from assistlab.controllers import riccati, weights
+from assistlab.controllers import phase_plan, riccati, weights
 from assistlab.controllers.base import Controller
 from assistlab.controllers.registry import get as _registry_get
 from assistlab.controllers.registry import register
@@ -162,6 +162,12 @@ class RiccatiController(Controller):
         fade towards the end of the horizon; "paper" ``Pi[T-1] = Q[T-1]``, one
         step's weight, as in eq. (9).  Either way, past the horizon the loop
         holds the stationary gain ``K_hold_`` towards the last mean.
+    phase : {"time", "hmm", "path"}
+        How the plan is indexed in the loop: "time" (default, the paper's) by
+        the clock; "hmm" by the phase that the task model's HMM estimates
+        online (the reference must hold it: a task model's does), "path" by
+        the nearest point of the mean path; see
+        :mod:`assistlab.controllers.phase_plan`.
 
     Attributes (after :meth:`plan`)
     -------------------------------
@@ -193,13 +199,16 @@ class RiccatiController(Controller):
 
     def __init__(self, wp: float | None = None, wv: float | None = None, R=1.0, theta: float | None = None,
                  beta=DEFAULT_BETA, full_covariance: bool = False, feedforward: bool = False,
-                 solver: str = "auto", *, terminal: str = "dare", risk: float | None = None):
+                 solver: str = "auto", *, terminal: str = "dare", risk: float | None = None, phase: str = "time"):
         try:
             self._configure(wp, wv, R, theta, beta, full_covariance, feedforward, solver)
             self.risk = self._risk(risk)
             if not (isinstance(terminal, str) and terminal in _TERMINALS):
                 raise InputError(f"terminal must be one of {', '.join(_TERMINALS)}, got {_show(terminal)}")
             self.terminal = terminal
+            if not (isinstance(phase, str) and phase in phase_plan.PHASES):
+                raise InputError(f"phase must be one of {', '.join(phase_plan.PHASES)}, got {_show(phase)}")
+            self.phase = phase
         except InputError as exc:
             msg = str(exc)
             raise InputError(msg if msg.startswith(self.name + " ") else f"{self.name}: {msg}") from None
@@ -393,7 +402,21 @@ class RiccatiController(Controller):
         self.solver_ = "axes" if use_axes else "direct"
         self.terminal_cost_ = sol.terminal_cost
         self._set_schedule(sol.K, reference.mean, theta, sol.f if self.feedforward else None, hold=sol.K_hold)
+        self.phase_force_ = None
+        if self.phase != "time":
+            # the plan by phase and rate (cached per model), and a fresh estimator for this trial
+            tables = phase_plan.PhaseTables(self, A, B, reference)
+            self.phase_force_ = phase_plan.PhaseForce(tables, phase_plan.make_estimator(self.phase, reference),
+                                                      reference, A, B)
+            self._phase_ref = (reference.mean[:, :2], phase_plan.phase_derivative(reference))
+            self._fast_force = self.phase_force_.force
         return self
+
+    def applied(self, n: int) -> dict:
+        """As :meth:`Controller.applied`; by phase, also ``phase (n,)`` and ``phase_rate (n,)``."""
+        if getattr(self, "phase_force_", None) is None:
+            return super().applied(n)
+        return self.phase_force_.applied(n, *self._phase_ref)
 
     @property
     def Pi_(self) -> np.ndarray:

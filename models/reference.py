@@ -11,6 +11,16 @@ This is the one object that passes from ``models`` (or any other predictor) to
 ``force_mean`` (T, 2)       predicted total force mean  [ux, uy]  (N)
 ``force_cov``  (T, 2, 2)    predicted total force covariance, Sigma_eps (N^2)
 =============  ===========  ==================================================
+
+Optional, for phase-aware assistance (DESIGN.md sec. 2, "Phase"): ``t`` is then
+the phase ``tau`` (nominal time), and
+
+=================  ===========  ==============================================
+``dpos``           (T, 2)       ``d mean_pos / d tau`` (m per s of phase); the
+                                velocity reference at rate r is ``dpos * r``
+``phase_model``    PhaseModel   the task model's HMM (:mod:`assistlab.models.phase`),
+                                for ``phase = "hmm"``; in files ``phase_*`` keys
+=================  ===========  ==============================================
 """
 
 from __future__ import annotations
@@ -23,6 +33,7 @@ import numpy as np
 from assistlab.models.errors import InputError
 from assistlab.models.fileio import atomic_savez, load_npz
 from assistlab.models.numeric import real_array
+from assistlab.models.phase import PhaseModel
 
 _KEYS = ("t", "dt", "mean", "cov", "force_mean", "force_cov")
 
@@ -42,6 +53,8 @@ class Reference:
     force_mean: np.ndarray
     force_cov: np.ndarray
     source: str = "reference"
+    dpos: np.ndarray | None = None
+    phase_model: PhaseModel | None = None
 
     def __post_init__(self):
         for key in ("t", "mean", "cov", "force_mean", "force_cov"):
@@ -50,6 +63,8 @@ class Reference:
         if dt.size != 1:
             raise InputError(f"{self.source}: dt must be a scalar, got shape {dt.shape}")
         object.__setattr__(self, "dt", float(dt.reshape(())))
+        if self.dpos is not None:
+            object.__setattr__(self, "dpos", _float_array(self.dpos, self.source, "dpos"))
         self.validate()
 
     @property
@@ -73,7 +88,9 @@ class Reference:
         for key, shape in expected.items():
             if getattr(self, key).shape != shape:
                 raise InputError(f"{src}: {key} has shape {getattr(self, key).shape}, expected {shape}")
-        for key in ("t", "mean", "cov", "force_mean", "force_cov"):
+        if self.dpos is not None and self.dpos.shape != (T, 2):
+            raise InputError(f"{src}: dpos has shape {self.dpos.shape}, expected {(T, 2)}")
+        for key in ("t", "mean", "cov", "force_mean", "force_cov") + (("dpos",) if self.dpos is not None else ()):
             if not np.all(np.isfinite(getattr(self, key))):
                 raise InputError(f"{src}: {key} contains NaN or inf")
         if not (np.isfinite(self.dt) and self.dt > 0):
@@ -94,15 +111,25 @@ class Reference:
 
     def save(self, path) -> None:
         """Write ``reference.npz`` atomically (keys as in the class docstring)."""
+        extra = {} if self.dpos is None else {"dpos": self.dpos}
+        if self.phase_model is not None:
+            extra.update(self.phase_model.arrays())
         atomic_savez(path, t=self.t, dt=np.float64(self.dt), mean=self.mean, cov=self.cov,
-                     force_mean=self.force_mean, force_cov=self.force_cov)
+                     force_mean=self.force_mean, force_cov=self.force_cov, **extra)
 
     @classmethod
     def load(cls, path) -> Reference:
         """Read and validate a ``reference.npz``; bad files raise :class:`InputError`."""
         data = load_npz(path, required=_KEYS)
+        try:
+            phase_model = PhaseModel.from_arrays(data)
+        except (KeyError, TypeError, ValueError):
+            raise InputError(f"{path}: the phase_* fields are incomplete or malformed") from None
+        except InputError as exc:
+            raise InputError(f"{path}: {exc}") from None
         return cls(t=data["t"], dt=data["dt"], mean=data["mean"], cov=data["cov"],
-                   force_mean=data["force_mean"], force_cov=data["force_cov"], source=str(Path(path)))
+                   force_mean=data["force_mean"], force_cov=data["force_cov"], source=str(Path(path)),
+                   dpos=data.get("dpos"), phase_model=phase_model)
 
     def at(self, k: int) -> int:
         """Index used at control step ``k``: steps past the horizon hold the last sample."""

@@ -42,6 +42,7 @@ from assistlab.models.errors import InputError
 from assistlab.models.fileio import atomic_savez, load_npz
 from assistlab.models.gmr import condition_on_input
 from assistlab.models.hmm import LeftRightHMM
+from assistlab.models.phase import PhaseModel, phase_derivative
 from assistlab.models.reference import Reference
 
 #: feature order of the HMM emissions
@@ -232,8 +233,10 @@ class TaskModel:
             raise InputError(f"reference needs at least 2 steps, got T={T}")
         t = np.arange(int(T)) * dt
         mean, cov = self.predict(t)
+        # for phase-aware plugins: the analytic phase derivative of the position mean, and the HMM
         return Reference(t=t, dt=dt, mean=mean[:, :4], cov=cov[:, :4, :4], force_mean=mean[:, 4:],
-                         force_cov=cov[:, 4:, 4:], source="task model")
+                         force_cov=cov[:, 4:, 4:], source="task model", dpos=phase_derivative(self, t, dt),
+                         phase_model=PhaseModel.from_task_model(self))
 
     # -- files ------------------------------------------------------------------------------
     def save(self, path) -> None:

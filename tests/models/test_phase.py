@@ -124,3 +124,32 @@ def test_gmr_input_derivative_is_the_derivative_of_the_gmr_mean():
     fd = (condition_on_input(priors, pm.means, pm.covars, s + h)[0]
           - condition_on_input(priors, pm.means, pm.covars, s - h)[0]) / (2 * h)
     np.testing.assert_allclose(gmr_input_derivative(priors, pm.means, pm.covars, s), fd, rtol=1e-6, atol=1e-8)
+
+
+@pytest.fixture(scope="module")
+def small_model():
+    """A task model fitted on two scripted demonstrations (12 s and 11 s), 12 states."""
+    from assistlab.models.demonstrations import Demonstration
+    from assistlab.models.task_model import fit_task_model
+    from assistlab.trials.loop import run_trial
+    demos = [Demonstration.from_trial_log(run_trial("none", seed=s, human_params={"duration": d}).log, source=f"d{s}")
+             for s, d in ((1, 12.0), (2, 11.0))]
+    return fit_task_model(demos, states=12, seed=0)
+
+
+def test_task_model_reference_carries_dpos_and_the_hmm(small_model, tmp_path):
+    from assistlab.models.reference import Reference
+    ref = small_model.reference()
+    # analytic phase derivative against central differences of the GMR position mean
+    t = ref.t[100:-100:50]
+    h = 1e-4
+    fd = (small_model.predict(t + h)[0][:, :2] - small_model.predict(t - h)[0][:, :2]) / (2 * h)
+    np.testing.assert_allclose(ref.dpos[100:-100:50], fd, rtol=1e-5, atol=1e-7)
+    pm = ref.phase_model
+    assert pm.n_states == 12 and pm.frame == pytest.approx(1 / 50) and pm.duration == pytest.approx(small_model.duration)
+    np.testing.assert_allclose(pm.means[:, 1:3], small_model.means_[:, 1:3] * small_model.scaler_std_[1:3]
+                               + small_model.scaler_mean_[1:3])
+    ref.save(tmp_path / "ref.npz")
+    back = Reference.load(tmp_path / "ref.npz")
+    np.testing.assert_array_equal(back.dpos, ref.dpos)
+    np.testing.assert_array_equal(back.phase_model.covars, pm.covars)

@@ -1,0 +1,266 @@
+"""Phase-aware assistance: the reference and the gains follow the person's phase and rate.
+
+With ``phase = "hmm"`` or ``"path"`` a Riccati plugin (a)-(d) does not index
+its plan by the clock.  At 100 Hz an estimator (:mod:`assistlab.models.phase`)
+gives the phase ``tau`` (nominal time of the reference) and the rate
+``r = dtau/dt``; at every 1 kHz step the robot applies eq. (7) (plus the
+feed-forward, if planned) towards the reference *by phase*, dynamically
+consistent (DESIGN.md sec. 2)::
+
+    mean(k) = [p(tau_k), p'(tau_k) r],      tau_k = tau + r (t_k - t_update),
+    u_r[k]  = -K(tau, r) (xi[k] - mean(k)) - f(tau, r),
+
+``p`` the reference's mean position and ``p' = d p / d tau``, so the position
+and velocity references never disagree.
+
+Gains by phase and rate: receding-horizon planning, precomputed
+---------------------------------------------------------------
+The plan a receding-horizon controller would make from phase ``tau`` at rate
+``r`` is the (risk-sensitive) recursion of eq. (8)-(9)/(12)-(13) over the
+reference time-scaled by r, ``tau + r dt j`` for ``j = 0 .. H/dt``, ending in the
+stationary cost at the horizon's last weights (``terminal = "dare"``).  With the
+horizon reaching the end of the task this is, by the recursion's Markov
+structure, row ``tau / (r dt)`` of ONE backward pass over the whole time-scaled
+reference: so for each rate of :data:`RATES` one full pass is made once per
+model and controller (cached), its gains and feed-forward resampled onto the
+phase grid, and the loop interpolates linearly in the rate between the two
+nearest planned rates (and reads the phase grid at the nearest 1 ms).
+:func:`replan` is the exact re-plan for any (tau, r, H); the benchmark
+(``assistlab bench --only phase``) states the interpolation error against it.
+Below the slowest planned rate the gains are those of the slowest rate, and the
+feed-forward goes linearly to zero at r = 0 (a person standing still needs no
+feed-forward: the time-scaled reference does not move).
+
+The velocity covariance of the reference is used as learned at the
+demonstrated pace for every rate (the Mahalanobis weights are not rescaled).
+"""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+
+from assistlab.models.errors import InputError
+from assistlab.models.phase import ForwardPhase, PathPhase
+from assistlab.models.reference import Reference
+
+#: the rates planned once per model (dimensionless, 1 = the demonstrated pace)
+RATES = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5)
+#: the estimator updates every this many 1 kHz steps (100 Hz)
+UPDATE_EVERY = 10
+#: phase estimators by plugin parameter
+PHASES = ("time", "hmm", "path")
+
+_TABLE_CACHE: dict[bytes, tuple] = {}
+_TABLE_CACHE_SIZE = 16
+
+
+def phase_derivative(reference: Reference) -> np.ndarray:
+    """``d mean_pos / d tau``, shape (T, 2): the reference's own (analytic, from a task model) or central differences."""
+    if reference.dpos is not None:
+        return reference.dpos
+    return np.gradient(reference.mean[:, :2], reference.dt, axis=0)
+
+
+class _Scaled:
+    """The reference time-scaled by ``rate`` from phase ``tau0`` over ``n`` steps: what the plan internals read.
+
+    Covariances are interpolated linearly between the 1 ms phase samples (a
+    convex combination, so still positive semi-definite); past the end of the
+    reference its last sample is held.
+    """
+
+    def __init__(self, reference: Reference, dpos: np.ndarray, rate: float, tau0: float, n: int):
+        T = reference.T
+        x = (tau0 + rate * reference.dt * np.arange(n)) / reference.dt
+        x = np.clip(x, 0.0, T - 1.0)
+        i0 = np.minimum(np.floor(x).astype(int), T - 2)
+        w = x - i0
+        self.phase = x * reference.dt
+
+        def lerp(a):
+            ww = w.reshape((-1,) + (1,) * (a.ndim - 1))
+            return (1.0 - ww) * a[i0] + ww * a[i0 + 1]
+
+        pos = lerp(reference.mean[:, :2])
+        self.mean = np.column_stack([pos, rate * lerp(dpos)])
+        self.cov = lerp(reference.cov)
+        self.force_cov = lerp(reference.force_cov)
+        self.T = n
+        self.dt = reference.dt
+        self.source = reference.source
+
+
+def _solve_scaled(ctrl, A, B, scaled: _Scaled, theta: float):
+    """The controller's recursion (its weights, terminal cost, feed-forward) on a time-scaled reference."""
+    problem = ctrl._problem(A, B, scaled)
+    sol = ctrl._solve(A, B, *problem, theta)
+    f = sol.f if ctrl.feedforward else np.zeros((scaled.T - 1, 2))
+    return sol.K, f, sol.K_hold
+
+
+def replan(ctrl, A, B, reference: Reference, tau0: float, rate: float, horizon: float | None = None):
+    """The exact receding-horizon plan from phase ``tau0`` at ``rate`` over ``horizon`` s (default: the rest).
+
+    Returns
+    -------
+    K : ndarray (n-1, 2, 4)
+    f : ndarray (n-1, 2)
+        Feed-forward (zeros without ``feedforward``), N.
+    """
+    if not rate > 0:
+        raise InputError(f"replan needs a positive rate, got {rate}")
+    dpos = phase_derivative(reference)
+    end = (reference.T - 1) * reference.dt
+    rest = max(end - tau0, 0.0) / rate
+    H = rest if horizon is None else float(horizon)
+    n = max(int(round(H / reference.dt)) + 1, 2)
+    K, f, _ = _solve_scaled(ctrl, A, B, _Scaled(reference, dpos, rate, tau0, n), ctrl.theta_)
+    return K, f
+
+
+def _digest(ctrl, A, B, reference: Reference, dpos) -> bytes:
+    h = hashlib.blake2b(digest_size=16)
+    for a in (A, B, ctrl.R, reference.mean, reference.cov, reference.force_cov, dpos):
+        h.update(np.ascontiguousarray(a, dtype=float).tobytes())
+    h.update(repr((type(ctrl).__name__, ctrl.wp, ctrl.wv, ctrl.theta_, ctrl.full_covariance, ctrl.feedforward,
+                   ctrl.terminal, ctrl.solver, reference.dt)).encode())
+    return h.digest()
+
+
+class PhaseTables:
+    """Gains ``K (R, T, 8)`` and feed-forward ``f (R, T, 2)`` by planned rate and phase sample.
+
+    Row 0 is rate 0 (the slowest rate's gains, no feed-forward), then :data:`RATES`.
+    """
+
+    def __init__(self, ctrl, A, B, reference: Reference):
+        dpos = phase_derivative(reference)
+        key = _digest(ctrl, A, B, reference, dpos)
+        hit = _TABLE_CACHE.get(key)
+        if hit is None:
+            hit = self._build(ctrl, A, B, reference, dpos)
+            if len(_TABLE_CACHE) >= _TABLE_CACHE_SIZE:
+                _TABLE_CACHE.pop(next(iter(_TABLE_CACHE)))
+            _TABLE_CACHE[key] = hit
+        self.rates, self.K, self.f = hit
+        self._rates = self.rates.tolist()
+        self.T = reference.T
+        self._inv_dt = 1.0 / reference.dt
+
+    @staticmethod
+    def _build(ctrl, A, B, reference, dpos):
+        T = reference.T
+        grid = np.arange(T) * reference.dt
+        K = np.empty((len(RATES) + 1, T, 8))
+        f = np.zeros((len(RATES) + 1, T, 2))
+        end = (T - 1) * reference.dt
+        for j, r in enumerate(RATES, start=1):
+            n = int(np.ceil(end / (r * reference.dt))) + 1
+            scaled = _Scaled(reference, dpos, r, 0.0, n)
+            Kr, fr, hold = _solve_scaled(ctrl, A, B, scaled, ctrl.theta_)
+            Kr = np.concatenate([Kr, hold[None]]).reshape(n, 8)
+            fr = np.concatenate([fr, np.zeros((1, 2))])
+            ph = scaled.phase
+            for c in range(8):
+                K[j, :, c] = np.interp(grid, ph, Kr[:, c])
+            for c in range(2):
+                f[j, :, c] = np.interp(grid, ph, fr[:, c])
+        K[0] = K[1]
+        return np.array((0.0,) + RATES), K, f
+
+    def lookup(self, tau: float, rate: float):
+        """``(K (8,), f (2,))`` at phase ``tau`` (nearest 1 ms sample) and ``rate`` (linear between planned rates)."""
+        i = min(max(int(tau * self._inv_dt + 0.5), 0), self.T - 1)
+        rates = self._rates
+        if rate >= rates[-1]:
+            return self.K[-1, i], self.f[-1, i]
+        j = 0
+        while rates[j + 1] <= rate:
+            j += 1
+        w = (rate - rates[j]) / (rates[j + 1] - rates[j])
+        return (1.0 - w) * self.K[j, i] + w * self.K[j + 1, i], (1.0 - w) * self.f[j, i] + w * self.f[j + 1, i]
+
+
+def make_estimator(phase: str, reference: Reference):
+    """The estimator for plugin parameter ``phase`` ("hmm" or "path")."""
+    dpos = phase_derivative(reference)
+    if phase == "hmm":
+        if reference.phase_model is None:
+            raise InputError(f"{reference.source}: phase 'hmm' needs the task model's HMM, which this reference "
+                             "does not hold (refit with 'assistlab model fit', or use phase 'path')")
+        return ForwardPhase(reference.phase_model, dpos, reference.dt, period=UPDATE_EVERY * reference.dt)
+    return PathPhase(reference.mean[:, :2], dpos, reference.dt, period=UPDATE_EVERY * reference.dt)
+
+
+class PhaseForce:
+    """The 1 kHz force law by phase (module docstring), and what it applied.
+
+    Parameters
+    ----------
+    tables : PhaseTables
+    estimator : ForwardPhase or PathPhase
+    reference : Reference
+    A, B : the plant (to recover the total force of the last step for estimators that observe it)
+    """
+
+    def __init__(self, tables: PhaseTables, estimator, reference: Reference, A, B):
+        self.tables = tables
+        self.est = estimator
+        self.dt = reference.dt
+        dpos = phase_derivative(reference)
+        self._px, self._py = reference.mean[:, 0].tolist(), reference.mean[:, 1].tolist()
+        self._dx, self._dy = dpos[:, 0].tolist(), dpos[:, 1].tolist()
+        self._T = reference.T
+        self._observes_force = any(f.startswith("u_") for f in getattr(estimator, "observe", ()))
+        self._a22 = (float(A[2, 2]), float(A[3, 3]))
+        self._b = (float(B[2, 0]), float(B[3, 1]))
+        self._pv = (0.0, 0.0)
+        self._k0 = 0
+        self._tau0 = 0.0
+        self._rate = 1.0
+        self._g = (0.0,) * 8
+        self._ff = (0.0, 0.0)
+        self.phase: list[float] = []
+        self.phase_rate: list[float] = []
+        self.updates: list[tuple] = []        # (k, K (8,), f (2,)) at each estimator update
+
+    def force(self, k: int, x: float, y: float, vx: float, vy: float) -> tuple[float, float]:
+        if k % UPDATE_EVERY == 0:
+            ux = uy = 0.0
+            if self._observes_force and k:
+                # eq. (3): v[k] = a22 v[k-1] + b u[k-1], so the total force of the last step is known exactly
+                ux = (vx - self._a22[0] * self._pv[0]) / self._b[0]
+                uy = (vy - self._a22[1] * self._pv[1]) / self._b[1]
+            tau, rate = self.est.update(np.array((x, y, vx, vy, ux, uy)))
+            K, f = self.tables.lookup(tau, rate)
+            self._k0, self._tau0, self._rate = k, tau, rate
+            self._g = tuple(K.tolist())
+            self._ff = tuple(f.tolist())
+            self.updates.append((k, K, f))
+        self._pv = (vx, vy)
+        rate = self._rate
+        tau = self._tau0 + rate * (k - self._k0) * self.dt
+        self.phase.append(tau)
+        self.phase_rate.append(rate)
+        i = int(tau / self.dt + 0.5)
+        i = 0 if i < 0 else (self._T - 1 if i >= self._T else i)
+        ex = x - self._px[i]
+        ey = y - self._py[i]
+        evx = vx - self._dx[i] * rate
+        evy = vy - self._dy[i] * rate
+        g0, g1, g2, g3, g4, g5, g6, g7 = self._g
+        return (-(g0 * ex + g1 * ey + g2 * evx + g3 * evy) - self._ff[0],
+                -(g4 * ex + g5 * ey + g6 * evx + g7 * evy) - self._ff[1])
+
+    def applied(self, n: int, pos: np.ndarray, dpos: np.ndarray) -> dict:
+        """``phase, phase_rate (n,)``, ``ref_mean (n, 4)`` and ``gains (n, 2, 4)`` as applied over steps < n."""
+        phase = np.asarray(self.phase[:n], dtype=float)
+        rate = np.asarray(self.phase_rate[:n], dtype=float)
+        idx = np.clip((phase / self.dt + 0.5).astype(int), 0, self._T - 1)
+        ref_mean = np.column_stack([pos[idx], dpos[idx] * rate[:, None]])
+        ks = np.array([u[0] for u in self.updates], dtype=int)
+        Ks = np.array([u[1] for u in self.updates]).reshape(-1, 2, 4)
+        which = np.searchsorted(ks, np.arange(len(phase)), side="right") - 1
+        return {"phase": phase, "phase_rate": rate, "ref_mean": ref_mean, "gains": Ks[which]}

@@ -1,0 +1,71 @@
+"""Phase-aware plans (controllers/phase_plan.py): receding horizon, the reference by phase."""
+
+import numpy as np
+import pytest
+import reference_builders as refs
+
+from assistlab import controllers
+from assistlab.controllers import phase_plan
+from assistlab.models.errors import InputError
+from assistlab.models.reference import Reference
+
+A, B = refs.plant()
+
+
+def _moving_reference(T=3000):
+    """A reference whose mean moves (an arc), with analytic d pos / d tau and its velocity mean = dpos."""
+    ref = refs.random_reference(T, seed=5)
+    t = np.arange(T) * refs.DT
+    w = 2 * np.pi / (T * refs.DT)
+    pos = 0.05 * np.column_stack([np.cos(w * t), np.sin(w * t)])
+    dpos = 0.05 * w * np.column_stack([-np.sin(w * t), np.cos(w * t)])
+    return Reference(t=t, dt=refs.DT, mean=np.column_stack([pos, dpos]), cov=ref.cov, force_mean=ref.force_mean,
+                     force_cov=ref.force_cov, source="arc", dpos=dpos)
+
+
+@pytest.mark.parametrize("name, params", [("b", {}), ("c", {}), ("a", {"feedforward": True})])
+def test_receding_horizon_at_nominal_pace_equals_the_full_horizon_plan(name, params):
+    """Rate 1, horizon to the end (same DARE terminal): the re-plan from tau0 is the full plan from tau0 on, to 1e-9."""
+    ref = _moving_reference()
+    ctrl = controllers.get(name, phase="path", **params).plan(A, B, refs.DT, ref)
+    full = controllers.get(name, **params).plan(A, B, refs.DT, ref)     # the time-indexed plan of the same reference
+    scale = np.abs(full.K_).max()
+    for k0 in (0, 700, 2500):
+        K, f = phase_plan.replan(ctrl, A, B, ref, k0 * refs.DT, 1.0)
+        np.testing.assert_allclose(K, full.K_[k0:], rtol=0, atol=1e-9 * scale)
+        np.testing.assert_allclose(f, full.ff_[k0:], rtol=0, atol=1e-9 * max(np.abs(full.ff_).max(), 1e-12))
+    # and the table the loop reads holds that plan at rate 1
+    tables = ctrl.phase_force_.tables
+    j = tables._rates.index(1.0)
+    np.testing.assert_allclose(tables.K[j, :-1].reshape(-1, 2, 4), full.K_, rtol=0, atol=1e-9 * scale)
+
+
+def test_gains_between_planned_rates_are_close_to_an_exact_replan():
+    """The rate interpolation error against the exact re-plan (the benchmark reports it on a task model)."""
+    ref = _moving_reference()
+    ctrl = controllers.get("b", phase="path", feedforward=True).plan(A, B, refs.DT, ref)
+    tables = ctrl.phase_force_.tables
+    for tau0, rate in ((0.5, 0.6), (1.2, 1.1), (2.0, 1.8)):
+        K, f = phase_plan.replan(ctrl, A, B, ref, tau0, rate)
+        Ki, fi = tables.lookup(tau0, rate)
+        assert np.abs(Ki - K[0].ravel()).max() < 0.02 * np.abs(K[0]).max()
+
+
+def test_velocity_reference_is_the_phase_derivative_times_the_rate():
+    """In a phase-aware trial the logged velocity reference is dpos(tau) * rate, to rounding, at every step."""
+    from assistlab.trials.loop import run_trial
+    ref = _moving_reference()
+    res = run_trial("b", human="leader", reference=ref, seed=1, time_limit=2.0, controller_params={"phase": "path"})
+    log = res.log
+    i = np.clip(np.rint(log["phase"] / refs.DT).astype(int), 0, ref.T - 1)
+    np.testing.assert_allclose(log["ref_mean"][:, 2:], ref.dpos[i] * log["phase_rate"][:, None], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(log["ref_mean"][:, :2], ref.mean[i, :2], rtol=0, atol=0)
+    assert log["gains"].shape == (len(log["t"]), 2, 4) and log["phase"].shape == log["phase_rate"].shape == log["t"].shape
+
+
+def test_phase_hmm_needs_the_task_models_hmm():
+    ref = refs.random_reference(500, seed=1)
+    with pytest.raises(InputError, match="phase 'hmm' needs the task model's HMM"):
+        controllers.get("b", phase="hmm").plan(A, B, refs.DT, ref)
+    with pytest.raises(InputError, match="phase must be one of time, hmm, path, got 'clock'"):
+        controllers.get("b", phase="clock")
