@@ -164,6 +164,9 @@ def run_trial(controller="none", *, human="leader", reference: Reference | None 
         intended = getattr(person, "intended_pos", None)
         if intended is not None:   # where the person meant to be at each row (DESIGN.md sec. 3)
             log["intent_pos"] = intended[np.minimum(np.arange(n), len(intended) - 1)]
+        true_phase = getattr(person, "true_phase", None)
+        if true_phase is not None:   # the person's own phase, to judge a phase estimate against
+            log["true_phase"] = true_phase[np.minimum(np.arange(n), len(true_phase) - 1)]
         metrics = trial_metrics(log, track, dt, reached, device.limits, lateral=log_view.lateral(n))
     except BaseException:  # Ctrl-C included: the recording keeps what was logged
         if record is not None:

@@ -67,3 +67,19 @@ def positive_seconds(text: str) -> float:
     if not (math.isfinite(value) and 0 < value <= 3600.0):
         raise argparse.ArgumentTypeError(message)
     return value
+
+
+def key_value(text: str) -> tuple[str, object]:
+    """argparse type: ``KEY=VALUE`` with VALUE a number, true/false, or JSON (a list, an object); else a string."""
+    import json
+
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip():
+        raise argparse.ArgumentTypeError(f"must be KEY=VALUE, got '{text}'")
+    value = value.strip()
+    try:
+        parsed = json.loads(value)
+    except ValueError:
+        parsed = value
+    return key.strip(), parsed
+

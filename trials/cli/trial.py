@@ -9,7 +9,7 @@ from assistlab import controllers
 from assistlab.models.errors import InputError
 from assistlab.models.fileio import output_dir
 from assistlab.models.reference import Reference
-from assistlab.trials.cli.argtypes import positive_seconds, seed_type
+from assistlab.trials.cli.argtypes import key_value, positive_seconds, seed_type
 from assistlab.trials.humans import PROFILES, profile_params
 from assistlab.trials.loop import run_trial
 from assistlab.trials.table import metrics_table
@@ -21,8 +21,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", default="none",
                    help="none, lqr|a, risk-neutral|b, risk-averse|c, risk-seeking|d, or a plugin (default: none)")
     p.add_argument("--human", default="leader", help=f"scripted profile: {', '.join(PROFILES)} (default: leader)")
-    p.add_argument("--reference", type=Path, help="reference.npz the controller tracks (needed by a-d)")
+    p.add_argument("--reference", type=Path,
+                   help="reference.npz the controller tracks (a-d; default: the built-in demo participant's model)")
     p.add_argument("--theta", type=float, help="risk-sensitivity theta of eq. (10)-(13); negative is risk-averse")
+    p.add_argument("--phase", choices=("time", "hmm", "path"), default="time",
+                   help="index the plan by the clock (time, the paper's), the HMM's online phase (hmm) or the "
+                        "nearest point of the mean path (path) (default: time)")
+    p.add_argument("--feedforward", action="store_true", help="also plan the feed-forward of the moving reference")
+    p.add_argument("--human-param", type=key_value, action="append", default=[], metavar="KEY=VALUE",
+                   help="a parameter of the scripted human, e.g. duration=8 or "
+                        "'segments=[{\"kind\": \"pause\", \"t\": 6, \"duration\": 1}]' (repeatable)")
     p.add_argument("--seed", type=seed_type, default=0, help="seed of the human's noise (default: 0)")
     p.add_argument("--time-limit", type=positive_seconds, help="s (default: the human's duration + 15 s)")
     p.add_argument("--out", type=Path, default=Path("trial-out"), help="output folder (default: trial-out)")
@@ -34,12 +42,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args) -> int:
     # validate every name before anything is created on disk
-    controllers.canonical(args.controller)
-    profile_params(args.human)
+    name = controllers.canonical(args.controller)
+    human_params = dict(args.human_param)
+    profile_params(args.human, **human_params)
     reference = Reference.load(args.reference) if args.reference else None
+    assisted = controllers.get(name).needs_reference
+    if reference is None and assisted:
+        # here, not at the top: the package assistlab.trials.env imports gymnasium (an optional extra)
+        from assistlab.trials.env.defaults import default_reference  # builds it once, in a child process
+        reference = default_reference()
+        print("no --reference: using the built-in task model (the demo participant's)")
     if args.live and args.no_record:
         raise InputError("--live streams the recording: it cannot be combined with --no-record")
     params = {} if args.theta is None else {"theta": args.theta}
+    if assisted and args.phase != "time":
+        params["phase"] = args.phase
+    if assisted and args.feedforward:
+        params["feedforward"] = True
     # run_trial plans the controller: a theta past breakdown or a reference of another dt is
     # found there, after the folder exists; output_dir then removes the folder if it made it
     with output_dir(args.out) as out:
@@ -49,7 +68,8 @@ def run(args) -> int:
 
             recorder = Recorder(out / "trial.rrd", live=args.live)
         result = run_trial(args.controller, human=args.human, reference=reference, seed=args.seed,
-                           controller_params=params, time_limit=args.time_limit, record=recorder)
+                           controller_params=params, human_params=human_params, time_limit=args.time_limit,
+                           record=recorder)
         result.save(out)
     print(metrics_table(result.metrics, title=f"trial: controller={result.info['controller']} "
                         f"human={args.human} seed={args.seed}"))

@@ -92,6 +92,9 @@ NOVEL_DEVIATION = (
     {"kind": "pause", "t": 7.0, "duration": 0.4},
 )
 
+#: s, the intended duration of the default profiles: the pace that ``true_phase`` is measured in
+NOMINAL_DURATION = HumanParams().duration
+
 PROFILES: dict[str, HumanParams] = {
     "leader": HumanParams(),
     "disagreeing": HumanParams(segments=DISAGREEMENT),
@@ -155,6 +158,25 @@ def _raised_cosine(u: np.ndarray) -> np.ndarray:
     return np.where(inside, 0.5 * (1.0 - np.cos(2.0 * math.pi * np.clip(u, 0, 1))), 0.0)
 
 
+def warped_time(params: HumanParams, n_steps: int, dt: float = DT):
+    """The person's own (warped) time ``tw`` and its rate ``d tw / dt`` per step, from the pause and hurry segments.
+
+    Returns
+    -------
+    tw, rate : ndarray, each (n_steps,)
+        s and dimensionless; ``tw`` is the trapezoidal integral of the rate.
+    """
+    t = np.arange(n_steps) * dt
+    rate = np.ones(n_steps)
+    for seg in params.segments:
+        if seg["kind"] in ("pause", "hurry"):
+            width = 2.0 * seg["duration"]
+            sign = -1.0 if seg["kind"] == "pause" else 1.0
+            rate += sign * _raised_cosine((t - seg["t"]) / width)
+    tw = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * dt)])
+    return tw, rate
+
+
 def intended_trajectory(track: Track, params: HumanParams, n_steps: int, dt: float = DT):
     """The trajectory the human intends, sampled at ``n_steps`` steps of ``dt``.
 
@@ -173,15 +195,7 @@ def intended_trajectory(track: Track, params: HumanParams, n_steps: int, dt: flo
     pos, vel, acc : ndarray, each (n_steps, 2)
         Intended position (m), velocity (m/s), acceleration (m/s^2).
     """
-    t = np.arange(n_steps) * dt
-    rate = np.ones(n_steps)
-    for seg in params.segments:
-        if seg["kind"] in ("pause", "hurry"):
-            width = 2.0 * seg["duration"]
-            sign = -1.0 if seg["kind"] == "pause" else 1.0
-            rate += sign * _raised_cosine((t - seg["t"]) / width)
-    # intended (warped) time: the integral of the rate, trapezoidal
-    tw = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * dt)])
+    tw, rate = warped_time(params, n_steps, dt)
     base = replace(track, duration=params.duration)
     s, sd, sdd = base.nominal_progress(tw)
     sd, sdd = sd * rate, sdd * rate**2 + sd * np.gradient(rate, dt)
@@ -226,6 +240,9 @@ class ScriptedHuman:
         from scipy.signal import lfilter  # here, not at the top: scipy.signal takes 0.4 s to import
         noise = lfilter([math.sqrt(1.0 - a * a)], [1.0, -a], white, axis=0, zi=a * y_before)[0]
         self.intended_pos = pos
+        # the person's phase in the nominal time of the demonstrations (the default pace, 12 s):
+        # at their own ``duration``, warped time tw is where the demonstrations were at tw * 12 / duration
+        self.true_phase = warped_time(params, n_steps, dt)[0] * (NOMINAL_DURATION / params.duration)
         self.intended_vel = vel
         # one flat list of Python floats per column, indexed once per step by the 1 kHz loop;
         # not a list of rows: 27,000 row lists a trial would each be tracked by the cyclic
