@@ -15,7 +15,9 @@ random is drawn at construction from the seed, so a trial is repeatable.
 Profiles: ``leader`` (intends the track with the nominal minimum-jerk timing),
 ``disagreeing`` (like leader, but in scripted segments widens the bowl and
 pauses: what the paper's participant did in the second run to create
-disagreement), ``delayed`` (acts through a ~150 ms feedback delay).
+disagreement), ``delayed`` (acts through a ~150 ms feedback delay), ``typical``
+(physiologically plausible: 300 N/m, 20 Ns/m, 150 ms delay, 10 % signal-dependent
+noise; :data:`TYPICAL` gives the sources).
 """
 
 from __future__ import annotations
@@ -92,6 +94,14 @@ NOVEL_DEVIATION = (
     {"kind": "pause", "t": 7.0, "duration": 0.4},
 )
 
+#: a physiologically plausible person (the scripted profiles above are stiff, fast and
+#: noiseless by comparison): arm endpoint stiffness 100-600 N/m in a relaxed-to-moderate grip
+#: (Burdet et al. 2001, Nature 414; Perreault et al. 2004, J. Neurophysiol. 91), endpoint
+#: viscosity 5-40 Ns/m (Tsuji et al. 1995, Biol. Cybern. 72), a visuomotor feedback delay of
+#: 100-200 ms (Franklin & Wolpert 2011, Neuron 72) and motor noise whose std grows with the
+#: force, about 10 % of it (Harris & Wolpert 1998, Nature 394; Jones et al. 2002, J. Neurophysiol. 88)
+TYPICAL = {"stiffness": 300.0, "damping": 20.0, "delay": 0.15, "noise_floor": 0.3, "noise_gain": 0.1}
+
 #: s, the intended duration of the default profiles: the pace that ``true_phase`` is measured in
 NOMINAL_DURATION = HumanParams().duration
 
@@ -99,6 +109,7 @@ PROFILES: dict[str, HumanParams] = {
     "leader": HumanParams(),
     "disagreeing": HumanParams(segments=DISAGREEMENT),
     "delayed": HumanParams(delay=0.15, stiffness=500.0, damping=200.0),
+    "typical": HumanParams(**TYPICAL),
 }
 
 
