@@ -1,0 +1,102 @@
+"""The Gymnasium environment's speed: steps per second on one core, and async vector scaling.
+
+Issue 16 item 4.  At the default control period (10 ms, ten 1 ms physics steps
+with the person, the device and the observation) one environment should make
+at least 600 steps a second on one core, counting whole episodes (``reset``,
+the steps, and the end-of-episode metrics).  An async vector environment with
+2 workers should make at least 1.7 times the steps per second of one worker
+(both through ``gymnasium.make_vec(..., vectorization_mode="async")``, so that
+the pipes cost the same); it needs 2 free cores, so the machine's load average
+is reported beside the figures: on a shared machine the scaling is what is left.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import gymnasium as gym
+import numpy as np
+
+from assistlab.app.track import Track
+from assistlab.models.reference import Reference
+from assistlab.trials.benchmarks import Row
+from assistlab.trials.env import ENV_ID, ControllerPolicy, PTrackEnv
+
+TITLE = "Gymnasium environment (PTrack-v0)"
+TARGET_STEPS = 600.0     #: env steps/s at 10 ms, one core
+TARGET_SCALING = 1.7     #: async, 2 workers over 1
+
+
+def _reference() -> Reference:
+    """A task model along the track's nominal trajectory (no model fit: the bench times the environment)."""
+    T = 13000
+    t = np.arange(T) * 1e-3
+    pos, vel, acc = Track().nominal_trajectory(t)
+    cov = np.tile(np.diag([4e-6, 4e-6, 1e-4, 1e-4]), (T, 1, 1))
+    return Reference(t=t, dt=1e-3, mean=np.hstack([pos, vel]), cov=cov, force_mean=40.0 * acc + 90.0 * vel,
+                     force_cov=np.tile(9.0 * np.eye(2), (T, 1, 1)), source="bench reference")
+
+
+def _episodes(env, policy, episodes: int) -> tuple[float, float, int]:
+    """Whole episodes: (steps/s including reset and the last step's metrics, steps/s of the other steps, steps)."""
+    steps, whole, inner, inner_steps = 0, 0.0, 0.0, 0
+    zero = np.zeros(2)
+    for seed in range(episodes):
+        t0 = time.perf_counter()
+        obs, _ = env.reset(seed=seed)
+        done = False
+        while not done:
+            s0 = time.perf_counter()
+            obs, _, terminated, truncated, _ = env.step(zero if policy is None else policy(obs))
+            done = terminated or truncated
+            if not done:
+                inner += time.perf_counter() - s0
+                inner_steps += 1
+            steps += 1
+        whole += time.perf_counter() - t0
+    return steps / whole, inner_steps / inner, steps
+
+
+def _vector_rate(num_envs: int, steps: int, reference) -> float:
+    """Env steps per second of an async vector environment, after its start-up."""
+    envs = gym.make_vec(ENV_ID, num_envs=num_envs, vectorization_mode="async", reference=reference)
+    try:
+        envs.reset(seed=0)
+        zero = np.zeros((num_envs, 2))
+        for _ in range(20):          # workers warm (first steps, first metrics paths)
+            envs.step(zero)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            envs.step(zero)
+        return num_envs * steps / (time.perf_counter() - t0)
+    finally:
+        envs.close()
+
+
+def run(quick: bool = False) -> list[Row]:
+    reference = _reference()
+    episodes = 1 if quick else 3
+    load_before = os.getloadavg()[0]
+    env = PTrackEnv(reference=reference)
+    whole, inner, steps = _episodes(env, None, episodes)
+    whole_b, inner_b, _ = _episodes(env, ControllerPolicy(env, "risk-neutral"), episodes)
+    vec_steps = 200 if quick else 3000
+    one = _vector_rate(1, vec_steps, reference)
+    two = _vector_rate(2, vec_steps, reference)
+    load_after = os.getloadavg()[0]
+    scaling = two / one
+    cores = os.cpu_count() or 1
+    return [
+        Row(f"1 env, 10 ms, zero action: whole episodes ({steps // episodes} steps each, reset and metrics in)",
+            whole, "steps/s", f">= {TARGET_STEPS:g}", whole >= TARGET_STEPS),
+        Row("1 env, 10 ms, zero action: steps within an episode", inner, "steps/s"),
+        Row("1 env, 10 ms, (b) risk-neutral as the policy: whole episodes", whole_b, "steps/s"),
+        Row("1 env, 10 ms, (b) risk-neutral as the policy: steps within an episode", inner_b, "steps/s"),
+        Row("physics steps per second (whole episodes, zero action)", 10 * whole, "steps/s"),
+        Row("async vector env, 1 worker", one, "steps/s"),
+        Row("async vector env, 2 workers", two, "steps/s"),
+        Row("async scaling, 2 workers / 1", scaling, "x", f">= {TARGET_SCALING:g}", scaling >= TARGET_SCALING),
+        Row(f"load average (1 min) before the runs ({cores} cores, shared)", load_before, ""),
+        Row("load average (1 min) after the runs", load_after, ""),
+    ]
