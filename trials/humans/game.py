@@ -1,0 +1,200 @@
+"""The person as a player of a two-player LQ game: coupled Riccati equations, and a best-responding person.
+
+Li, Carboni, Gonzalez, Campolo and Burdet (2019), "Differential game theory for
+versatile physical human-robot interaction", Nature Machine Intelligence 1:36-43,
+model the human and the robot sharing one plant as two players, each with its own
+target and effort weight; at the (feedback) Nash equilibrium each player's gain is
+its LQ best response to the other's.  Jarrasse, Charalambous and Burdet (2012),
+PLoS ONE 7(11):e49945, classify interaction behaviours the same way.  In discrete
+time, for ``x[k+1] = A x + B1 u1 + B2 u2`` with ``u_i = -L_i x`` and per-step costs
+``x' Q_i x + u_i' R_i u_i`` (Basar and Olsder 1999, "Dynamic noncooperative game
+theory", Sec. 6.2, the infinite-horizon feedback Nash equations):
+
+    L1 = (R1 + B1' P1 B1)^-1 B1' P1 (A - B2 L2)
+    L2 = (R2 + B2' P2 B2)^-1 B2' P2 (A - B1 L1)
+    P1 = Q1 + L1' R1 L1 + F' P1 F,   P2 = Q2 + L2' R2 L2 + F' P2 F,   F = A - B1 L1 - B2 L2
+
+Given L2, the first pair is the DARE of player 1 on ``(A - B2 L2, B1)``, and vice
+versa; :func:`lq_game` iterates these best responses to the fixed point.
+
+:class:`OptimalHuman` is a person who plays this game against the robot without
+knowing its gains: it infers the robot's force from the motion it feels (eq. (3)
+inverted with its own estimates of mass and damping), fits ``u_r ~ -L^ z + b``
+over the last ``memory`` seconds (exponentially weighted least squares on its own
+error state ``z``), and every ``replan`` s switches to its best response
+``L_h = BR(L^)``.  A robot that takes up the error makes the best response softer
+(the person lets the robot work), one that resists makes it stiffer.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import solve_discrete_are
+
+from assistlab.app.track import Track
+from assistlab.app.world import DT, discrete_model
+from assistlab.models.errors import InputError
+from assistlab.trials.humans.scripted import HumanParams, ScriptedHuman
+
+
+def best_response(A, B, Q, R, B_other=None, L_other=None) -> tuple[np.ndarray, np.ndarray]:
+    """A player's LQ best response ``(L, P)`` to the other's feedback ``u_o = -L_other x``.
+
+    ``P`` solves the DARE on ``(A - B_other L_other, B)``; ``L = (R + B' P B)^-1 B' P (A - B_other L_other)``.
+    """
+    Acl = np.asarray(A, float) if L_other is None else np.asarray(A, float) - np.asarray(B_other) @ np.asarray(L_other)
+    P = solve_discrete_are(Acl, B, Q, R)
+    P = 0.5 * (P + P.T)
+    L = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ Acl)
+    return L, P
+
+
+def lq_game(A, B1, B2, Q1, Q2, R1, R2, *, tol: float = 1e-11, max_iter: int = 2000):
+    """The stationary feedback Nash equilibrium of the two-player LQ game (module docstring).
+
+    Returns
+    -------
+    L1, L2 : ndarray, shapes (m1, n), (m2, n)
+    P1, P2 : ndarray, shape (n, n)
+
+    Raises
+    ------
+    RuntimeError
+        The best-response iteration did not converge.
+    """
+    A, B1, B2 = (np.asarray(x, float) for x in (A, B1, B2))
+    L2 = np.zeros((B2.shape[1], A.shape[0]))
+    for _ in range(max_iter):
+        L1, P1 = best_response(A, B1, Q1, R1, B2, L2)
+        L2_new, P2 = best_response(A, B2, Q2, R2, B1, L1)
+        if np.max(np.abs(L2_new - L2)) <= tol * max(1.0, np.max(np.abs(L2_new))):
+            L1, P1 = best_response(A, B1, Q1, R1, B2, L2_new)
+            return L1, L2_new, P1, P2
+        L2 = L2_new
+    raise RuntimeError("lq_game: the best-response iteration did not converge")
+
+
+@dataclass(frozen=True)
+class Player:
+    """The person's game parameters (per axis; the cost per step is these times dt).
+
+    Attributes
+    ----------
+    position_weight : float
+        Weight of the squared position error to its own intent, N^2/m^2 (with ``effort_weight = 1``
+        alone with the object this gives a stiffness of about ``sqrt(position_weight)`` = 300 N/m).
+    velocity_weight : float
+        Weight of the squared velocity error, N^2 s^2/m^2.
+    effort_weight : float
+        Weight of its own squared force, dimensionless (relative to the errors' N^2).
+    replan : float
+        Time between best responses, s.
+    memory : float
+        Time constant of the exponential weighting of the robot's estimated gains, s.
+    ridge : float
+        Regularisation of the gain fit towards zero (no robot), in units of one second of data.
+    """
+
+    position_weight: float = 9.0e4
+    velocity_weight: float = 0.0
+    effort_weight: float = 1.0
+    replan: float = 0.25
+    memory: float = 1.0
+    ridge: float = 1e-3
+
+    def check(self) -> Player:
+        for key, value in vars(self).items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+                raise InputError(f"optimal person: {key} must be a finite number >= 0, got {value!r}")
+        if not (self.position_weight > 0 and self.effort_weight > 0 and self.replan > 0 and self.memory > 0):
+            raise InputError("optimal person: position_weight, effort_weight, replan and memory must be > 0")
+        return self
+
+    def costs(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(Q (4, 4), R (2, 2))`` per step of ``dt``."""
+        q = [self.position_weight, self.position_weight, self.velocity_weight, self.velocity_weight]
+        return np.diag(q) * dt, self.effort_weight * np.eye(2) * dt
+
+
+class OptimalHuman(ScriptedHuman):
+    """A person who best-responds to its running estimate of the robot's gains (module docstring).
+
+    ``u_h[k] = phi (M^ a_d + D^ v_d) - L_h z_d[k] + noise``, ``z = xi - xi_intended``
+    (delayed by the profile's delay), ``L_h`` re-planned every ``player.replan`` s.
+
+    Attributes
+    ----------
+    robot_gain_estimates_ : list of (int, ndarray (2, 4))
+        ``(step, L^)`` at each re-plan.
+    gains_ : list of (int, ndarray (2, 4))
+        ``(step, L_h)`` from that step on.
+    """
+
+    def __init__(self, params: HumanParams, track: Track, n_steps: int, seed, player: Player | None = None,
+                 dt: float = DT):
+        super().__init__(params, track, n_steps, seed, dt)
+        self.player = (player or Player()).check()
+        self.A, self.B = discrete_model(dt=dt)
+        self.Q, self.R = self.player.costs(dt)
+        L0, _ = best_response(self.A, self.B, self.Q, self.R)       # alone with the object
+        self._L = L0
+        self._Lflat = L0.ravel().tolist()
+        self.gains_ = [(0, L0)]
+        self.robot_gain_estimates_ = []
+        self._every = max(int(round(self.player.replan / dt)), 1)
+        self._z = np.zeros((n_steps + 1, 4))
+        self._ur = np.zeros((n_steps + 1, 2))
+        self._prev = None              # (vx, vy, ux, uy) of the step before
+        m_hat, d_hat = params.mass_estimate, params.damping_estimate
+        self._m_dt, self._decay = m_hat / dt, 1.0 - d_hat * dt / m_hat
+
+    def _replan(self, k: int) -> None:
+        p, dt = self.player, self.dt
+        j0 = max(1, k - int(5 * p.memory / dt))
+        z, ur = self._z[j0 - 1:k - 1], self._ur[j0 - 1:k - 1]         # u_r[j-1] is known at step j
+        if len(z) < 10:
+            return
+        w = np.exp(-(k - 1 - np.arange(j0 - 1, k - 1)) * dt / p.memory)
+        phi = np.hstack([z, np.ones((len(z), 1))])
+        G = (phi * w[:, None]).T @ phi
+        G[:4, :4] += p.ridge / dt * np.eye(4) * np.mean(np.sum(z * z, axis=1) + 1e-12)
+        theta = np.linalg.solve(G, (phi * w[:, None]).T @ ur)          # (5, 2): u_r ~ phi theta
+        L_hat = -theta[:4].T
+        try:
+            L, _ = best_response(self.A, self.B, self.Q, self.R, self.B, L_hat)
+        except (np.linalg.LinAlgError, ValueError):
+            return                     # no stabilising best response to this estimate: keep the last gains
+        self.robot_gain_estimates_.append((k, L_hat))
+        self.gains_.append((k, L))
+        self._L = L
+        self._Lflat = L.ravel().tolist()
+
+    def force(self, k: int, x: float, y: float, vx: float, vy: float) -> tuple[float, float]:
+        i = k if k < self._n else self._n - 1
+        px, py, pvx, pvy, fx, fy, nx, ny = self._cols
+        zx, zy, zvx, zvy = x - px[i], y - py[i], vx - pvx[i], vy - pvy[i]
+        if k < len(self._z):
+            self._z[k] = (zx, zy, zvx, zvy)
+            if self._prev is not None and k >= 1:
+                pvx_, pvy_, ux_, uy_ = self._prev
+                # eq. (3) inverted: the force that moved the object from k-1 to k, less the person's own
+                self._ur[k - 1] = (self._m_dt * (vx - self._decay * pvx_) - ux_,
+                                   self._m_dt * (vy - self._decay * pvy_) - uy_)
+        if k and k % self._every == 0:
+            self._replan(k)
+        if self.delay_steps:
+            kd = k - self.delay_steps
+            if kd >= 0:
+                zx, zy, zvx, zvy = self._z[min(kd, len(self._z) - 1)]
+            else:
+                zx = zy = zvx = zvy = 0.0
+        L = self._Lflat
+        _, _, s0, c = self._gains
+        ux = fx[i] - (L[0] * zx + L[1] * zy + L[2] * zvx + L[3] * zvy)
+        uy = fy[i] - (L[4] * zx + L[5] * zy + L[6] * zvx + L[7] * zvy)
+        ux, uy = ux + nx[i] * (s0 + c * abs(ux)), uy + ny[i] * (s0 + c * abs(uy))
+        self._prev = (vx, vy, ux, uy)
+        return ux, uy
