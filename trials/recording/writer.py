@@ -274,6 +274,9 @@ def plan_schedules(reference, controller) -> dict:
     (:func:`assistlab.trials.schema.held`), as the loop applies and logs them."""
     K = getattr(controller, "K_", None)
     mean = getattr(controller, "mean_", None)
+    if getattr(controller, "phase_force_", None) is not None:
+        # indexed by the estimated phase, not by the step: what was applied comes with the log at the end
+        K = mean = None
     plan = {}
     if mean is not None and mean.shape[0]:
         plan["ref_mean"] = mean
