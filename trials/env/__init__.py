@@ -45,9 +45,15 @@ array per step; :data:`OBS_SLICES` names its parts)::
     17     phase_rate     1         d tau / d t
     18     time           s         time since the episode began
 
-With ``phase="time"`` (the paper's, the only one so far) ``tau = t`` and the rate
-is 1; past the reference's end its last sample is held.  Without a reference
-(``reference=None``) the slots 6:16 are zeros.  The observed person's force is
+With ``phase="time"`` (the paper's, the default) ``tau = t``, the rate is 1 and
+the prediction is the reference's row at t (held past its end).  With
+``phase="hmm"`` or ``"path"`` the environment estimates the person's phase at
+100 Hz as the phase-aware plugins do (the task model's HMM forward variable, or
+the nearest point of the mean path moving forward only;
+:mod:`assistlab.controllers.phase_plan`), tau moves on at the rate between
+estimates, and the predicted mean is ``[p(tau), p'(tau) rate]`` (position and
+velocity consistent, DESIGN.md sec. 2) with the variances of row tau.  Without a
+reference (``reference=None``) the slots 6:16 are zeros.  The observed person's force is
 the one of the current step, known before the robot answers (as in the loop).
 
 Reward
@@ -92,8 +98,10 @@ Options (keywords of ``gym.make``)
 ``human`` (profile: ``leader``, ``disagreeing``, ``delayed``), ``human_params``
 (fixed parameter overrides, SI units), ``population`` (parameters drawn per
 episode, e.g. ``{"stiffness": {"lognormal": {"median": 300, "gsd": 1.4}},
-"delay": {"uniform": [0.1, 0.2]}}``), ``intent`` (the person's intended
-deviations: a list of ``pause``/``hurry``/``offset`` segments), ``reference``
+"delay": {"uniform": [0.1, 0.2]}}``), ``intent`` (as a study condition's:
+``"as-demonstrated"``, ``"alternative"``, ``"novel"``; or a list of
+``pause``/``hurry``/``offset`` segments), ``phase`` (``"time"``, ``"hmm"``,
+``"path"``: how the observed prediction is indexed), ``reference``
 (``"default"``: the demo participant's task model, built once and cached,
 :func:`assistlab.trials.env.defaults.default_reference`; a Reference; a
 ``reference.npz`` path; None), ``control_period`` (s), ``reward_weights``,

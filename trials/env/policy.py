@@ -17,6 +17,9 @@ from assistlab.app.world import DT, discrete_model
 from assistlab.models.errors import InputError
 from assistlab.trials.env.ptrack import OBS_SLICES
 
+#: the plugins' time-indexed force paths: functions of (k, state) only
+_STATELESS = (controllers.Controller._force_diag, controllers.Controller._force_rows, controllers.Controller._force_ff,
+              controllers.NoAssist.force)
 _POS, _VEL, _TIME = OBS_SLICES["pos"], OBS_SLICES["vel"], OBS_SLICES["time"].start
 
 
@@ -55,16 +58,30 @@ class ControllerPolicy:
         reference = getattr(base, "reference", None)
         if ctrl.needs_reference and reference is None:
             raise InputError(f"controller '{ctrl.name}' needs a reference: make the environment with one")
-        A, B = discrete_model(dt=DT)      # the (A, B) the world integrates, as run_trial plans with
-        self.controller_ = ctrl.plan(A, B, DT, reference)
-        self._force = ctrl.loop_force()
+        self.controller_ = ctrl
         self.name = ctrl.name
+        self._reference = reference
+        self._plan()
+        # the time-indexed force laws hold no state between steps; any other (a phase estimate,
+        # a third-party plugin's) is planned afresh at each episode's first observation, as
+        # run_trial plans for each trial
+        fn = getattr(self._force, "__func__", None)
+        self._stateless = fn in _STATELESS
+        self._used = False
+
+    def _plan(self) -> None:
+        A, B = discrete_model(dt=DT)      # the (A, B) the world integrates, as run_trial plans with
+        self.controller_.plan(A, B, DT, self._reference)
+        self._force = self.controller_.loop_force()
 
     def __call__(self, obs) -> np.ndarray:
         """The robot force ``(fx, fy)``, N, for one observation (shape ``(OBS_SIZE,)``).
 
         For a vector environment's batch ``(n, OBS_SIZE)`` each row is answered
-        alone (time-indexed plans hold no state between calls).
+        alone: right for time-indexed plans, which hold no state between calls; a
+        phase-aware plugin estimates one person's phase, so give each
+        sub-environment a policy of its own.  An observation at time 0 starts an
+        episode: a plugin with per-trial state is planned afresh then.
         """
         obs = np.asarray(obs, dtype=np.float64)
         if obs.ndim == 2:
@@ -72,4 +89,7 @@ class ControllerPolicy:
         x, y = obs[_POS].tolist()
         vx, vy = obs[_VEL].tolist()
         k = int(round(float(obs[_TIME]) / DT))
+        if k == 0 and self._used and not self._stateless:
+            self._plan()
+        self._used = True
         return np.array(self._force(k, x, y, vx, vy), dtype=np.float64)

@@ -36,10 +36,12 @@ from assistlab.app.device import ROBOT_FORCE_MAX, SimulatedDevice
 from assistlab.app.track import Track
 from assistlab.app.window import SceneState, Window
 from assistlab.app.world import DT, World
+from assistlab.controllers import phase_plan
 from assistlab.models.errors import InputError
 from assistlab.models.reference import Reference
 from assistlab.trials.env.defaults import default_reference
 from assistlab.trials.env.person import check_population, draw, population_rng
+from assistlab.trials.humans import DISAGREEMENT, NOVEL_DEVIATION, profile_params
 from assistlab.trials.loop import GOAL_RADIUS, GOAL_SPEED, LOG_COLUMNS, LogView, TrialResult, trial_person
 from assistlab.trials.metrics import trial_metrics
 
@@ -67,7 +69,8 @@ del _at, _name, _size, _unit, _doc
 #: default reward weights: per N of the person's force, per m of error, per N of the robot's force, each per s
 REWARD_WEIGHTS = {"human": 1.0, "error": 1000.0, "robot": 0.1}
 ERROR_TARGETS = ("intent", "track")
-PHASES = ("time",)
+INTENTS = ("as-demonstrated", "alternative", "novel")
+PHASES = phase_plan.PHASES
 DEFAULT_CONTROL_PERIOD = 0.01   #: s, 10 physics steps
 RENDER_FPS = 50                 #: frames per second of simulated time in "human" mode
 ENV_ID = "assistlab/PTrack-v0"
@@ -100,6 +103,20 @@ def _weights(reward_weights) -> dict:
             raise InputError(f"reward_weights.{key} must be a finite number >= 0, got {value!r}")
         weights[key] = float(value)
     return weights
+
+
+def _intended_segments(intent, human: str, params: dict) -> list | None:
+    """The person's segments for ``intent`` (as assistlab.trials.study.runner builds an evaluation trial's)."""
+    if isinstance(intent, (list, tuple)):
+        return [dict(s) for s in intent]
+    if intent not in INTENTS:
+        raise InputError(f"intent must be one of {', '.join(INTENTS)} or a list of segments, got {intent!r}")
+    if intent == "alternative":
+        return [dict(s) for s in DISAGREEMENT]
+    if intent == "novel":
+        own = profile_params(human, **params).segments
+        return [dict(s) for s in own] + [dict(s) for s in NOVEL_DEVIATION]
+    return None
 
 
 def _reference(reference) -> Reference | None:
@@ -140,10 +157,14 @@ class PTrackEnv(gym.Env):
     population : dict, optional
         Parameters drawn per episode from the episode's seed
         (:mod:`assistlab.trials.env.person`).
-    intent : list of dict, optional
-        The person's intended deviations: disagreement segments of
+    intent : str or list of dict
+        What the person intends, as a study condition's ``intent``:
+        ``"as-demonstrated"`` (the profile's own way), ``"alternative"`` (the
+        demonstrations' disagreement instead, :data:`assistlab.trials.humans.DISAGREEMENT`),
+        ``"novel"`` (the profile's own plus :data:`assistlab.trials.humans.NOVEL_DEVIATION`,
+        which no demonstration showed); or a list of segments of
         :func:`assistlab.trials.humans.intended_trajectory` (``pause``, ``hurry``,
-        ``offset``), replacing the profile's; ``None`` keeps the profile's.
+        ``offset``) replacing the profile's.
     reference : "default", Reference, path or None
         The task model's prediction in the observation; ``"default"``: the demo
         participant's model (:func:`assistlab.trials.env.defaults.default_reference`);
@@ -157,8 +178,12 @@ class PTrackEnv(gym.Env):
         time, or the lateral distance to the track's centre line.
     time_limit : float, optional
         s; default as ``run_trial``: the person's intended duration plus 15 s.
-    phase : {"time"}
-        How the reference is indexed in the observation (the paper's clock).
+    phase : {"time", "hmm", "path"}
+        How the observed prediction is indexed: by the clock (the paper's), or by
+        the phase the environment estimates at 100 Hz as the phase-aware plugins do
+        (:func:`assistlab.controllers.phase_plan.make_estimator`: the task model's
+        HMM forward variable, or the nearest point of the mean path); then the
+        observed mean is ``[p(tau), p'(tau) rate]`` (DESIGN.md sec. 2).
     record : path, optional
         A folder: episode i is written to ``episode-{i:05d}.rrd`` in the usual layout.
     render_size : (int, int)
@@ -169,7 +194,7 @@ class PTrackEnv(gym.Env):
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": RENDER_FPS}
 
     def __init__(self, render_mode: str | None = None, *, human: str = "leader", human_params: dict | None = None,
-                 population: dict | None = None, intent: list | None = None, reference="default",
+                 population: dict | None = None, intent="as-demonstrated", reference="default",
                  control_period: float = DEFAULT_CONTROL_PERIOD, reward_weights: dict | None = None,
                  error_to: str = "intent", time_limit: float | None = None, phase: str = "time",
                  record=None, render_size=(640, 480), track: Track | None = None):
@@ -187,10 +212,10 @@ class PTrackEnv(gym.Env):
         self.track = track or Track()
         self.human = human
         self.human_params = dict(human_params or {})
-        if intent is not None:
-            if not isinstance(intent, (list, tuple)):
-                raise InputError(f"intent must be a list of segments (dicts), got {intent!r}")
-            self.human_params["segments"] = [dict(s) for s in intent]
+        self.intent = intent
+        segments = _intended_segments(intent, human, self.human_params)
+        if segments is not None:
+            self.human_params["segments"] = segments
         self.population = check_population(population, human, self.human_params)
         self.time_limit = time_limit
         self.reference = _reference(reference)
@@ -209,6 +234,14 @@ class PTrackEnv(gym.Env):
         self.action_space = gym.spaces.Box(-ROBOT_FORCE_MAX, ROBOT_FORCE_MAX, (2,), np.float64)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float64)
         self._ref_rows = _reference_rows(self.reference)
+        if phase != "time":
+            if self.reference is None:
+                raise InputError(f"phase '{phase}' needs a reference (the task model to estimate the phase with)")
+            phase_plan.make_estimator(phase, self.reference)      # refuses 'hmm' without the model's HMM, now
+            dpos = phase_plan.phase_derivative(self.reference)
+            self._by_phase = (self.reference.mean[:, 0].tolist(), self.reference.mean[:, 1].tolist(),
+                              dpos[:, 0].tolist(), dpos[:, 1].tolist(), [row[4:] for row in self._ref_rows])
+        self._est = None
         self._episodes = 0
         self._recorder = None
         self._flushed = 0
@@ -261,6 +294,11 @@ class PTrackEnv(gym.Env):
         x, y, vx, vy = self._xi = self._device.state()
         self._fh = self._device.sense_human(*self._human_force(0, x, y, vx, vy))
         self._fr = (0.0, 0.0)
+        self._tau = (0, 0.0, 1.0)             # (k of the last estimate, tau then, rate)
+        if self.phase != "time":
+            # a fresh estimator per episode, as a phase-aware plugin makes per trial
+            self._est = phase_plan.make_estimator(self.phase, self.reference)
+            self._estimate(0, x, y, vx, vy, 0.0, 0.0)
         self._begin_recording()
         self._wall_start = None
         self._last_frame_k = None
@@ -268,12 +306,25 @@ class PTrackEnv(gym.Env):
             self.render()
         return self._observation(), {"seed": episode_seed, "human": profile, "human_params": self.info["human_params"]}
 
+    def _estimate(self, k: int, x: float, y: float, vx: float, vy: float, ux: float, uy: float) -> None:
+        """The phase estimator's update at step k from the state and the total force of the last step."""
+        tau, rate = self._est.update(np.array((x, y, vx, vy, ux, uy)))
+        self._tau = (k, float(tau), float(rate))
+
     def _observation(self) -> np.ndarray:
         k = self._k
         rows = self._ref_rows
         t = k * DT
-        # phase "time": tau = t, the reference held past its end (as the controllers hold it)
-        return np.array(self._xi + self._fh + rows[k if k < len(rows) else -1] + (t, 1.0, t))
+        if self._est is None:
+            # phase "time": tau = t, the reference held past its end (as the controllers hold it)
+            return np.array(self._xi + self._fh + rows[k if k < len(rows) else -1] + (t, 1.0, t))
+        # by phase, between estimates tau moves on at the rate (as phase_plan.PhaseForce does)
+        k0, tau0, rate = self._tau
+        tau = tau0 + rate * (k - k0) * DT
+        i = int(tau / DT + 0.5)
+        i = 0 if i < 0 else (len(rows) - 1 if i >= len(rows) else i)
+        px, py, dx, dy, var = self._by_phase
+        return np.array(self._xi + self._fh + (px[i], py[i], dx[i] * rate, dy[i] * rate) + var[i] + (tau, rate, t))
 
     def step(self, action):
         """Apply the robot force ``action`` (N) for one control period (zero-order hold).
@@ -302,6 +353,7 @@ class PTrackEnv(gym.Env):
         ix, iy = self._ix, self._iy
         n_int = len(ix)
         reached = [] if not to_intent else None
+        est, every = self._est, phase_plan.UPDATE_EVERY
         k = self._k
         x, y, vx, vy = self._xi
         hx, hy = self._fh
@@ -317,6 +369,8 @@ class PTrackEnv(gym.Env):
             advance()
             k += 1
             x, y, vx, vy = state()
+            if est is not None and k % every == 0:
+                self._estimate(k, x, y, vx, vy, hx + rx, hy + ry)
             if to_intent:
                 i = k if k < n_int else n_int - 1
                 error += math.hypot(x - ix[i], y - iy[i])

@@ -14,6 +14,7 @@ from gymnasium.utils.env_checker import check_env
 from assistlab.app.track import Track
 from assistlab.models.errors import InputError
 from assistlab.trials.env import ENV_ID, OBS_FIELDS, OBS_SIZE, OBS_SLICES, ControllerPolicy, PTrackEnv
+from assistlab.trials.humans import DISAGREEMENT, NOVEL_DEVIATION
 
 #: what check_env says of this environment by design: the action is a force in N (the issue's
 #: Box(-60, 60)), and the observation has no physical bounds (the workspace wall is a spring)
@@ -113,7 +114,7 @@ def test_policy_answers_a_batch_row_by_row(track_reference):
     ({"population": {"delay": {"gauss": [0, 1]}}}, "unknown distribution"),
     ({"population": {"stiffness": {"lognormal": {"median": 300}}}}, "median"),
     ({"time_limit": -1.0}, "time limit"),
-    ({"phase": "hmm"}, "phase must be one of"),
+    ({"phase": "clock"}, "phase must be one of"),
     ({"render_mode": "ansi"}, "render_mode"),
     ({"reference": 3}, "reference must be"),
     ({"reference": "missing.npz"}, "missing.npz"),
@@ -154,3 +155,26 @@ def test_custom_track_and_the_result_as_a_trial(tmp_path):
     with np.load(folder / "trial.npz") as f:
         np.testing.assert_array_equal(f["pos"], env.trial_log()["pos"])
     assert result.metrics == {k: v for k, v in info["metrics"].items() if k != "return"}
+
+
+def test_intent_as_a_study_condition_says_it():
+    own = PTrackEnv(reference=None, human="leader").reset(seed=0)[1]["human_params"]["segments"]
+    alternative = PTrackEnv(reference=None, intent="alternative").reset(seed=0)[1]["human_params"]["segments"]
+    novel = PTrackEnv(reference=None, human="disagreeing", intent="novel").reset(seed=0)[1]["human_params"]["segments"]
+    custom = PTrackEnv(reference=None, intent=[{"kind": "pause", "t": 2.0, "duration": 0.5}])
+    assert own == []
+    assert alternative == [dict(s) for s in DISAGREEMENT]
+    assert novel == [dict(s) for s in DISAGREEMENT] + [dict(s) for s in NOVEL_DEVIATION]
+    assert custom.reset(seed=0)[1]["human_params"]["segments"] == [{"kind": "pause", "t": 2.0, "duration": 0.5}]
+    with pytest.raises(InputError, match="intent must be one of"):
+        PTrackEnv(reference=None, intent="different")
+
+
+def test_phase_needs_a_model_that_can_estimate_it(track_reference):
+    with pytest.raises(InputError, match="needs a reference"):
+        PTrackEnv(reference=None, phase="path")
+    with pytest.raises(InputError, match="HMM"):
+        PTrackEnv(reference=track_reference, phase="hmm")
+    env = PTrackEnv(reference=track_reference, phase="path")
+    obs, _ = env.reset(seed=0)
+    assert obs[16] == pytest.approx(0.0, abs=0.05) and obs[17] > 0

@@ -97,3 +97,31 @@ def test_ten_ms_period_holds_the_action(track_reference):
     # an action outside the 60 N disc is saturated in norm by the device, as a plugin's force is
     env.step(np.array([120.0, 0.0]))
     np.testing.assert_allclose(env.trial_log()["force_robot"][-10:], [[60.0, 0.0]] * 10, rtol=0, atol=1e-12)
+
+
+def test_phase_aware_plugin_and_the_observed_phase(track_reference):
+    """phase = "path": the plugin's own estimate (run_trial's log) is the phase the environment observes.
+
+    The policy is used for two episodes: its per-trial estimator starts afresh with each.
+    """
+    options = {"human": "leader", "human_params": {"duration": 9.0}, "time_limit": 3.0}
+    env = PTrackEnv(reference=track_reference, control_period=DT, phase="path", **options)
+    policy = ControllerPolicy(env, "risk-neutral", phase="path")
+    result = run_trial("risk-neutral", human="leader", human_params={"duration": 9.0}, time_limit=3.0,
+                       reference=track_reference, seed=2, controller_params={"phase": "path"})
+    for _ in range(2):
+        obs, _ = env.reset(seed=2)
+        phase, rate = [obs[16]], [obs[17]]
+        done = False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(policy(obs))
+            phase.append(obs[16])
+            rate.append(obs[17])
+            done = terminated or truncated
+        log = env.unwrapped.trial_log()
+        assert_same_trial(log, info["metrics"], result)
+        n = len(log["t"])
+        np.testing.assert_allclose(phase[:n], result.log["phase"], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(rate[:n], result.log["phase_rate"], rtol=0, atol=1e-12)
+    # a person at 9 s on a 12 s model: the estimated phase runs ahead of the clock
+    assert result.log["phase"][-1] > 1.2 * result.log["t"][-1]
