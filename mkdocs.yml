@@ -38,6 +38,7 @@ nav:
       - The trial, the world and the track: explanation/trial.md
       - The Riccati recursion: explanation/riccati.md
       - The task model: explanation/task-model.md
+      - Phase-aware assistance: explanation/phase.md
       - Scripted humans: explanation/humans.md
       - Metrics: explanation/metrics.md
       - The operator window: explanation/operator.md
