@@ -89,7 +89,8 @@ Episodes
   episode as a trial (``.result().save(folder)`` writes ``trial.npz``).
 * ``reset(seed=s)`` draws the person from ``s``: the motor noise exactly as
   ``run_trial(seed=s)`` does, and the ``population``'s parameters from a stream
-  of its own; the same seed gives the same episode, bit for bit.  Without a
+  of its own; the same seed gives the same episode, bit for bit (an adaptive
+  person also depends on what it learned in the episodes before).  Without a
   seed, the episode's seed comes from the environment's generator.  The info of
   ``reset`` holds ``seed``, ``human`` and the person's ``human_params``.
 
@@ -98,7 +99,10 @@ Options (keywords of ``gym.make``)
 ``human`` (profile: ``leader``, ``disagreeing``, ``delayed``), ``human_params``
 (fixed parameter overrides, SI units), ``population`` (parameters drawn per
 episode, e.g. ``{"stiffness": {"lognormal": {"median": 300, "gsd": 1.4}},
-"delay": {"uniform": [0.1, 0.2]}}``), ``intent`` (as a study condition's:
+"delay": {"uniform": [0.1, 0.2]}}``), ``adaptation`` (an adaptive person who
+learns from each episode, Franklin et al. 2008: ``{}`` or learning parameters of
+:class:`assistlab.trials.humans.adaptive.Adaptation`; ``reset(options={"forget":
+True})`` starts afresh), ``intent`` (as a study condition's:
 ``"as-demonstrated"``, ``"alternative"``, ``"novel"``; or a list of
 ``pause``/``hurry``/``offset`` segments), ``phase`` (``"time"``, ``"hmm"``,
 ``"path"``: how the observed prediction is indexed), ``reference``

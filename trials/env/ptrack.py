@@ -42,6 +42,7 @@ from assistlab.models.reference import Reference
 from assistlab.trials.env.defaults import default_reference
 from assistlab.trials.env.person import check_population, draw, population_rng
 from assistlab.trials.humans import DISAGREEMENT, NOVEL_DEVIATION, profile_params
+from assistlab.trials.humans.adaptive import make_learner
 from assistlab.trials.loop import GOAL_RADIUS, GOAL_SPEED, LOG_COLUMNS, LogView, TrialResult, trial_person
 from assistlab.trials.metrics import trial_metrics
 
@@ -157,6 +158,12 @@ class PTrackEnv(gym.Env):
     population : dict, optional
         Parameters drawn per episode from the episode's seed
         (:mod:`assistlab.trials.env.person`).
+    adaptation : dict, optional
+        Make the person adaptive (:mod:`assistlab.trials.humans.adaptive`, Franklin et
+        al. 2008): keys of :class:`~assistlab.trials.humans.adaptive.Adaptation` (``{}``
+        for its defaults).  The person learns from each finished episode
+        (``env.unwrapped.learner``), so an episode depends on the seed and on the
+        episodes before it; ``reset(options={"forget": True})`` starts a fresh learner.
     intent : str or list of dict
         What the person intends, as a study condition's ``intent``:
         ``"as-demonstrated"`` (the profile's own way), ``"alternative"`` (the
@@ -194,7 +201,7 @@ class PTrackEnv(gym.Env):
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": RENDER_FPS}
 
     def __init__(self, render_mode: str | None = None, *, human: str = "leader", human_params: dict | None = None,
-                 population: dict | None = None, intent="as-demonstrated", reference="default",
+                 population: dict | None = None, adaptation: dict | None = None, intent="as-demonstrated", reference="default",
                  control_period: float = DEFAULT_CONTROL_PERIOD, reward_weights: dict | None = None,
                  error_to: str = "intent", time_limit: float | None = None, phase: str = "time",
                  record=None, render_size=(640, 480), track: Track | None = None):
@@ -229,7 +236,14 @@ class PTrackEnv(gym.Env):
             raise InputError(f"record: {self.record} is not a folder (episodes are written into it)")
         self.render_size = tuple(int(v) for v in render_size)
         # a person and a time limit are checked now (and the log's length known) rather than at the first reset
-        trial_person(human, self.track, 0, DT, self._draw_params(0), time_limit)
+        _, _, n_max = trial_person(human, self.track, 0, DT, self._draw_params(0), time_limit)
+        if adaptation is not None and not isinstance(adaptation, dict):
+            raise InputError(f"adaptation must be a dict of learning parameters, got {adaptation!r}")
+        if adaptation is not None and self.population:
+            raise InputError("adaptation and population: an adaptive person is one person; choose one")
+        self.adaptation = None if adaptation is None else dict(adaptation)
+        self._learner_steps = n_max
+        self.learner = self._new_learner()
 
         self.action_space = gym.spaces.Box(-ROBOT_FORCE_MAX, ROBOT_FORCE_MAX, (2,), np.float64)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float64)
@@ -249,6 +263,12 @@ class PTrackEnv(gym.Env):
         self.metrics: dict | None = None
 
     # -- episode ------------------------------------------------------------------
+    def _new_learner(self):
+        if self.adaptation is None:
+            return None
+        return make_learner(profile_params(self.human, **self.human_params), self.track, self._learner_steps, DT,
+                            **self.adaptation)
+
     def _draw_params(self, seed: int) -> dict:
         """The person's parameter overrides for episode ``seed``: the fixed ones, then the population's draw."""
         if not self.population:
@@ -264,12 +284,21 @@ class PTrackEnv(gym.Env):
         ``info`` holds ``seed``, ``human`` and ``human_params``.
         """
         super().reset(seed=seed)
+        options = dict(options or {})
+        if options.pop("forget", False) and self.learner is not None:
+            self.learner = self._new_learner()
         if options:
-            raise InputError(f"PTrack-v0: reset() takes no options, got {sorted(options)}")
+            raise InputError(f"PTrack-v0: reset() takes only the option 'forget', got {sorted(options)}")
         self._end_recording(complete=False)
         episode_seed = int(seed) if seed is not None else int(self.np_random.integers(2**63 - 1))
         params = self._draw_params(episode_seed)
-        person, profile, n_max = trial_person(self.human, self.track, episode_seed, DT, params, self.time_limit)
+        if self.learner is None:
+            person, profile, n_max = trial_person(self.human, self.track, episode_seed, DT, params, self.time_limit)
+        else:   # the adaptive person of this episode: what it has learned so far, its noise from the seed
+            limit = self.time_limit if self.time_limit is not None else (self._learner_steps - 1) * DT
+            person, _, n_max = trial_person(self.learner.person(np.random.SeedSequence(episode_seed)), self.track,
+                                            episode_seed, DT, None, limit)
+            profile = f"adaptive {self.human}"
         self._person = person
         self._human_force = person.force
         intended = getattr(person, "intended_pos", None)
@@ -413,6 +442,8 @@ class PTrackEnv(gym.Env):
         self.metrics = trial_metrics(log, self.track, DT, reached_goal, self._device.limits,
                                      lateral=self._log_view.lateral(n))
         self.metrics["return"] = self._return
+        if self.learner is not None:
+            self.learner.update(log)
         self._active = False
         self._end_recording(complete=True)
         return dict(self.metrics)

@@ -134,7 +134,7 @@ def test_bad_actions_and_order(tmp_path):
         env.step(np.zeros(3))
     with pytest.raises(InputError, match="finite"):
         env.step(np.array([np.nan, 0.0]))
-    with pytest.raises(InputError, match="no options"):
+    with pytest.raises(InputError, match="only the option 'forget'"):
         env.reset(seed=0, options={"human": "delayed"})
     with pytest.raises(InputError, match="not a folder"):
         PTrackEnv(reference=None, record=tmp_path / "nowhere")

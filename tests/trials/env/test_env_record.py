@@ -9,6 +9,7 @@ from assistlab.trials.env import ControllerPolicy, PTrackEnv
 from assistlab.trials.recording.reader import read_recording
 
 
+@pytest.mark.slow
 def test_episodes_are_recordings(tmp_path, track_reference):
     env = PTrackEnv(reference=track_reference, record=tmp_path, human="delayed")
     policy = ControllerPolicy(env, "risk-averse")

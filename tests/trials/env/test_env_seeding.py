@@ -7,9 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from assistlab.trials.env import PTrackEnv
+from assistlab.trials.env import ControllerPolicy, PTrackEnv
 from assistlab.trials.env.person import draw, population_rng
 from assistlab.trials.humans import make_human, profile_params
+from assistlab.trials.humans.adaptive import make_learner
+from assistlab.trials.loop import run_trial
 
 POPULATION = {"stiffness": {"lognormal": {"median": 300.0, "gsd": 1.4}}, "delay": {"uniform": [0.1, 0.2]}}
 
@@ -82,3 +84,29 @@ def test_population_draws_follow_their_distributions():
     assert np.mean(delay) == pytest.approx(0.15, abs=4 * 0.1 / math.sqrt(12 * len(draws)))
     # the draw does not depend on the order the fields were written in
     assert draw(dict(reversed(POPULATION.items())), population_rng(3)) == draws[3]
+
+
+def test_an_adaptive_person_learns_across_episodes(track_reference):
+    """adaptation={}: episode i is run_trial's trial of the learner's person after i - 1 trials (1 ms, plugin (a))."""
+    env = PTrackEnv(reference=track_reference, control_period=1e-3, human="typical", adaptation={}, time_limit=2.0)
+    policy = ControllerPolicy(env, "lqr")
+    learner = make_learner(profile_params("typical"), env.track, 2001)
+    forces = []
+    for _ in range(2):
+        obs, info = env.reset(seed=6)
+        assert info["human"] == "adaptive typical"
+        done = False
+        while not done:
+            obs, _, terminated, truncated, _ = env.step(policy(obs))
+            done = terminated or truncated
+        log = env.trial_log()
+        result = run_trial("lqr", human=learner.person(np.random.SeedSequence(6)), reference=track_reference,
+                           seed=6, time_limit=2.0)
+        np.testing.assert_array_equal(log["pos"], result.log["pos"])
+        np.testing.assert_array_equal(log["force_human"], result.log["force_human"])
+        learner.update(result.log)
+        forces.append(log["force_human"])
+    assert env.learner.trials_ == 2
+    assert not np.array_equal(forces[0], forces[1])            # same seed, a person who has learned
+    env.reset(seed=6, options={"forget": True})
+    assert env.learner.trials_ == 0
