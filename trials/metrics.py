@@ -47,6 +47,7 @@ Work and error
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from assistlab.app.track import Track
 
@@ -57,8 +58,8 @@ DOMINANCE_MIN_FORCE = 0.5
 #: noise floor: two partners' noise cancelling is not disagreement)
 DISAGREEMENT_MIN_FORCE = 1.0
 #: m; spacing of the intended path's polyline for ``rms_intent_path_error`` (the chord error
-#: of 2 mm on the track's 30 mm bend is 0.02 mm)
-INTENT_PATH_SPACING = 0.002
+#: of 0.5 mm on the track's 50 mm bend is 0.6 um)
+INTENT_PATH_SPACING = 0.0005
 
 
 def interactive_force(fh: np.ndarray, fr: np.ndarray) -> np.ndarray:
@@ -111,29 +112,31 @@ def positive_work(force: np.ndarray, pos: np.ndarray) -> float:
     return float(np.sum(np.maximum(power_dt, 0.0)))
 
 
-def path_distance(points: np.ndarray, path: np.ndarray, spacing: float = INTENT_PATH_SPACING,
-                  chunk: int = 2048) -> np.ndarray:
+def path_distance(points: np.ndarray, path: np.ndarray, spacing: float = INTENT_PATH_SPACING) -> np.ndarray:
     """Distance from each of ``points (N,2)`` to the polyline through ``path (M,2)``, m.
 
-    The path is first resampled at about ``spacing`` along its arc length (a
-    person's intended path at 1 kHz repeats points where they pause); then the
-    exact point-to-segment distance to every segment, in chunks of rows.
+    The path is resampled at about ``spacing`` along its arc length (a person's
+    intended path at 1 kHz repeats points where they pause); the nearest vertex
+    of each point is found with a k-d tree, and the distance is the exact one to
+    the two segments that meet there (within ``spacing^2 / (8 r)`` of the exact
+    distance to the polyline on a bend of radius r).
     """
-    path = np.asarray(path, float)
+    points, path = np.asarray(points, float), np.asarray(path, float)
     step = np.linalg.norm(np.diff(path, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(step)])
     if s[-1] <= 0:
         return np.linalg.norm(points - path[0], axis=1)
-    keep = np.searchsorted(s, np.arange(0.0, s[-1], spacing))
-    verts = np.concatenate([path[np.unique(keep)], path[-1:]])
-    a, d = verts[:-1], np.diff(verts, axis=0)                     # segments a + u d, u in [0, 1]
-    dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
-    out = np.empty(len(points))
-    for i in range(0, len(points), chunk):
-        p = points[i:i + chunk, None, :] - a[None]                # (n, S, 2)
-        u = np.clip(np.einsum("nsj,sj->ns", p, d) / dd, 0.0, 1.0)
-        out[i:i + chunk] = np.sqrt(np.min(np.sum((p - u[..., None] * d) ** 2, axis=2), axis=1))
-    return out
+    keep = np.unique(np.searchsorted(s, np.arange(0.0, s[-1], spacing)))
+    verts = np.concatenate([path[keep], path[-1:]])
+    _, j = cKDTree(verts).query(points)
+    best = np.full(len(points), np.inf)
+    for a_idx in (j - 1, j):                       # the segments before and after the nearest vertex
+        a_idx = np.clip(a_idx, 0, len(verts) - 2)
+        a, d = verts[a_idx], verts[a_idx + 1] - verts[a_idx]
+        dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
+        u = np.clip(np.einsum("ij,ij->i", points - a, d) / dd, 0.0, 1.0)
+        best = np.minimum(best, np.linalg.norm(points - a - u[:, None] * d, axis=1))
+    return best
 
 
 def trial_metrics(log: dict, track: Track, dt: float, reached_goal: bool, limits,

@@ -7,7 +7,7 @@ from pathlib import Path
 from assistlab.trials.cli.argtypes import seed_type
 
 HELP = ("the paper end to end: a scripted participant's acquisition (2 runs, 40-state HMM), "
-        "then one trial with each controller (a)-(d); tables, fig7.png and recordings")
+        "then three trials with each controller (a)-(d), with and without feed-forward; tables, fig7.png and recordings")
 
 
 def add_arguments(p):

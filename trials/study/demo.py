@@ -1,4 +1,4 @@
-"""The paper end to end: one scripted participant, acquisition, then (a)-(d) with and without feed-forward."""
+"""The paper end to end: one scripted participant, acquisition, then (a)-(d) with and without feed-forward, 3 times each."""
 
 from __future__ import annotations
 
@@ -28,7 +28,8 @@ DEMO_STUDY = {
         {"name": "c+ff", "controller": "risk-averse", "params": {"feedforward": True}},
         {"name": "d+ff", "controller": "risk-seeking", "params": {"feedforward": True}},
     ],
-    "evaluation": {"repetitions": 1, "order": "sequential"},
+    # three repetitions per condition, so that the table's intervals and the box plots have spread
+    "evaluation": {"repetitions": 3, "order": "sequential"},
 }
 
 

@@ -37,7 +37,7 @@ def test_demo_writes_everything(demo):
     out, rows, _, _ = demo
     for name in ("trials.csv", "manifest.json", "report.md", "report.csv", "fig7.png", "boxplots.png"):
         assert (out / name).is_file(), name
-    assert len(rows) == 2 + 8
+    assert len(rows) == 2 + 8 * 3          # acquisition, then 8 conditions x 3 repetitions
     for r in rows:
         assert (out / r["path"] / "trial.rrd").is_file()
         assert float(r["reached_goal"]) == 1.0
