@@ -152,8 +152,9 @@ Example: the four baselines, one episode each
 
 from gymnasium.envs.registration import register, registry
 
+from assistlab.trials.env.options import REWARD_WEIGHTS
 from assistlab.trials.env.policy import ControllerPolicy
-from assistlab.trials.env.ptrack import ENV_ID, OBS_FIELDS, OBS_SIZE, OBS_SLICES, REWARD_WEIGHTS, PTrackEnv
+from assistlab.trials.env.ptrack import ENV_ID, OBS_FIELDS, OBS_SIZE, OBS_SLICES, PTrackEnv
 
 if ENV_ID not in registry:
     register(id=ENV_ID, entry_point="assistlab.trials.env.ptrack:PTrackEnv")

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import math
 import time
-import weakref
 from dataclasses import asdict
 from pathlib import Path
 
@@ -34,14 +33,22 @@ import numpy as np
 
 from assistlab.app.device import ROBOT_FORCE_MAX, SimulatedDevice
 from assistlab.app.track import Track
-from assistlab.app.window import SceneState, Window
 from assistlab.app.world import DT, World
 from assistlab.controllers import phase_plan
 from assistlab.models.errors import InputError
-from assistlab.models.reference import Reference
-from assistlab.trials.env.defaults import default_reference
+from assistlab.trials.env.options import (
+    DEFAULT_CONTROL_PERIOD,
+    ERROR_TARGETS,
+    PHASES,
+    intended_segments,
+    load_reference,
+    reference_rows,
+    steps_per_action,
+    weights,
+)
 from assistlab.trials.env.person import check_population, draw, population_rng
-from assistlab.trials.humans import DISAGREEMENT, NOVEL_DEVIATION, profile_params
+from assistlab.trials.env.render import RENDER_FPS, release_window, scene, shared_window
+from assistlab.trials.humans import profile_params
 from assistlab.trials.humans.adaptive import make_learner
 from assistlab.trials.loop import GOAL_RADIUS, GOAL_SPEED, LOG_COLUMNS, LogView, TrialResult, trial_person
 from assistlab.trials.metrics import trial_metrics
@@ -67,80 +74,7 @@ for _name, _size, _unit, _doc in OBS_FIELDS:
 OBS_SIZE = _at
 del _at, _name, _size, _unit, _doc
 
-#: default reward weights: per N of the person's force, per m of error, per N of the robot's force, each per s
-REWARD_WEIGHTS = {"human": 1.0, "error": 1000.0, "robot": 0.1}
-ERROR_TARGETS = ("intent", "track")
-INTENTS = ("as-demonstrated", "alternative", "novel")
-PHASES = phase_plan.PHASES
-DEFAULT_CONTROL_PERIOD = 0.01   #: s, 10 physics steps
-RENDER_FPS = 50                 #: frames per second of simulated time in "human" mode
 ENV_ID = "assistlab/PTrack-v0"
-
-
-def _number(value) -> bool:
-    return isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool) and math.isfinite(value)
-
-
-def _steps_per_action(control_period) -> int:
-    if not _number(control_period) or control_period <= 0:
-        raise InputError(f"control_period must be a positive number of seconds, got {control_period!r}")
-    n = int(round(control_period / DT))
-    if n < 1 or abs(n * DT - control_period) > 1e-9:
-        raise InputError(f"control_period must be a whole number of {DT * 1e3:g} ms physics steps, got {control_period!r} s")
-    return n
-
-
-def _weights(reward_weights) -> dict:
-    weights = dict(REWARD_WEIGHTS)
-    if reward_weights is None:
-        return weights
-    if not isinstance(reward_weights, dict):
-        raise InputError(f"reward_weights must be a dict with keys {', '.join(REWARD_WEIGHTS)}, got {reward_weights!r}")
-    unknown = sorted(set(reward_weights) - set(REWARD_WEIGHTS))
-    if unknown:
-        raise InputError(f"reward_weights: unknown key(s) {', '.join(unknown)}; known: {', '.join(REWARD_WEIGHTS)}")
-    for key, value in reward_weights.items():
-        if not _number(value) or value < 0:
-            raise InputError(f"reward_weights.{key} must be a finite number >= 0, got {value!r}")
-        weights[key] = float(value)
-    return weights
-
-
-def _intended_segments(intent, human: str, params: dict) -> list | None:
-    """The person's segments for ``intent`` (as assistlab.trials.study.runner builds an evaluation trial's)."""
-    if isinstance(intent, (list, tuple)):
-        return [dict(s) for s in intent]
-    if intent not in INTENTS:
-        raise InputError(f"intent must be one of {', '.join(INTENTS)} or a list of segments, got {intent!r}")
-    if intent == "alternative":
-        return [dict(s) for s in DISAGREEMENT]
-    if intent == "novel":
-        own = profile_params(human, **params).segments
-        return [dict(s) for s in own] + [dict(s) for s in NOVEL_DEVIATION]
-    return None
-
-
-def _reference(reference) -> Reference | None:
-    if reference is None or isinstance(reference, Reference):
-        pass
-    elif isinstance(reference, str) and reference == "default":
-        reference = default_reference()
-    elif isinstance(reference, (str, Path)):
-        reference = Reference.load(reference)
-    else:
-        raise InputError(f"reference must be 'default', None, a Reference or a reference .npz path, got {reference!r}")
-    if reference is not None and abs(reference.dt - DT) > 1e-12:
-        raise InputError(f"{reference.source}: dt={reference.dt} s, but the environment simulates at dt={DT} s")
-    return reference
-
-
-def _reference_rows(reference: Reference | None) -> list[tuple]:
-    """Per reference step the 10 observation values ``ref_mean, ref_var_pos, ref_var_vel, ref_var_force``."""
-    if reference is None:
-        return [(0.0,) * 10]
-    var = np.diagonal(reference.cov, axis1=1, axis2=2)
-    fvar = np.diagonal(reference.force_cov, axis1=1, axis2=2)
-    return [tuple(row) for row in np.hstack([reference.mean, var, fvar]).tolist()]
 
 
 class PTrackEnv(gym.Env):
@@ -220,15 +154,15 @@ class PTrackEnv(gym.Env):
         self.human = human
         self.human_params = dict(human_params or {})
         self.intent = intent
-        segments = _intended_segments(intent, human, self.human_params)
+        segments = intended_segments(intent, human, self.human_params)
         if segments is not None:
             self.human_params["segments"] = segments
         self.population = check_population(population, human, self.human_params)
         self.time_limit = time_limit
-        self.reference = _reference(reference)
-        self.control_period = _steps_per_action(control_period) * DT
-        self.steps_per_action = _steps_per_action(control_period)
-        self.reward_weights = _weights(reward_weights)
+        self.reference = load_reference(reference)
+        self.control_period = steps_per_action(control_period) * DT
+        self.steps_per_action = steps_per_action(control_period)
+        self.reward_weights = weights(reward_weights)
         self.error_to = error_to
         self.phase = phase
         self.record = Path(record) if record is not None else None
@@ -247,7 +181,7 @@ class PTrackEnv(gym.Env):
 
         self.action_space = gym.spaces.Box(-ROBOT_FORCE_MAX, ROBOT_FORCE_MAX, (2,), np.float64)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float64)
-        self._ref_rows = _reference_rows(self.reference)
+        self._ref_rows = reference_rows(self.reference)
         if phase != "time":
             if self.reference is None:
                 raise InputError(f"phase '{phase}' needs a reference (the task model to estimate the phase with)")
@@ -502,27 +436,14 @@ class PTrackEnv(gym.Env):
             recorder.end(self._log_view.views(n), None, complete=False)
 
     # -- rendering ----------------------------------------------------------------
-    def _scene(self) -> SceneState:
-        x, y = self._xi[0], self._xi[1]
-        s, lat = self.track.project(np.array([x, y]))
-        rows = self._rows
-        trail = self._buf[max(0, rows - 2000):rows:20, 1:3] if rows else None
-        fh, fr = self._fh, self._fr
-        hud = [("agent", "robot (PTrack-v0)"), ("time", f"{self._k * DT:.2f} s"),
-               ("forces", f"human {math.hypot(*fh):.1f} N  robot {math.hypot(*fr):.1f} N"),
-               ("return", f"{self._return:.2f}")]
-        return SceneState(pos=(x, y), force_human=fh, force_robot=fr, k=self._k, trail=trail,
-                          outside=abs(float(lat)) > 0.5 * self.track.width, progress=float(s) / self.track.length,
-                          hud=hud)
-
     def render(self):
         """``"rgb_array"``: the frame, (height, width, 3) uint8; ``"human"``: draw it in the window (None)."""
         if self.render_mode is None:
             gym.logger.warn("PTrack-v0: render() without a render_mode; make the env with render_mode='rgb_array'")
             return None
-        window = _shared_window(self)
+        window = shared_window(self)
         if self.render_mode == "rgb_array":
-            window.draw(self._scene())
+            window.draw(scene(self))
             return window.pixels()
         # "human": at most RENDER_FPS frames per simulated second, paced to the wall clock
         window.events()
@@ -535,48 +456,14 @@ class PTrackEnv(gym.Env):
         ahead = k * DT - (now - self._wall_start)
         if ahead > 0:
             time.sleep(ahead)
-        window.draw(self._scene())
+        window.draw(scene(self))
         self._last_frame_k = k
         return None
 
     def close(self):
         self._end_recording(complete=False)
-        _release_window(self)
+        release_window(self)
         super().close()
-
-
-#: pygame has one display per process: the environments of a process that render share one
-#: Window (each draws its own scene, size, track and reference into it, then reads its frame)
-_WINDOW: dict = {"window": None, "mode": None, "users": weakref.WeakSet()}
-
-
-def _shared_window(env: PTrackEnv) -> Window:
-    window = _WINDOW["window"]
-    if window is not None and window.closed:      # the person closed the "human" window
-        window = _WINDOW["window"] = None
-    if window is None:
-        window = Window(env.track, env.reference, render_mode=env.render_mode, size=env.render_size,
-                        title="assistlab PTrack-v0")
-        _WINDOW.update(window=window, mode=env.render_mode)
-    elif _WINDOW["mode"] != env.render_mode:
-        raise InputError(f"PTrack-v0: a process renders in one mode; this one already renders {_WINDOW['mode']!r}")
-    _WINDOW["users"].add(env)
-    if env.render_mode == "rgb_array" and window.size != env.render_size:
-        window.resize(env.render_size)
-    if window.track != env.track or window.reference is not env.reference:
-        window.track = env.track
-        window.set_reference(env.reference)     # rebuilds the static layer (track and tube)
-    return window
-
-
-def _release_window(env: PTrackEnv) -> None:
-    users = _WINDOW["users"]
-    if env not in users:
-        return
-    users.discard(env)
-    if not users and _WINDOW["window"] is not None:
-        _WINDOW["window"].close()
-        _WINDOW.update(window=None, mode=None)
 
 
 def _jsonable(params) -> dict:
