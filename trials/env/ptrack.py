@@ -168,7 +168,10 @@ class PTrackEnv(gym.Env):
         self.record = Path(record) if record is not None else None
         if self.record is not None and not self.record.is_dir():
             raise InputError(f"record: {self.record} is not a folder (episodes are written into it)")
-        self.render_size = tuple(int(v) for v in render_size)
+        if not (isinstance(render_size, (tuple, list)) and len(render_size) == 2
+                and all(isinstance(v, int) and not isinstance(v, bool) and v >= 16 for v in render_size)):
+            raise InputError(f"render_size must be (width, height) in px, integers >= 16, got {render_size!r}")
+        self.render_size = tuple(render_size)
         # a person and a time limit are checked now (and the log's length known) rather than at the first reset
         _, _, n_max = trial_person(human, self.track, 0, DT, self._draw_params(0), time_limit)
         if adaptation is not None and not isinstance(adaptation, dict):

@@ -116,6 +116,7 @@ def test_policy_answers_a_batch_row_by_row(track_reference):
     ({"time_limit": -1.0}, "time limit"),
     ({"phase": "clock"}, "phase must be one of"),
     ({"render_mode": "ansi"}, "render_mode"),
+    ({"render_size": (640,)}, "render_size"),
     ({"reference": 3}, "reference must be"),
     ({"reference": "missing.npz"}, "missing.npz"),
 ])
