@@ -110,6 +110,10 @@ PROFILES: dict[str, HumanParams] = {
     "disagreeing": HumanParams(segments=DISAGREEMENT),
     "delayed": HumanParams(delay=0.15, stiffness=500.0, damping=200.0),
     "typical": HumanParams(**TYPICAL),
+    # the same person's body, other minds (assistlab.trials.humans.make_human builds them):
+    # adapting within the trial (adaptive.py), best-responding to the robot (game.py)
+    "adaptive": HumanParams(**TYPICAL),
+    "optimal": HumanParams(**TYPICAL),
 }
 
 
@@ -287,5 +291,7 @@ class ScriptedHuman:
 
 
 def make_human(profile: str, track: Track, n_steps: int, seed, dt: float = DT, **overrides) -> ScriptedHuman:
-    """A :class:`ScriptedHuman` of ``profile`` with parameter ``overrides``."""
+    """A :class:`ScriptedHuman` of ``profile`` with parameter ``overrides`` (the impedance law
+    whatever the profile; :func:`assistlab.trials.humans.make_human` gives the adaptive and
+    optimal people their own)."""
     return ScriptedHuman(profile_params(profile, **overrides), track, n_steps, seed, dt)
