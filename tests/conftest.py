@@ -9,9 +9,45 @@ unique basenames; pytest says so loudly if two collide.
 
 from __future__ import annotations
 
+import glob
 import os
+from pathlib import Path
+
+import pytest
 
 # Headless pygame and matplotlib for every test (the window tests draw into real surfaces).
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+def vulkan_drivers() -> list[str]:
+    """The Vulkan driver manifests the Vulkan loader would find here (GPU or Mesa's lavapipe).
+
+    The Rerun viewer draws through wgpu, which on Linux needs a Vulkan driver; a DRM render
+    node (/dev/dri/renderD*) counts too.  This only asks whether an adapter *exists*: whether
+    it works is what the viewer tests test.  Search order of the Vulkan loader: the
+    ``VK_DRIVER_FILES`` / ``VK_ICD_FILENAMES`` overrides, else ``icd.d`` under the XDG
+    config and data folders and /etc/vulkan.
+    """
+    override = os.environ.get("VK_DRIVER_FILES") or os.environ.get("VK_ICD_FILENAMES")
+    if override:
+        return [f for f in override.split(os.pathsep) if Path(f).exists()]
+    home = Path.home()
+    roots = [os.environ.get("XDG_CONFIG_HOME", str(home / ".config")),
+             *os.environ.get("XDG_CONFIG_DIRS", "/etc/xdg").split(os.pathsep), "/etc",
+             os.environ.get("XDG_DATA_HOME", str(home / ".local/share")),
+             *os.environ.get("XDG_DATA_DIRS", "/usr/local/share:/usr/share").split(os.pathsep)]
+    found = [f for root in roots for f in sorted(glob.glob(os.path.join(root, "vulkan", "icd.d", "*.json")))]
+    return found + sorted(glob.glob("/dev/dri/renderD*"))
+
+
+@pytest.fixture(scope="session")
+def graphics_adapter() -> list[str]:
+    """Skip the test when this machine has no graphics adapter at all (the only reason the
+    viewer tests may skip); any other failure of the viewer fails the test."""
+    found = vulkan_drivers()
+    if not found:
+        pytest.skip("no graphics adapter: no Vulkan driver manifest and no /dev/dri render node "
+                    "(install a GPU driver or mesa-vulkan-drivers)")
+    return found

@@ -1,8 +1,10 @@
 """`assistlab review FILE.rrd --screenshot PNG`: the real Rerun viewer, headless.
 
 The picture needs a graphics adapter (a GPU, or Mesa's lavapipe: Debian's
-``mesa-vulkan-drivers``); where the viewer cannot start, the picture tests are
-skipped and the bad-input tests still run.
+``mesa-vulkan-drivers``, which CI installs).  The picture tests (marker ``viewer``)
+skip only where no adapter exists at all (the ``graphics_adapter`` fixture of
+tests/conftest.py); a viewer that fails to start with an adapter present fails them.
+The bad-input tests need no viewer and always run.
 """
 
 import time
@@ -20,21 +22,14 @@ from assistlab.trials.recording.writer import Recorder
 def recorded(tmp_path_factory):
     folder = tmp_path_factory.mktemp("shot")
     path = folder / "trial.rrd"
-    run_trial("risk-averse", human="leader", reference=track_reference(duration=4.0), seed=1,
+    run_trial("risk-neutral", human="leader", reference=track_reference(duration=4.0), seed=1,
               time_limit=3.0, record=Recorder(path))
     return path
 
 
 @pytest.fixture(scope="module")
-def viewer(recorded):
-    """Skip unless the headless viewer can take a picture here."""
-    from assistlab.models.errors import InputError
-    from assistlab.trials.recording.viewer import screenshot
-
-    try:
-        screenshot(recorded, recorded.parent / "probe.png", 0.0)
-    except InputError as exc:
-        pytest.skip(f"no headless Rerun viewer here: {exc}")
+def viewer(recorded, graphics_adapter):
+    """The recording, for tests that start the real viewer (skipped without any graphics adapter)."""
     return recorded
 
 
@@ -45,13 +40,16 @@ def _pixels(path):
 
 
 def _changed(a, b) -> int:
-    """Pixels of the views (not the menu bar, not the selection panel with file times)
-    whose colour differs visibly between two pictures."""
-    views = (slice(0, 1600), slice(50, 1080))
+    """Pixels of the views (the world and the plots: not the menu bar, not the blueprint tree,
+    whose folding differs between two starts of the viewer, not the selection panel with
+    file times, not the time panel) whose colour differs visibly between two pictures.
+    Measured on lavapipe: 0 for the same moment twice, 2,282 between 0.5 s and 3 s."""
+    views = (slice(205, 1615), slice(50, 825))
     return int(np.count_nonzero(np.abs(a[views] - b[views]).sum(axis=2) > 60))
 
 
 @pytest.mark.slow
+@pytest.mark.viewer
 def test_screenshot_shows_the_recording_at_the_asked_time(viewer, capsys):
     shots = {name: viewer.parent / f"{name}.png" for name in ("early", "early_again", "late")}
     assert main(["review", str(viewer), "--screenshot", str(shots["early"]), "--at", "0.5"]) == 0
@@ -62,9 +60,9 @@ def test_screenshot_shows_the_recording_at_the_asked_time(viewer, capsys):
     assert early.shape == late.shape == (1920, 1080, 3)
     assert len(np.unique(early.reshape(-1, 3), axis=0)) > 200       # drawn, not a blank frame
     # the same moment twice is the same picture (a paused cursor, not a playing one) ...
-    assert _changed(early, again) < 200
+    assert _changed(early, again) < 100
     # ... and another moment moves the mass, the arrows and the time cursors
-    assert _changed(early, late) > 2000
+    assert _changed(early, late) > 1000
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -91,6 +89,7 @@ def test_screenshot_takes_one_recording_not_a_folder(recorded, capsys):
 
 
 @pytest.mark.slow
+@pytest.mark.viewer
 def test_live_streams_a_trial_into_a_running_viewer(viewer, tmp_path):
     """`--live` without a display: the trial streams to the (headless) viewer on port 9876,
     which then holds the recording with both timelines, up to the trial's last step."""
@@ -119,6 +118,8 @@ def test_live_streams_a_trial_into_a_running_viewer(viewer, tmp_path):
             client.quit()
 
 
+@pytest.mark.slow
+@pytest.mark.viewer
 def test_screenshot_of_a_recording_cut_inside_a_message(viewer, tmp_path, capsys):
     """A writer killed inside a message leaves a partial tail that the viewer refuses: the
     picture is taken of the complete messages, as `review --summary` reads them."""
