@@ -96,11 +96,13 @@ Episodes
 
 Options (keywords of ``gym.make``)
 ----------------------------------
-``human`` (profile: ``leader``, ``disagreeing``, ``delayed``), ``human_params``
+``human`` (a profile of :data:`assistlab.trials.humans.PROFILES`: ``leader``,
+``disagreeing``, ``delayed``, ``typical``, ``adaptive`` (adapts within a trial),
+``optimal`` (the LQ-game person, best-responding to the robot)), ``human_params``
 (fixed parameter overrides, SI units), ``population`` (parameters drawn per
 episode, e.g. ``{"stiffness": {"lognormal": {"median": 300, "gsd": 1.4}},
-"delay": {"uniform": [0.1, 0.2]}}``), ``adaptation`` (an adaptive person who
-learns from each episode, Franklin et al. 2008: ``{}`` or learning parameters of
+"delay": {"uniform": [0.1, 0.2]}}``), ``adaptation`` (a person who
+learns from episode to episode, Franklin et al. 2008: ``{}`` or learning parameters of
 :class:`assistlab.trials.humans.adaptive.Adaptation`; ``reset(options={"forget":
 True})`` starts afresh), ``intent`` (as a study condition's:
 ``"as-demonstrated"``, ``"alternative"``, ``"novel"``; or a list of

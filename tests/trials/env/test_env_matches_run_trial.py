@@ -71,11 +71,13 @@ def test_plugin_episode_equals_run_trial(track_reference, controller, params, hu
     assert eq3_residual(log) < 1e-12
 
 
-def test_time_limit_truncates_as_run_trial(track_reference):
-    """A 1.5 s limit: the episode is truncated with run_trial's rows, a delayed person (its buffer) included."""
-    env = PTrackEnv(reference=track_reference, control_period=DT, human="delayed", time_limit=1.5)
+@pytest.mark.parametrize("human", ["delayed", "optimal"])
+def test_time_limit_truncates_as_run_trial(track_reference, human):
+    """A 1.5 s limit: the episode is truncated with run_trial's rows; a delayed person (its buffer), and the
+    optimal-control person, who infers the robot's force from the motion and best-responds to it."""
+    env = PTrackEnv(reference=track_reference, control_period=DT, human=human, time_limit=1.5)
     log, metrics, terminated, truncated, steps = episode(env, ControllerPolicy(env, "risk-averse"), seed=3)
-    result = run_trial("risk-averse", human="delayed", reference=track_reference, seed=3, time_limit=1.5)
+    result = run_trial("risk-averse", human=human, reference=track_reference, seed=3, time_limit=1.5)
     assert truncated and not terminated and metrics["reached_goal"] == 0.0
     assert len(log["t"]) == round(1.5 / DT) + 1 == steps
     assert_same_trial(log, metrics, result)
