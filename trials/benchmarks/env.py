@@ -8,6 +8,7 @@ the steps, and the end-of-episode metrics).  An async vector environment with
 (both through ``gymnasium.make_vec(..., vectorization_mode="async")``, so that
 the pipes cost the same); it needs 2 free cores, so the machine's load average
 is reported beside the figures: on a shared machine the scaling is what is left.
+Each vector figure is the best of two runs, made alternately.
 """
 
 from __future__ import annotations
@@ -81,9 +82,12 @@ def run(quick: bool = False) -> list[Row]:
     env = PTrackEnv(reference=reference)
     whole, inner, steps = _episodes(env, None, episodes)
     whole_b, inner_b, _ = _episodes(env, ControllerPolicy(env, "risk-neutral"), episodes)
-    vec_steps = 200 if quick else 3000
-    one = _vector_rate(1, vec_steps, reference)
-    two = _vector_rate(2, vec_steps, reference)
+    vec_steps = 200 if quick else 2000
+    # alternating, the best of two each: a load spike on the shared machine hits one run, not one side
+    one = two = 0.0
+    for _ in range(1 if quick else 2):
+        one = max(one, _vector_rate(1, vec_steps, reference))
+        two = max(two, _vector_rate(2, vec_steps, reference))
     load_after = os.getloadavg()[0]
     scaling = two / one
     cores = os.cpu_count() or 1
