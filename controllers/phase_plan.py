@@ -225,8 +225,18 @@ class PhaseForce:
         self.phase: list[float] = []
         self.phase_rate: list[float] = []
         self.updates: list[tuple] = []        # (k, K (8,), f (2,)) at each estimator update
+        self._previous = None
+
+    def _restart(self) -> None:
+        """Step 0 again: a new run (the last one's record kept for :meth:`applied`)."""
+        self._previous = (self.phase, self.phase_rate, self.updates)
+        self.phase, self.phase_rate, self.updates = [], [], []
+        self.est.reset()
+        self._pv = (0.0, 0.0)
 
     def force(self, k: int, x: float, y: float, vx: float, vy: float) -> tuple[float, float]:
+        if k == 0 and self.phase:
+            self._restart()
         if k % UPDATE_EVERY == 0:
             ux = uy = 0.0
             if self._observes_force and k:
@@ -255,12 +265,19 @@ class PhaseForce:
                 -(g4 * ex + g5 * ey + g6 * evx + g7 * evy) - self._ff[1])
 
     def applied(self, n: int, pos: np.ndarray, dpos: np.ndarray) -> dict:
-        """``phase, phase_rate (n,)``, ``ref_mean (n, 4)`` and ``gains (n, 2, 4)`` as applied over steps < n."""
-        phase = np.asarray(self.phase[:n], dtype=float)
-        rate = np.asarray(self.phase_rate[:n], dtype=float)
+        """``phase, phase_rate (n,)``, ``ref_mean (n, 4)`` and ``gains (n, 2, 4)`` as applied over steps < n.
+
+        Of the current run, or of the last one if the current is shorter than n (an operator session
+        may start the next run before it logs the last).
+        """
+        record = (self.phase, self.phase_rate, self.updates)
+        if len(self.phase) < n and self._previous is not None and len(self._previous[0]) >= n:
+            record = self._previous
+        phase = np.asarray(record[0][:n], dtype=float)
+        rate = np.asarray(record[1][:n], dtype=float)
         idx = np.clip((phase / self.dt + 0.5).astype(int), 0, self._T - 1)
         ref_mean = np.column_stack([pos[idx], dpos[idx] * rate[:, None]])
-        ks = np.array([u[0] for u in self.updates], dtype=int)
-        Ks = np.array([u[1] for u in self.updates]).reshape(-1, 2, 4)
+        ks = np.array([u[0] for u in record[2]], dtype=int)
+        Ks = np.array([u[1] for u in record[2]]).reshape(-1, 2, 4)
         which = np.searchsorted(ks, np.arange(len(phase)), side="right") - 1
         return {"phase": phase, "phase_rate": rate, "ref_mean": ref_mean, "gains": Ks[which]}

@@ -404,7 +404,7 @@ class RiccatiController(Controller):
         self._set_schedule(sol.K, reference.mean, theta, sol.f if self.feedforward else None, hold=sol.K_hold)
         self.phase_force_ = None
         if self.phase != "time":
-            # the plan by phase and rate (cached per model), and a fresh estimator for this trial
+            # the plan by phase and rate (cached per model) and the estimator; a run restarts it at step 0
             tables = phase_plan.PhaseTables(self, A, B, reference)
             self.phase_force_ = phase_plan.PhaseForce(tables, phase_plan.make_estimator(self.phase, reference),
                                                       reference, A, B)

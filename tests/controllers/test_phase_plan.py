@@ -69,3 +69,18 @@ def test_phase_hmm_needs_the_task_models_hmm():
         controllers.get("b", phase="hmm").plan(A, B, refs.DT, ref)
     with pytest.raises(InputError, match="phase must be one of time, hmm, path, got 'clock'"):
         controllers.get("b", phase="clock")
+
+
+def test_a_new_run_restarts_the_estimator_and_the_last_run_stays_loggable():
+    """An operator session reuses the planned controller: step 0 starts over; the last run can still be logged."""
+    ref = _moving_reference()
+    ctrl = controllers.get("b", phase="path").plan(A, B, refs.DT, ref)
+    force = ctrl.loop_force()
+    xi = ref.mean[0]
+    first = [force(k, *xi) for k in range(500)]
+    assert ctrl.loop_force() is force or ctrl.loop_force() == force      # fetched every frame: the same run
+    again = [force(k, *xi) for k in range(5)]                             # a new run from step 0
+    assert again == first[:5]
+    log = ctrl.applied(500)
+    assert log["phase"].shape == (500,) and log["gains"].shape == (500, 2, 4)
+    assert ctrl.applied(5)["phase"].shape == (5,)

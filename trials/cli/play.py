@@ -44,7 +44,11 @@ def _size(text: str) -> tuple[int, int]:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", default="none", help="controller to start with (default: none)")
-    p.add_argument("--reference", type=Path, help="reference.npz the controllers a-d track")
+    p.add_argument("--reference", type=Path,
+                   help="reference.npz the controllers a-d track (default for a-d: the built-in demo participant's model)")
+    p.add_argument("--phase", choices=("time", "hmm", "path"), default="time",
+                   help="index the plan by the clock (time), the HMM's online phase (hmm) or the nearest point of "
+                        "the mean path (path) (default: time)")
     p.add_argument("--theta", type=float,
                    help="signed theta of eq. (10)-(13), N^-2, for the controller of its sign: < 0 risk-averse (c), "
                         "> 0 risk-seeking (d); the others keep their defaults")
@@ -90,13 +94,16 @@ def _check(args):
     name = controllers.canonical(args.controller)
     reference = Reference.load(args.reference) if args.reference else None
     if reference is None and controllers.get(name).needs_reference:
-        raise InputError(f"--controller {args.controller}: it needs a reference (--reference REF.npz)")
+        # here: assistlab.trials.env imports gymnasium (an optional extra); builds the model once
+        from assistlab.trials.env.defaults import default_reference
+        reference = default_reference()
+        print("no --reference: using the built-in task model (the demo participant's)")
     target = _theta_target(args, name, reference)
     from assistlab.trials.operator.run import plan_controller
     # plan the first controller and the one --theta goes to now: a bad reference or a theta
     # past breakdown exits 2 before any window opens, not at a key press
     names = [name] if target in (None, name) else [name, target]
-    planned = {n: plan_controller(n, reference, plan_params(n, args.theta)) for n in names}
+    planned = {n: plan_controller(n, reference, plan_params(n, args.theta, args.phase)) for n in names}
     return name, reference, planned
 
 
@@ -167,7 +174,7 @@ def _play(args, name, reference, planned: dict) -> int:
         loop = OperatorLoop(window, inp, clock, autopilot=autopilot, frames=not args.no_frames)
         loop.max_frames = args.frames
         session = FreePlay(loop, track, reference, name, planned=planned, theta=args.theta, out=args.out,
-                           time_limit=args.time_limit, autopilot=args.autopilot is not None)
+                           time_limit=args.time_limit, autopilot=args.autopilot is not None, phase=args.phase)
         session.play()
         if args.screenshot is not None:
             window.save(args.screenshot)

@@ -24,11 +24,15 @@ def target_of(theta: float) -> str:
     return "risk-averse" if theta < 0 else "risk-seeking"
 
 
-def plan_params(name: str, theta) -> dict:
-    """Plugin parameters of controller ``name``: ``{"theta": theta}`` if it is the one of theta's sign."""
+def plan_params(name: str, theta, phase: str = "time") -> dict:
+    """Plugin parameters of controller ``name``: ``{"theta": theta}`` if it is the one of theta's sign,
+    and ``{"phase": phase}`` for the assisting controllers unless the phase is "time"."""
+    params = {}
     if theta is not None and theta != 0 and name == target_of(theta):
-        return {"theta": theta}
-    return {}
+        params["theta"] = theta
+    if phase != "time" and name != "none":
+        params["phase"] = phase
+    return params
 
 
 class FreePlay:
@@ -56,8 +60,9 @@ class FreePlay:
 
     def __init__(self, loop, track, reference, controller: str, *, planned: dict | None = None,
                  theta: float | None = None, out: Path | None = None, time_limit: float = PLAY_TIME_LIMIT,
-                 autopilot: bool = False):
+                 autopilot: bool = False, phase: str = "time"):
         self.loop, self.track, self.reference = loop, track, reference
+        self.phase = phase
         self.theta, self.out, self.time_limit, self.autopilot = theta, out, time_limit, autopilot
         self.name = controller
         self._planned = dict(planned or {})
@@ -71,7 +76,7 @@ class FreePlay:
         from assistlab.trials.operator.run import plan_controller
 
         if name not in self._planned:
-            self._planned[name] = plan_controller(name, self.reference, plan_params(name, self.theta))
+            self._planned[name] = plan_controller(name, self.reference, plan_params(name, self.theta, self.phase))
         return self._planned[name]
 
     def on_event(self, ev):

@@ -72,7 +72,8 @@ def test_mouse_autopilot_trial_has_the_headless_layout_and_follows_eq3(window):
     result = run.result()
     log = result.log
     headless = run_trial("lqr", reference=ref, seed=0).log
-    assert set(log) == set(headless)
+    # a scripted person also logs where they meant to be and their phase; a person at the window cannot
+    assert set(log) == set(headless) - {"intent_pos", "true_phase"}
     for key in log:
         assert log[key].shape[1:] == headless[key].shape[1:], key
     n = len(log["t"])
@@ -225,11 +226,11 @@ def test_play_headless_cli_writes_a_screenshot(tmp_path, capsys):
 @pytest.mark.parametrize("argv, words", [
     (["--headless"], "--frames"),
     (["--headless", "--frames", "5", "--autopilot", "nobody"], "nobody"),
-    (["--controller", "lqr", "--headless", "--frames", "5"], "reference"),
     (["--headless", "--frames", "5", "--input", "gamepad"], "gamepad"),
     (["--headless", "--frames", "5", "--screenshot", "/nonexistent-dir/x.png"], "nonexistent-dir"),
 ])
 def test_play_bad_input_exits_2_with_one_line(argv, words, capsys):
+    # (--controller a-d without --reference is not bad input: play then uses the built-in task model)
     assert main(["play", *argv]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and words in err
