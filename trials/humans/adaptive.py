@@ -188,18 +188,29 @@ class AdaptiveLearner:
         self.stiffness_ = np.full((self.n_steps, 2), float(k0))
         self.trials_ = 0
 
-    def person(self, seed) -> AdaptiveHuman:
-        """The person of the next trial, with the tables learned so far (seeded motor noise)."""
-        return AdaptiveHuman(self.params, self.track, self.n_steps, seed, self.feedforward_, self.stiffness_,
-                             self.adaptation, self.dt)
+    def person(self, seed, params: HumanParams | None = None) -> AdaptiveHuman:
+        """The person of the next trial, with the tables learned so far (seeded motor noise).
+
+        ``params`` may change what the person intends in this trial (its segments, e.g. a
+        study condition's intent); the body and the learned tables stay the learner's.
+        """
+        self._last = AdaptiveHuman(params or self.params, self.track, self.n_steps, seed, self.feedforward_,
+                                   self.stiffness_, self.adaptation, self.dt)
+        return self._last
 
     def update(self, log: dict) -> AdaptiveLearner:
-        """Learn from a finished trial's log (``pos (N,2)``, ``vel (N,2)``); returns self."""
+        """Learn from a finished trial's log (``pos (N,2)``, ``vel (N,2)``); returns self.
+
+        The error is to what the person of that trial (the last :meth:`person`) intended.
+        """
         pos, vel = np.asarray(log["pos"], float), np.asarray(log["vel"], float)
         n = min(len(pos), self.n_steps)
         ad = self.adaptation
-        e = self.intended_pos[:n] - pos[:n]
-        de = self.intended_vel[:n] - vel[:n]
+        last = getattr(self, "_last", None)
+        intended_pos, intended_vel = (last.intended_pos, last.intended_vel) if last is not None else \
+            (self.intended_pos, self.intended_vel)
+        e = intended_pos[:n] - pos[:n]
+        de = intended_vel[:n] - vel[:n]
         eps = np.zeros((self.n_steps, 2))
         eps[:n] = e + ad.delta * de
         lead = int(round(ad.lead / self.dt))
@@ -212,6 +223,20 @@ class AdaptiveLearner:
         K = self.stiffness_ + ad.beta * np.abs(eps) - ad.gamma * (self.stiffness_ - ad.stiffness_min)
         self.stiffness_ = np.clip(K, ad.stiffness_min, ad.stiffness_max)
         self.trials_ += 1
+        return self
+
+    def state(self) -> dict:
+        """The learned state as arrays (for a trial folder's ``learner.npz``)."""
+        return {"feedforward": self.feedforward_, "stiffness": self.stiffness_, "trials": np.array(self.trials_)}
+
+    def set_state(self, state: dict, source: str = "learner state") -> AdaptiveLearner:
+        """Restore :meth:`state` (from another process or an earlier run); returns self."""
+        ff, K = np.asarray(state["feedforward"], float), np.asarray(state["stiffness"], float)
+        if ff.shape != (self.n_steps, 2) or K.shape != (self.n_steps, 2):
+            raise InputError(f"{source}: tables of shape {ff.shape}, {K.shape}; this learner has ({self.n_steps}, 2)")
+        if not (np.all(np.isfinite(ff)) and np.all(np.isfinite(K))):
+            raise InputError(f"{source}: tables must be finite")
+        self.feedforward_, self.stiffness_, self.trials_ = ff.copy(), K.copy(), int(state["trials"])
         return self
 
 

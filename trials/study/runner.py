@@ -32,21 +32,30 @@ from dataclasses import asdict
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
+import numpy as np
+
 from assistlab import controllers
-from assistlab.app.world import discrete_model
+from assistlab.app.track import Track
+from assistlab.app.world import DT, discrete_model
 from assistlab.models.demonstrations import Demonstration
 from assistlab.models.errors import InputError
-from assistlab.models.fileio import atomic_write_text, ensure_writable_dir, load_npz
+from assistlab.models.fileio import atomic_savez, atomic_write_text, ensure_writable_dir, load_npz
 from assistlab.models.reference import Reference
 from assistlab.models.task_model import TaskModel, fit_task_model
 from assistlab.trials.humans import DISAGREEMENT, profile_params
-from assistlab.trials.loop import run_trial
+from assistlab.trials.humans.adaptive import AdaptiveLearner, make_learner
+from assistlab.trials.loop import EXTRA_TIME, run_trial
 from assistlab.trials.study.progress import Progress
 from assistlab.trials.study.results import ResultsFile
 from assistlab.trials.study.schedule import TrialSpec, condition_order, trial_seed
 from assistlab.trials.study.spec import Condition, Study
 
 MANIFEST = "manifest.json"
+#: the profile whose person learns across a participant's trials, and the file its state is kept in
+ADAPTIVE = "adaptive"
+LEARNER = "learner.npz"
+#: s of learner tables beyond the intended duration and EXTRA_TIME (intended pauses)
+LEARNER_SPARE = 5.0
 RESULTS = "trials.csv"
 _PACKAGES = ("assistlab", "numpy", "scipy", "pymunk", "hmmlearn", "control", "rerun-sdk", "pygame-ce",
              "matplotlib")
@@ -160,11 +169,45 @@ def execute_trial(study: Study, spec: TrialSpec, out: str, reference_path: str |
         from assistlab.trials.recording.writer import Recorder  # imports rerun: only when recording
         recorder = Recorder(folder / "trial.rrd", app_id=app_id_for(study.name),
                             recording_id=f"{study.name}/{spec.path}", properties=info)
-    result = run_trial(spec.controller, human=spec.human, reference=reference, seed=spec.seed,
+    person, learner = spec.human, None
+    if spec.human == ADAPTIVE and spec.phase != "acquisition":
+        learner = _learner_before(study, spec, out)
+        person = learner.person(np.random.SeedSequence(spec.seed), profile_params(spec.human, **_human_params(study, spec)))
+    result = run_trial(spec.controller, human=person, reference=reference, seed=spec.seed,
                        record=recorder, controller_params=controller_params(study, spec),
                        human_params=_human_params(study, spec), time_limit=study.time_limit, info=info)
     result.save(folder)
+    if learner is not None:   # before the row: a finished trial always leaves the state the next one starts from
+        atomic_savez(folder / LEARNER, **learner.update(result.log).state())
     return trial_row(spec, result)
+
+
+def execute_chain(study: Study, specs: list[TrialSpec], out: str, reference_path: str | None, record: bool) -> list[dict]:
+    """:func:`execute_trial` on ``specs`` one after another (an adaptive participant's trials, in order)."""
+    return [execute_trial(study, spec, out, reference_path, record) for spec in specs]
+
+
+def _learner_before(study: Study, spec: TrialSpec, out: str) -> AdaptiveLearner:
+    """The adaptive participant as it left the trial before ``spec`` (fresh before its first).
+
+    The person learns across its practice and evaluation trials in their order
+    (:mod:`assistlab.trials.humans.adaptive`); each trial folder keeps the
+    learner's state after it in ``learner.npz``, so a resumed study goes on
+    from the last finished trial.
+    """
+    p = study.participants[spec.participant_index]
+    params = profile_params(p.human, **p.params)
+    limit = study.time_limit if study.time_limit is not None else params.duration + EXTRA_TIME + LEARNER_SPARE
+    learner = make_learner(params, Track(), int(round(limit / DT)) + 1, DT)
+    order = [s.path for s in plan_evaluation(study, spec.participant_index)]
+    i = order.index(spec.path)
+    if i:
+        prev = Path(out) / order[i - 1] / LEARNER
+        if not prev.is_file():
+            raise InputError(f"{prev}: missing; an adaptive participant's trials run in order, "
+                             "and this one needs the state the trial before it left")
+        learner.set_state(load_npz(prev), str(prev))
+    return learner
 
 
 def _fit(study: Study, trial_dirs: list[Path], seed: int) -> TaskModel:
@@ -484,8 +527,15 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
             refs = {i: str(participant_dir(out, study.participants[i].id) / "reference.npz") for i in scripted}
             pending = [s for s in ev if s.path not in finished and s.participant_index in refs]
             if pool.parallel:
-                _drain(pool, [pool.submit(execute_trial, study, s, str(out), refs[s.participant_index], record)
-                              for s in pending], take, stop)
+                # an adaptive participant's trials are one job, in order; everyone else's trials run side by side
+                chains = {}
+                for s in pending:
+                    if s.human == ADAPTIVE:
+                        chains.setdefault(s.participant_index, []).append(s)
+                jobs = [pool.submit(execute_trial, study, s, str(out), refs[s.participant_index], record)
+                        for s in pending if s.human != ADAPTIVE]
+                jobs += [pool.submit(execute_chain, study, specs, str(out), refs[i], record) for i, specs in chains.items()]
+                _drain(pool, jobs, lambda r: take_rows(r) if isinstance(r, list) else take(r), stop)
             else:
                 for s in pending:
                     take(execute_trial(study, s, str(out), refs[s.participant_index], record))
