@@ -40,6 +40,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", required=True,
                    help="lqr|a, risk-neutral|b, risk-averse|c, risk-seeking|d, or a plugin")
     p.add_argument("--theta", type=float, help="signed theta of eq. (10)-(13), N^-2 (negative: risk-averse)")
+    p.add_argument("--risk", type=float,
+                   help="c, d: |theta| as a fraction in [0, 1] of the plan's admissible bound (default 0.5)")
     p.add_argument("--full-covariance", action="store_true",
                    help="Mahalanobis weight from the full state covariance (default: its diagonal, as the paper)")
     p.add_argument("--feedforward", action="store_true",
@@ -54,6 +56,8 @@ def _params(args) -> dict:
     params = {}
     if args.theta is not None:
         params["theta"] = args.theta
+    if args.risk is not None:
+        params["risk"] = args.risk
     if args.full_covariance:
         params["full_covariance"] = True
     if args.feedforward:
@@ -93,14 +97,16 @@ def run(args) -> int:
         from assistlab.trials.figures import fig7
         from assistlab.trials.figures.output import png_bytes
 
-        shared = {k: v for k, v in params.items() if k != "theta"}
+        shared = {k: v for k, v in params.items() if k not in ("theta", "risk")}
         per = {n: dict(shared) for n in controllers.PAPER_SET}
         per["lqr"].pop("full_covariance", None)
+        if "risk" in params:          # the same fraction of breakdown for (c) and (d)
+            per["risk-averse"]["risk"] = per["risk-seeking"]["risk"] = params["risk"]
         planned = controllers.plan_paper_set(A, B, reference.dt, reference, per)
         planned[name] = ctrl
         png = png_bytes(fig7.draw(reference, planned, title=f"{reference.source}: gains and variances",
                                        relative=args.relative))
-    record = {k: getattr(ctrl, k) for k in ("wp", "wv", "beta", "full_covariance", "feedforward", "solver")
+    record = {k: getattr(ctrl, k) for k in ("wp", "wv", "beta", "risk", "full_covariance", "feedforward", "solver")
               if hasattr(ctrl, k)}
     if hasattr(ctrl, "R"):
         record["R"] = np.asarray(ctrl.R).tolist()

@@ -24,6 +24,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reference", type=Path,
                    help="reference.npz the controller tracks (a-d; default: the built-in demo participant's model)")
     p.add_argument("--theta", type=float, help="risk-sensitivity theta of eq. (10)-(13); negative is risk-averse")
+    p.add_argument("--risk", type=float,
+                   help="c, d: |theta| as a fraction in [0, 1] of the plan's admissible bound (default 0.5)")
     p.add_argument("--phase", choices=("time", "hmm", "path"), default="time",
                    help="index the plan by the clock (time, the paper's), the HMM's online phase (hmm) or the "
                         "nearest point of the mean path (path) (default: time)")
@@ -55,6 +57,8 @@ def run(args) -> int:
     if args.live and args.no_record:
         raise InputError("--live streams the recording: it cannot be combined with --no-record")
     params = {} if args.theta is None else {"theta": args.theta}
+    if args.risk is not None:
+        params["risk"] = args.risk
     if assisted and args.phase != "time":
         params["phase"] = args.phase
     if assisted and args.feedforward:
