@@ -2,6 +2,7 @@
 
 import io
 import os
+from pathlib import Path
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
@@ -12,6 +13,7 @@ import pytest
 from assistlab.app.track import Track
 from assistlab.app.window import COLORS, SceneState, View, Window
 from assistlab.app.world import WORKSPACE
+from assistlab.models.errors import InputError
 from assistlab.models.reference import Reference
 
 
@@ -154,3 +156,20 @@ def test_human_mode_window_follows_resize_events():
         assert w.closed
     finally:
         w.close()
+
+
+def test_window_save_is_atomic_and_refuses_bad_paths(tmp_path):
+    unwritable = Path("/proc")     # exists, and nobody (root included) can create files in it
+    w = Window(Track(), render_mode="rgb_array", size=(400, 300))
+    try:
+        w.draw(SceneState(pos=(0.0, 0.0)))
+        shot = w.save(tmp_path / "s.png")
+        assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert w.save(tmp_path / "s.jpg").read_bytes()[:2] == b"\xff\xd8"
+        with pytest.raises(InputError, match="s.png: cannot write"):
+            w.save(unwritable / "s.png")
+        with pytest.raises(InputError, match=r"must end in \.png"):
+            w.save(tmp_path / "s.gif")
+    finally:
+        w.close()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.jpg", "s.png"]    # no temporary left

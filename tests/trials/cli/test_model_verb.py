@@ -2,10 +2,13 @@
 
 import numpy as np
 import pytest
+from recording_helpers import FailingHuman
 
 from assistlab.models.reference import Reference
 from assistlab.models.task_model import TaskModel
 from assistlab.trials.cli.main import main
+from assistlab.trials.loop import run_trial
+from assistlab.trials.recording.writer import Recorder
 
 
 def _write_demo(path, n=600, dt=0.01, shift=0.0, **override):
@@ -115,3 +118,24 @@ def test_steps_at_the_bounds_are_accepted(tmp_path, capsys):
                  "--reference", str(ref), "--steps", "2"]) == 0
     r = Reference.load(ref)
     assert r.T == 2 and r.t.tolist() == [0.0, 1e-3]
+
+
+# -- an INCOMPLETE recording is not fitted silently
+def test_model_fit_refuses_an_incomplete_recording(tmp_path, capsys):
+    rrd = tmp_path / "cut.rrd"
+    with pytest.raises(RuntimeError):
+        run_trial("none", human=FailingHuman(4000, RuntimeError("sensor failure")), record=Recorder(rrd))
+    out = tmp_path / "m.npz"
+    assert main(["model", "fit", str(rrd), "--states", "6", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err == (f"assistlab model: {rrd}: recording is INCOMPLETE, status interrupted (the trial was "
+                   "interrupted (exception or Ctrl-C)); refusing to fit a trial that did not finish "
+                   "(--allow-incomplete uses its 4000 rows)\n")
+    assert not out.exists()
+    assert main(["model", "fit", str(rrd), "--states", "6", "--out", str(out), "--allow-incomplete"]) == 0
+    assert out.is_file()
+
+
+def test_model_fit_help_documents_allow_incomplete(capsys):
+    assert main(["model", "fit", "--help"]) == 0
+    assert "--allow-incomplete" in capsys.readouterr().out

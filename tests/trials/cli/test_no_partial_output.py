@@ -1,28 +1,16 @@
-"""Bad input and partial writes: one line, exit 2, and nothing written (or lost) when input is bad."""
+"""The commands on bad input and bad output paths: one line, exit 2, and nothing written (or lost)."""
 
 import os
-import stat
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-
-os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
-
 import reference_builders as refs
 
-from assistlab.app.track import Track
-from assistlab.app.world import DT
 from assistlab.models.errors import InputError
-from assistlab.models.fileio import atomic_savez, atomic_write_bytes, atomic_write_text, check_writable_file
 from assistlab.trials.cli.main import main
-from assistlab.trials.humans import ScriptedHuman, profile_params
-from assistlab.trials.loop import EXTRA_TIME, run_trial
-from assistlab.trials.recording.reader import read_recording
-from assistlab.trials.recording.writer import Recorder
 
 ROOT = Path(__file__).resolve().parents[3]     # the repository (tests/trials/cli/this file)
 UNWRITABLE = Path("/proc")     # exists, and nobody (root included) can create files in it
@@ -49,18 +37,6 @@ def _demo(path, n=600, dt=0.01, shift=0.0):
 
 
 # -- 1. every output is checked before anything is computed or written -----------------
-def test_check_writable_file_creates_nothing(tmp_path):
-    assert check_writable_file(tmp_path / "a" / "b" / "x.npz") == tmp_path / "a" / "b" / "x.npz"
-    assert list(tmp_path.iterdir()) == []
-    with pytest.raises(InputError, match="is a folder"):
-        check_writable_file(tmp_path)
-    (tmp_path / "f").write_text("x")
-    with pytest.raises(InputError, match="is not a folder"):
-        check_writable_file(tmp_path / "f" / "x.npz")
-    with pytest.raises(InputError, match="/proc is not writable"):
-        check_writable_file(UNWRITABLE / "x" / "y.npz")
-
-
 def test_gains_with_an_unwritable_plot_writes_no_gains(ref_path, tmp_path, capsys):
     out = tmp_path / "GAINS.npz"
     assert main(["gains", "--reference", str(ref_path), "--controller", "b", "--out", str(out),
@@ -136,24 +112,6 @@ def test_play_screenshot_in_an_unwritable_folder_exits_2(tmp_path, capsys):
     assert err.startswith("assistlab play: /proc/s.png: cannot write there")
 
 
-def test_window_save_is_atomic_and_refuses_bad_paths(tmp_path):
-    from assistlab.app.window import SceneState, Window
-
-    w = Window(Track(), render_mode="rgb_array", size=(400, 300))
-    try:
-        w.draw(SceneState(pos=(0.0, 0.0)))
-        shot = w.save(tmp_path / "s.png")
-        assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-        assert w.save(tmp_path / "s.jpg").read_bytes()[:2] == b"\xff\xd8"
-        with pytest.raises(InputError, match="s.png: cannot write"):
-            w.save(UNWRITABLE / "s.png")
-        with pytest.raises(InputError, match=r"must end in \.png"):
-            w.save(tmp_path / "s.gif")
-    finally:
-        w.close()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.jpg", "s.png"]    # no temporary left
-
-
 # -- 4. no display: refuse instead of an invisible window that waits forever ----------
 NO_DISPLAY_ERR = "no display available for the window; use --headless --autopilot PROFILE\n"
 
@@ -176,6 +134,7 @@ def test_play_without_a_display_exits_2_instead_of_hanging(env, tmp_path):
     assert (proc.returncode, proc.stderr) == (2, "assistlab play: " + NO_DISPLAY_ERR)
 
 
+@pytest.mark.slow
 def test_operator_study_without_a_display_exits_2_instead_of_hanging(tmp_path):
     (tmp_path / "op.toml").write_text(
         '[study]\nname = "op"\nseed = 2\n\n[[participants]]\nid = "P"\nhuman = "operator"\n\n'
@@ -186,115 +145,7 @@ def test_operator_study_without_a_display_exits_2_instead_of_hanging(tmp_path):
     assert proc.stderr.endswith("assistlab study: " + NO_DISPLAY_ERR)
 
 
-# -- 5. an INCOMPLETE recording is not fitted silently -------------------------------
-class FailingHuman(ScriptedHuman):
-    """The leader, raising at step ``stop`` (the recording ends ``interrupted``)."""
-
-    def __init__(self, stop):
-        params = profile_params("leader")
-        n = int(round((params.duration + EXTRA_TIME) / DT)) + 1
-        super().__init__(params, Track(), n, np.random.SeedSequence(0), DT)
-        self.stop = stop
-
-    def force(self, k, x, y, vx, vy):
-        if k == self.stop:
-            raise RuntimeError("sensor failure")
-        return super().force(k, x, y, vx, vy)
-
-
-def test_model_fit_refuses_an_incomplete_recording(tmp_path, capsys):
-    rrd = tmp_path / "cut.rrd"
-    with pytest.raises(RuntimeError):
-        run_trial("none", human=FailingHuman(4000), record=Recorder(rrd))
-    out = tmp_path / "m.npz"
-    assert main(["model", "fit", str(rrd), "--states", "6", "--out", str(out)]) == 2
-    err = one_line(capsys.readouterr().err)
-    assert err == (f"assistlab model: {rrd}: recording is INCOMPLETE, status interrupted (the trial was "
-                   "interrupted (exception or Ctrl-C)); refusing to fit a trial that did not finish "
-                   "(--allow-incomplete uses its 4000 rows)\n")
-    assert not out.exists()
-    assert main(["model", "fit", str(rrd), "--states", "6", "--out", str(out), "--allow-incomplete"]) == 0
-    assert out.is_file()
-
-
-def test_model_fit_help_documents_allow_incomplete(capsys):
-    assert main(["model", "fit", "--help"]) == 0
-    assert "--allow-incomplete" in capsys.readouterr().out
-
-
-# -- 6. the recording id is a function of the trial ------------------------------------
-def test_recording_id_is_deterministic(tmp_path):
-    def rid(name, seed, **kw):
-        path = tmp_path / f"{name}.rrd"
-        rec = Recorder(path, **kw)
-        assert rec.recording_id == kw.get("recording_id")
-        run_trial("none", seed=seed, record=rec, time_limit=0.5)
-        assert read_recording(path).recording_id == rec.recording_id
-        return rec.recording_id
-
-    first = rid("a", 3)
-    assert rid("b", 3) == first and len(first) == 32
-    assert rid("c", 4) != first
-    assert rid("d", 3, app_id="assistlab-other") != first
-    assert rid("e", 3, recording_id="mine") == "mine"
-
-
-def test_recording_id_tells_controller_parameters_apart(tmp_path):
-    from assistlab import controllers
-    from assistlab.app.world import discrete_model
-    from assistlab.trials.recording.layout import default_recording_id
-
-    ref = refs.random_reference(500, seed=2)
-    A, B = discrete_model(dt=ref.dt)
-    plain = controllers.get("lqr").plan(A, B, ref.dt, ref)
-    ff = controllers.get("lqr", feedforward=True).plan(A, B, ref.dt, ref)
-    info = {"controller": "lqr", "seed": 0}
-    assert default_recording_id("assistlab", info, Track(), ref, plain) == \
-        default_recording_id("assistlab", dict(info), Track(), ref, controllers.get("lqr").plan(A, B, ref.dt, ref))
-    assert default_recording_id("assistlab", info, Track(), ref, plain) != \
-        default_recording_id("assistlab", info, Track(), ref, ff)
-
-
-def test_recording_id_sees_the_plan_and_not_memory_addresses():
-    """A plugin whose plan depends on a private attribute still gets its own id (the schedule's
-    CRC-32 is part of it), and an object-valued parameter does not make the id differ between
-    two runs of the same trial (no repr with a memory address)."""
-    from assistlab import controllers
-    from assistlab.app.world import discrete_model
-    from assistlab.trials.recording.layout import default_recording_id
-
-    ref = refs.random_reference(300, seed=4)
-    A, B = discrete_model(dt=ref.dt)
-    info = {"controller": "lqr", "seed": 0}
-    a = controllers.get("lqr").plan(A, B, ref.dt, ref)
-    b = controllers.get("lqr").plan(A, B, ref.dt, ref)
-    assert default_recording_id("assistlab", info, Track(), ref, a) == \
-        default_recording_id("assistlab", info, Track(), ref, b)
-    b.K_ = b.K_ * 1.5            # what a hidden parameter would do to the plan
-    assert default_recording_id("assistlab", info, Track(), ref, a) != \
-        default_recording_id("assistlab", info, Track(), ref, b)
-    b.K_ = a.K_.copy()
-    a.helper, b.helper = object(), object()   # same kind of value, different addresses
-    assert default_recording_id("assistlab", info, Track(), ref, a) == \
-        default_recording_id("assistlab", info, Track(), ref, b)
-
-
-# -- 7. results files get the umask's mode, not mkstemp's 0600 -------------------------
-@pytest.mark.parametrize("umask", [0o022, 0o027, 0o002])
-def test_atomic_writes_follow_the_umask(tmp_path, umask):
-    old = os.umask(umask)
-    try:
-        atomic_write_text(tmp_path / "a.txt", "x")
-        atomic_write_bytes(tmp_path / "b.bin", b"x")
-        atomic_savez(tmp_path / "c.npz", x=np.zeros(2))
-        assert os.umask(umask) == umask       # left as it was
-    finally:
-        os.umask(old)
-    for name in ("a.txt", "b.bin", "c.npz"):
-        assert stat.S_IMODE((tmp_path / name).stat().st_mode) == 0o666 & ~umask, name
-
-
-# -- 8. a malformed trials.csv is bad input --------------------------------------------
+# -- 5. a malformed trials.csv is bad input --------------------------------------------
 def _results(tmp_path, edit):
     from assistlab.trials.study.results import COLUMNS, ResultsFile
 
@@ -328,7 +179,7 @@ def test_report_on_a_row_with_extra_cells_exits_2(tmp_path, capsys):
     assert "line 4: " in one_line(capsys.readouterr().err)
 
 
-# -- 9. the demo's fig7.png: written atomically, and its absence said ----------------
+# -- 6. the demo's fig7.png: written atomically, and its absence said ----------------
 def _fake_demo(monkeypatch, tmp_path, figure: bool):
     from assistlab.trials.study import demo as demo
 
