@@ -46,12 +46,12 @@ from assistlab.trials.env.options import (
     steps_per_action,
     weights,
 )
-from assistlab.trials.env.person import check_population, draw, population_rng
 from assistlab.trials.env.render import RENDER_FPS, release_window, scene, shared_window
 from assistlab.trials.humans import profile_params
 from assistlab.trials.humans.adaptive import make_learner
 from assistlab.trials.loop import GOAL_RADIUS, GOAL_SPEED, LOG_COLUMNS, LogView, TrialResult, trial_person
 from assistlab.trials.metrics import trial_metrics
+from assistlab.trials.study.population import check_population, draw, population_rng
 
 #: the observation's layout: (name, size, unit, meaning), in order (see :data:`OBS_SLICES`)
 OBS_FIELDS = (
@@ -91,7 +91,7 @@ class PTrackEnv(gym.Env):
         Fixed overrides of the profile's parameters (SI units).
     population : dict, optional
         Parameters drawn per episode from the episode's seed
-        (:mod:`assistlab.trials.env.person`).
+        (:mod:`assistlab.trials.study.population`).
     adaptation : dict, optional
         Make the person adaptive (:mod:`assistlab.trials.humans.adaptive`, Franklin et
         al. 2008): keys of :class:`~assistlab.trials.humans.adaptive.Adaptation` (``{}``

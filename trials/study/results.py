@@ -6,12 +6,14 @@ import csv
 import io
 import math
 import os
+from dataclasses import fields
 from pathlib import Path
 
 from assistlab.models.errors import InputError
+from assistlab.trials.humans import HumanParams
 
 #: the fixed leading columns; the metrics follow in :data:`METRIC_COLUMNS` order
-ID_COLUMNS = ("phase", "participant", "human", "condition", "controller", "theta", "repetition",
+ID_COLUMNS = ("phase", "participant", "group", "human", "condition", "intent", "controller", "theta", "repetition",
               "order", "seed", "path")
 METRIC_COLUMNS = (
     "reached_goal", "completion_time", "duration", "human_effort_mean", "human_effort_integral",
@@ -22,7 +24,9 @@ METRIC_COLUMNS = (
 )
 #: operator sessions add these (empty for scripted trials)
 EXTRA_COLUMNS = ("rating", "frame_overruns")
-COLUMNS = ID_COLUMNS + METRIC_COLUMNS + EXTRA_COLUMNS
+#: the scripted person's parameters in the trial (drawn or fixed; SI units, :class:`~assistlab.trials.humans.HumanParams`)
+PARAM_COLUMNS = tuple(f"param_{f.name}" for f in fields(HumanParams) if f.name != "segments")
+COLUMNS = ID_COLUMNS + METRIC_COLUMNS + EXTRA_COLUMNS + PARAM_COLUMNS
 
 
 def _cell(value) -> str:
@@ -99,7 +103,7 @@ def read_rows(path) -> list[dict]:
                 raise InputError(f"{where}: {len(reader.fieldnames or ())} columns in the header, "
                                  f"{len(reader.fieldnames or ()) - short} in the row")
             parsed = dict(row)
-            for key in METRIC_COLUMNS + ("theta", "rating", "frame_overruns"):
+            for key in METRIC_COLUMNS + PARAM_COLUMNS + ("theta", "rating", "frame_overruns"):
                 if key in parsed:
                     parsed[key] = _number(parsed[key], float, where, key)
             for key in ("repetition", "order", "seed"):

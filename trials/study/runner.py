@@ -46,7 +46,7 @@ from assistlab.trials.humans import DISAGREEMENT, profile_params
 from assistlab.trials.humans.adaptive import AdaptiveLearner, make_learner
 from assistlab.trials.loop import EXTRA_TIME, run_trial
 from assistlab.trials.study.progress import Progress
-from assistlab.trials.study.results import ResultsFile
+from assistlab.trials.study.results import PARAM_COLUMNS, ResultsFile
 from assistlab.trials.study.schedule import TrialSpec, condition_order, trial_seed
 from assistlab.trials.study.spec import Condition, Study
 
@@ -74,7 +74,7 @@ def plan_acquisition(study: Study, index: int) -> list[TrialSpec]:
             phase="acquisition", participant=p.id, participant_index=index, human=human,
             condition=f"run{run + 1}", controller=ctrl, theta=0.0 if run else None, repetition=0,
             order=run, seed=trial_seed(study.seed, index, "acquisition", run),
-            path=f"participants/{p.id}/acquisition/run{run + 1}"))
+            path=f"participants/{p.id}/acquisition/run{run + 1}", group=p.group))
     return specs
 
 
@@ -87,12 +87,12 @@ def plan_evaluation(study: Study, index: int) -> list[TrialSpec]:
         c = study.conditions[seq[j % len(seq)][0]]
         specs.append(TrialSpec("practice", p.id, index, p.human, c.name, c.controller, c.theta, 0, j,
                                trial_seed(study.seed, index, "practice", j),
-                               f"participants/{p.id}/practice/{j:03d}-{c.name}"))
+                               f"participants/{p.id}/practice/{j:03d}-{c.name}", p.group, c.intent))
     for j, (ci, rep) in enumerate(seq):
         c = study.conditions[ci]
         specs.append(TrialSpec("evaluation", p.id, index, p.human, c.name, c.controller, c.theta, rep, j,
                                trial_seed(study.seed, index, "evaluation", j),
-                               f"participants/{p.id}/evaluation/{j:03d}-{c.name}-r{rep}"))
+                               f"participants/{p.id}/evaluation/{j:03d}-{c.name}-r{rep}", p.group, c.intent))
     return specs
 
 
@@ -151,6 +151,8 @@ def trial_row(spec: TrialSpec, result) -> dict:
     row = {k: v for k, v in asdict(spec).items() if k != "participant_index"}
     row["theta"] = result.info["theta"]
     row.update(result.metrics)
+    person = result.info.get("human_params") or {}
+    row.update({c: person.get(c[len("param_"):]) for c in PARAM_COLUMNS})
     return row
 
 
@@ -312,7 +314,8 @@ def prepare_output(study: Study, out: Path, restart: bool) -> None:
             "acquisition_sha256": acquisition_sha256(study),
             "seed": study.seed, "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "command": sys.argv, "versions": _versions(),
-            "participants": [{"id": p.id, "human": p.human, "index": i,
+            "participants": [{"id": p.id, "human": p.human, "index": i, "group": p.group, "seed": p.seed,
+                              "params": p.params, "drawn": list(p.drawn),
                               "acquisition_seeds": [s.seed for s in plan_acquisition(study, i)]}
                              for i, p in enumerate(study.participants)],
         }, indent=2) + "\n")

@@ -90,3 +90,7 @@ class TrialSpec:
     order: int
     seed: int
     path: str
+    #: the participant's population entry ("" for one written out by id)
+    group: str = ""
+    #: what the scripted person intends (:data:`assistlab.trials.study.spec.INTENTS`; "" in acquisition)
+    intent: str = ""

@@ -19,6 +19,7 @@ from assistlab import controllers
 from assistlab.models.errors import InputError
 from assistlab.trials.humans import NOVEL_DEVIATION, PROFILES, profile_params
 from assistlab.trials.loop import MAX_TIME_LIMIT
+from assistlab.trials.study.population import member_params, member_seed, split_params
 
 ORDERS = ("sequential", "random", "latin-square")
 #: what a scripted participant intends in evaluation (and practice): the way of acquisition run 1
@@ -28,10 +29,12 @@ ORDERS = ("sequential", "random", "latin-square")
 INTENTS = ("as-demonstrated", "alternative", "novel")
 MAX_STATES = 200
 OPERATOR = "operator"
+#: most members of one population entry (``[[participants]] group = ..., n = ...``)
+MAX_GROUP = 1000
 
 _SECTIONS = {
     "study": {"name", "seed", "description"},
-    "participants": {"id", "human", "params", "disagreement"},
+    "participants": {"id", "group", "n", "human", "params", "disagreement"},
     "acquisition": {"states"},
     "conditions": {"name", "controller", "theta", "params", "risk", "intent", "deviation"},
     "evaluation": {"repetitions", "order", "practice", "time_limit", "intent"},
@@ -47,6 +50,12 @@ class Participant:
     params: dict = field(default_factory=dict)
     #: disagreement segments for acquisition run 2 (None: the profile default)
     disagreement: tuple | None = None
+    #: the population entry it was drawn from ("" for a participant written out by id)
+    group: str = ""
+    #: the seed of its draw (:func:`assistlab.trials.study.population.member_seed`; None without a draw)
+    seed: int | None = None
+    #: the names of the ``params`` that were drawn from a distribution
+    drawn: tuple = ()
 
     @property
     def scripted(self) -> bool:
@@ -164,6 +173,49 @@ def _intent(src, key, value):
     return value
 
 
+def _population(src, where, p, study_seed, index, earlier) -> list[Participant]:
+    """The members of a population entry: ``group = "G1", n = 24, human = ..., params = {...}``.
+
+    Member ``k`` (1-based) is participant ``G1-01`` ... ``G1-24``; its drawn parameters
+    come from :func:`~assistlab.trials.study.population.member_seed` of the study
+    seed, the entry's index and ``k``, so the draw is fixed by the file alone.
+    """
+    if "id" in p:
+        _fail(src, f"{where}.id", "give id (one participant) or group and n (a population), not both")
+    group = _plain_name(src, f"{where}.group", p.get("group"))
+    n = _int(src, f"{where}.n", p.get("n", 1), 1)
+    if n > MAX_GROUP:
+        _fail(src, f"{where}.n", f"must be at most {MAX_GROUP}, got {n}")
+    human = _str(src, f"{where}.human", p.get("human"))
+    if human == OPERATOR:
+        _fail(src, f"{where}.human", "a group is drawn from distributions: operators are people, give them an id each")
+    if human not in PROFILES:
+        close = difflib.get_close_matches(human, list(PROFILES), n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        _fail(src, f"{where}.human", f"unknown profile '{human}'{hint}")
+    fixed, dists = split_params(_table(src, f"{where}.params", p.get("params", {})), f"{src}: {where}.params")
+    disagreement = p.get("disagreement")
+    if disagreement is not None:
+        _segments(src, f"{where}.disagreement", disagreement)
+        disagreement = tuple(dict(s) for s in disagreement)
+    width = max(2, len(str(n)))
+    members = []
+    for k in range(1, n + 1):
+        pid = f"{group}-{k:0{width}d}"
+        if pid in {q.id for q in earlier}:
+            _fail(src, f"{where}.group", f"participant id '{pid}' is taken already")
+        mseed = member_seed(study_seed, index, k)
+        params = dict(fixed, **member_params(dists, mseed))
+        try:
+            profile_params(human, **params)
+            if disagreement is not None:
+                profile_params(human, **dict(params, segments=disagreement))
+        except InputError as exc:
+            _fail(src, f"{where}", f"member {pid}: {exc}")
+        members.append(Participant(pid, human, params, disagreement, group=group, seed=mseed, drawn=tuple(sorted(dists))))
+    return members
+
+
 def load_study(path) -> Study:
     """Read and validate a study file.
 
@@ -205,6 +257,11 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "") -> Study:
     for i, p in enumerate(plist):
         where = f"participants[{i}]"
         _unknown_keys(src, where, p, _SECTIONS["participants"])
+        if "group" in p:
+            participants.extend(_population(src, where, p, seed, i, participants))
+            continue
+        if "n" in p:
+            _fail(src, f"{where}.n", "needs group = \"NAME\": n participants are drawn as members of a group")
         pid = _plain_name(src, f"{where}.id", p.get("id"))
         human = _str(src, f"{where}.human", p.get("human"))
         if human != OPERATOR and human not in PROFILES:

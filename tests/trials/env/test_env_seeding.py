@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from assistlab.trials.env import ControllerPolicy, PTrackEnv
-from assistlab.trials.env.person import draw, population_rng
 from assistlab.trials.humans import make_human, profile_params
 from assistlab.trials.humans.adaptive import make_learner
 from assistlab.trials.loop import run_trial
+from assistlab.trials.study.population import draw, population_rng
 
 POPULATION = {"stiffness": {"lognormal": {"median": 300.0, "gsd": 1.4}}, "delay": {"uniform": [0.1, 0.2]}}
 

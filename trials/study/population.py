@@ -1,0 +1,136 @@
+"""Populations of simulated people: profile parameters drawn from distributions.
+
+One place for the study file's ``[[participants]] group = ..., n = ...`` entries
+(DESIGN.md sec. 3, "Populations") and the Gymnasium environment's ``population``
+option.  A parameter (a :class:`~assistlab.trials.humans.HumanParams` field) is a
+number (fixed) or one distribution:
+
+* ``{ lognormal = { median = m, gsd = g } }``: ``m * g**z``, ``z ~ N(0, 1)``; ``g`` is the
+  geometric standard deviation (>= 1): about 68 % of the people lie in ``[m / g, m g]``;
+* ``{ uniform = [a, b] }``: uniform on ``[a, b]``.
+
+Draws are made in sorted field order from one generator, so a seed gives one
+person whatever order the table was written in.  In a study, member ``k`` of
+group ``g`` draws from ``SeedSequence([study seed, POPULATION_STREAM, g, k])``
+(:func:`member_seed`): the draw is fixed by the study file alone, before
+anything runs, and so cannot depend on the number of workers or on which
+participant runs first; adding a group after the others leaves theirs alone.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from assistlab.models.errors import InputError
+from assistlab.trials.humans import profile_params
+
+#: spawn key of the population's random stream: independent of the person's noise,
+#: which :func:`assistlab.trials.loop.trial_person` seeds with ``SeedSequence(seed)`` itself
+POPULATION_STREAM = 0x706F70  # "pop"
+DISTRIBUTIONS = ("lognormal", "uniform")
+
+
+def _number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def is_distribution(value) -> bool:
+    """True for a table (dict): a distribution to be checked by :func:`check_distribution`."""
+    return isinstance(value, dict)
+
+
+def check_distribution(spec, where: str) -> dict:
+    """One distribution, validated; returns a plain copy with float arguments.
+
+    Raises
+    ------
+    InputError
+        ``{where}: ...`` naming what is wrong, on one line.
+    """
+    if not (isinstance(spec, dict) and len(spec) == 1):
+        raise InputError(f"{where}: expected a number, {{ lognormal = {{ median = m, gsd = g }} }} "
+                         f"or {{ uniform = [a, b] }}, got {spec!r}")
+    (kind, args), = spec.items()
+    if kind == "lognormal":
+        if not (isinstance(args, dict) and set(args) == {"median", "gsd"}
+                and _number(args["median"]) and _number(args["gsd"])):
+            raise InputError(f"{where}.lognormal: expected {{ median = m, gsd = g }} (numbers), got {args!r}")
+        if args["median"] <= 0 or args["gsd"] < 1:
+            raise InputError(f"{where}.lognormal: median must be > 0 and gsd >= 1, got {args}")
+        return {"lognormal": {"median": float(args["median"]), "gsd": float(args["gsd"])}}
+    if kind == "uniform":
+        if not (isinstance(args, (list, tuple)) and len(args) == 2 and all(_number(a) for a in args)):
+            raise InputError(f"{where}.uniform: expected [a, b] (two numbers), got {args!r}")
+        if not args[0] <= args[1]:
+            raise InputError(f"{where}.uniform: a must be <= b, got {list(args)}")
+        return {"uniform": [float(args[0]), float(args[1])]}
+    raise InputError(f"{where}: unknown distribution {kind!r}; choose {' or '.join(map(repr, DISTRIBUTIONS))}")
+
+
+def split_params(params: dict, where: str) -> tuple[dict, dict]:
+    """``(fixed, distributions)`` of a participant's ``params`` table, the distributions checked."""
+    fixed, dists = {}, {}
+    for name, value in params.items():
+        if is_distribution(value):
+            dists[name] = check_distribution(value, f"{where}.{name}")
+        else:
+            fixed[name] = value
+    return fixed, dists
+
+
+def draw(population: dict, rng: np.random.Generator) -> dict:
+    """One person's parameters from checked distributions (fixed numbers pass through), in sorted field order."""
+    params = {}
+    for name in sorted(population):
+        spec = population[name]
+        if not isinstance(spec, dict):
+            params[name] = spec
+        elif "lognormal" in spec:
+            p = spec["lognormal"]
+            params[name] = p["median"] * p["gsd"] ** float(rng.standard_normal())
+        else:
+            a, b = spec["uniform"]
+            params[name] = float(rng.uniform(a, b))
+    return params
+
+
+def member_seed(study_seed: int, group: int, member: int) -> int:
+    """The seed of member ``member`` of the study's ``group``-th population entry (uint32)."""
+    ss = np.random.SeedSequence([study_seed, POPULATION_STREAM, group, member])
+    return int(ss.generate_state(1, dtype=np.uint32)[0])
+
+
+def member_params(dists: dict, seed: int) -> dict:
+    """The drawn parameters of the population member with ``seed`` (:func:`member_seed`)."""
+    return draw(dists, np.random.default_rng(seed))
+
+
+def population_rng(seed: int) -> np.random.Generator:
+    """The environment's population generator for episode ``seed`` (a stream apart from the person's noise)."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(POPULATION_STREAM,)))
+
+
+def check_population(population: dict | None, human: str, fixed: dict) -> dict:
+    """Validate the environment's ``population`` (numbers or distributions); returns a plain copy.
+
+    Raises
+    ------
+    InputError
+        Unknown distribution, bad arguments, or a field the profile does not have
+        (checked by :func:`~assistlab.trials.humans.profile_params` on a draw).
+    """
+    if population is None:
+        return {}
+    if not isinstance(population, dict):
+        raise InputError(f"population must be a dict of parameter -> distribution, got {population!r}")
+    out = {}
+    for name, spec in population.items():
+        out[name] = float(spec) if _number(spec) else check_distribution(spec, f"population.{name}")
+    both = sorted(set(out) & set(fixed))
+    if both:
+        raise InputError(f"population and human_params both set {', '.join(both)}")
+    # a draw through the profile's own checks: unknown fields and out-of-range values fail here, once
+    profile_params(human, **fixed, **draw(out, np.random.default_rng(0)))
+    return out
