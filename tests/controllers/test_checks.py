@@ -43,7 +43,7 @@ def test_steady_state_equals_augmented_dare(name):
 
 
 @pytest.mark.parametrize("name", [
-    "lqr",
+    pytest.param("lqr", marks=pytest.mark.slow),   # solve_ocp: 3.5-10 s each
     pytest.param("risk-neutral", marks=pytest.mark.slow),
     pytest.param("risk-averse", marks=pytest.mark.slow),
     pytest.param("risk-seeking", marks=pytest.mark.slow),

@@ -383,7 +383,7 @@ def test_spread_largest_where_force_variance_high_and_small_where_low(claims):
     assert t[np.argmax(spread)] == pytest.approx(9.0, abs=1.0)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)])
 def test_default_beta_plans_realistic_references(seed):
     """Force std 2 N up to 25 N in disagreement segments, 20 s: the defaults never break down."""
     ref = refs.random_reference(20000, seed=seed, force_peak=25.0)

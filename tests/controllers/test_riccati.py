@@ -122,6 +122,7 @@ def test_mahalanobis_full_covariance_is_symmetric_inverse_sqrt():
     assert rel_steps(full.K_, diag.K_) < 1e-9
 
 
+@pytest.mark.slow
 def test_breakdown_names_the_step_of_the_printed_equations():
     """The paper's terminal cost: the printed recursion from Pi[T-1] = Q[T-1]."""
     ref = refs.random_reference(3000, seed=7, force_peak=25.0)

@@ -202,6 +202,7 @@ def test_left_to_right_structure_survives_fitting(gaussian_model):
     assert model.n_iter_ >= 1
 
 
+@pytest.mark.slow
 def test_position_variance_rises_where_demonstrations_diverge():
     ref = fit_task_model(_pair(pos_offset=0.03), states=40, seed=0).reference()
     t = ref.t
@@ -214,6 +215,7 @@ def test_position_variance_rises_where_demonstrations_diverge():
     assert np.sqrt(ref.cov[k, 1, 1]) == pytest.approx(0.015, rel=0.2)
 
 
+@pytest.mark.slow
 def test_force_variance_rises_where_forces_differ():
     ref = fit_task_model(_pair(force_offset=20.0), states=40, seed=0).reference()
     t = ref.t
