@@ -31,6 +31,7 @@ VERBS = {
     "play": "play",
     "review": "review",
     "bench": "bench",
+    "device": "device",
 }
 
 

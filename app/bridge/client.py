@@ -1,0 +1,245 @@
+"""assistlab's side of the bridge: the handshake, table mode and direct mode.
+
+:class:`DeviceClient` speaks :mod:`assistlab.app.bridge.protocol` to one
+device; :class:`TablePlanner` turns a planned controller plugin into table rows
+for any ticks.  A trial runner (:func:`assistlab.trials.bridge_trial.run_bridge_trial`)
+drives both.
+
+Table rows from a plan (the same numbers the in-process loop uses):
+
+* a time-indexed plan: row k is ``K[k]`` (``K_hold_`` from ``T-1`` on),
+  ``mean[min(k, T-1)]`` and ``u_ff[k]`` (zero from ``T-1`` on), exactly as
+  :meth:`assistlab.controllers.base.Controller._force_ff` indexes them;
+* a phase-aware plan (:mod:`assistlab.controllers.phase_plan`): the host feeds
+  each received state to the plugin's own 1 kHz law (its estimator updates at
+  100 Hz from those states) and sends the plan it would apply from the last
+  update on, ``K`` and ``u_ff`` held, ``mean(k) = [p(tau_k), p'(tau_k) r]`` with
+  ``tau_k = tau + r (k - k_update) dt``: the receding-horizon plan moves with the
+  estimated phase each time a table is sent.
+"""
+
+from __future__ import annotations
+
+import secrets
+import select
+import socket
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from assistlab.app.bridge import protocol as P
+from assistlab.app.bridge.safety import WATCHDOG_TIMEOUT
+from assistlab.app.device import ROBOT_FORCE_MAX
+from assistlab.app.world import DT
+from assistlab.models.errors import InputError
+
+HELLO_REASONS = {P.HELLO_VERSION: "protocol version", P.HELLO_DT: "dt", P.HELLO_UNITS: "units",
+                 P.HELLO_BUSY: "busy with another session", P.HELLO_ROWS: "table rows", P.HELLO_MODE: "mode"}
+
+
+def parse_address(text: str) -> tuple[str, int]:
+    """``udp://HOST:PORT`` -> ``(host, port)``; InputError otherwise."""
+    if not isinstance(text, str) or not text.startswith("udp://"):
+        raise InputError(f"device address must look like udp://HOST:PORT, got {text!r}")
+    host, sep, port = text[len("udp://"):].rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise InputError(f"device address must look like udp://HOST:PORT (port 1-65535), got {text!r}")
+    return host, int(port)
+
+
+@dataclass
+class LinkStats:
+    """What the host saw of the link."""
+
+    states: int = 0            #: state packets received (valid, in order)
+    lost: int = 0              #: state packets missing (gaps in the device's seq)
+    late: int = 0              #: state packets that arrived after a newer one (dropped)
+    drops: dict = field(default_factory=lambda: {"malformed": 0, "version": 0, "foreign": 0, "token": 0})
+    rtt: list = field(default_factory=list)     #: s, host packet sent -> first state acknowledging it
+    sent: int = 0
+
+
+class DeviceClient:
+    """One session with a device.
+
+    Parameters
+    ----------
+    address : (str, int)
+    mode : {"table", "direct"}
+    dt, force_max, timeout : float
+        What the hello asks for: s, N, s.
+    bind : (str, int)
+        The local address (default: loopback, any port).
+    clock : callable
+    """
+
+    def __init__(self, address, *, mode: str = "table", dt: float = DT, force_max: float = ROBOT_FORCE_MAX,
+                 timeout: float = WATCHDOG_TIMEOUT, bind=("127.0.0.1", 0), clock=time.monotonic):
+        if mode not in ("table", "direct"):
+            raise InputError(f"device mode must be table or direct, got {mode!r}")
+        self.address = (socket.gethostbyname(address[0]), int(address[1]))
+        self.mode = mode
+        self.dt, self.force_max, self.timeout = float(dt), float(force_max), float(timeout)
+        self.clock = clock
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)
+        self.sock.bind(bind)
+        self.sock.setblocking(False)
+        self.token = secrets.randbits(32) or 1
+        self.seq = secrets.randbelow(1 << 30)
+        self.stats = LinkStats()
+        self.ack: P.HelloAck | None = None
+        self._device_seq = None
+        self._sent_at: dict[int, float] = {}
+        self._acked = self.seq
+
+    def _send(self, data: bytes) -> None:
+        try:
+            self.sock.sendto(data, self.address)
+        except OSError:      # the device's port is closed: the session's silence will say so
+            pass
+        self.stats.sent += 1
+
+    def _next(self) -> int:
+        self.seq += 1
+        self._sent_at[self.seq] = self.clock()
+        if len(self._sent_at) > 4096:
+            for s in sorted(self._sent_at)[:2048]:
+                del self._sent_at[s]
+        return self.seq
+
+    def connect(self, wait: float = 3.0) -> P.HelloAck:
+        """Handshake: send the hello every 50 ms until the device answers (at most ``wait`` s)."""
+        mode = P.MODE_TABLE if self.mode == "table" else P.MODE_DIRECT
+        deadline = self.clock() + wait
+        hello_seq = self._next()
+        while self.clock() < deadline:
+            self._send(P.encode_hello(self.token, hello_seq, self.dt, self.force_max, self.timeout, mode))
+            end = min(self.clock() + 0.05, deadline)
+            while self.clock() < end:
+                for pkt, _ in self._packets(0.005):
+                    if isinstance(pkt, P.HelloAck) and pkt.token == self.token:
+                        if pkt.result != P.HELLO_OK:
+                            raise InputError(f"device udp://{self.address[0]}:{self.address[1]} refused the "
+                                             f"session: {HELLO_REASONS.get(pkt.result, pkt.result)}")
+                        self.ack = pkt
+                        self._device_seq = pkt.seq
+                        return pkt
+        raise InputError(f"no device answers at udp://{self.address[0]}:{self.address[1]} (waited {wait:g} s)")
+
+    def _packets(self, wait: float = 0.0):
+        if wait > 0:
+            select.select([self.sock], [], [], wait)
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65536)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                continue
+            if addr != self.address:
+                self.stats.drops["foreign"] += 1
+                continue
+            try:
+                pkt = P.decode(data)
+            except P.Malformed as exc:
+                self.stats.drops[exc.reason] += 1
+                continue
+            yield pkt, addr
+
+    def poll(self, wait: float = 0.0) -> list[P.State]:
+        """The new state packets, oldest first (late ones dropped and counted)."""
+        out = []
+        now = None
+        for pkt, _ in self._packets(wait):
+            if pkt.token != self.token:
+                self.stats.drops["token"] += 1
+                continue
+            # the device numbers every packet it sends us (states and acks): gaps are losses
+            d = (pkt.seq - self._device_seq) & 0xFFFFFFFF
+            if d == 0 or d >= 1 << 31:
+                self.stats.late += 1
+                continue
+            self.stats.lost += d - 1
+            self._device_seq = pkt.seq
+            if not isinstance(pkt, P.State):
+                continue
+            self.stats.states += 1
+            if pkt.ack_seq != self._acked and ((pkt.ack_seq - self._acked) & 0xFFFFFFFF) < 1 << 31:
+                self._acked = pkt.ack_seq
+                sent = self._sent_at.pop(pkt.ack_seq, None)
+                if sent is not None:
+                    now = self.clock() if now is None else now
+                    self.stats.rtt.append(now - sent)
+            out.append(pkt)
+        return out
+
+    def send_table(self, start_tick: int, rows: np.ndarray) -> None:
+        self._send(P.encode_table(self.token, self._next(), start_tick, rows))
+
+    def send_force(self, tick: int, force) -> None:
+        self._send(P.encode_force(self.token, self._next(), tick, force))
+
+    def stop(self, reason: int = 0) -> None:
+        self._send(P.encode_stop(self.token, self._next(), reason))
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class TablePlanner:
+    """Table rows of a planned controller plugin (module docstring).
+
+    Parameters
+    ----------
+    ctrl : assistlab.controllers.Controller
+        Planned (``plan`` called).
+    dt : float
+    """
+
+    def __init__(self, ctrl, dt: float = DT):
+        self.ctrl = ctrl
+        self.dt = float(dt)
+        self.pf = getattr(ctrl, "phase_force_", None)
+        K = np.asarray(ctrl.K_, dtype=float)
+        hold = getattr(ctrl, "K_hold_", None)
+        hold = np.zeros((2, 4)) if hold is None else np.asarray(hold, dtype=float)
+        self._K = np.concatenate([K, hold[None]]).reshape(-1, 8)
+        mean = np.asarray(ctrl.mean_, dtype=float)
+        self._mean = mean if mean.shape[0] else np.zeros((1, 4))
+        self._ff = np.asarray(getattr(ctrl, "ff_", np.zeros((0, 2))), dtype=float)
+        self._force = ctrl.loop_force()
+        self._last_k = -1
+        if self.pf is not None:
+            self._ref = tuple(np.asarray(a, dtype=float) for a in (self.pf._px, self.pf._py, self.pf._dx, self.pf._dy))
+
+    def observe(self, k: int, x: float, y: float, vx: float, vy: float):
+        """State of tick k received (in order); returns the plugin's force for it (direct mode's command)."""
+        if k <= self._last_k:
+            return None
+        self._last_k = k
+        return self._force(k, x, y, vx, vy)
+
+    def rows(self, k0: int, n: int) -> np.ndarray:
+        """Rows ``(n, 14)`` for ticks ``k0 .. k0 + n - 1``."""
+        k = np.arange(k0, k0 + n)
+        out = np.zeros((n, P.ROW_FLOATS))
+        pf = self.pf
+        if pf is None:
+            out[:, :8] = self._K[np.minimum(k, self._K.shape[0] - 1)]
+            out[:, 8:12] = self._mean[np.minimum(k, self._mean.shape[0] - 1)]
+            inside = k < self._ff.shape[0]
+            out[inside, 12:14] = self._ff[k[inside]]
+            return out
+        rate = pf._rate
+        tau = pf._tau0 + rate * (k - pf._k0) * pf.dt
+        i = np.clip((tau / pf.dt + 0.5).astype(int), 0, pf._T - 1)
+        px, py, dx, dy = self._ref
+        out[:, :8] = pf._g
+        out[:, 8] = px[i]
+        out[:, 9] = py[i]
+        out[:, 10] = dx[i] * rate
+        out[:, 11] = dy[i] * rate
+        out[:, 12:14] = pf._ff
+        return out

@@ -1,0 +1,340 @@
+"""A reference device: the pymunk world at 1 kHz on the wall clock, speaking the bridge protocol.
+
+The emulator is what a real device's side looks like
+(:mod:`assistlab.app.bridge.protocol`, :mod:`assistlab.app.bridge.safety`), with
+a scripted person at the handle.  Per tick k, in the order of the in-process
+loop (:func:`assistlab.trials.loop._simulate`), so that a table-mode trial
+computes what ``run_trial`` computes:
+
+1. read ``xi[k]``; the person pushes ``u_h[k]`` (sensor-saturated);
+2. the table gives ``u_r[k] = -K[k] (xi[k] - mean[k]) - u_ff[k]`` (or the last
+   direct force); :class:`~assistlab.app.bridge.safety.Safety` applies the
+   watchdog ramp, the force limit and the e-stop; the device adds its wall;
+3. send the State packet of tick k to the host and log the row;
+4. stop at the goal or the time limit, else render one step (eq. 3).
+
+Emulator conventions a real device need not follow: its scripted trial (and
+the device tick) starts at the first valid command after the handshake (the
+world is held still before, state packets say tick 0), so that tick k is the
+person's step k as in process; the trial ends at the goal or the person's time
+limit (``STATUS_TRIAL_END``), on Stop, or when the host has been silent for
+``session_timeout`` (1 s); each ending writes the session's log
+(``session-NNN.npz``: every tick's wall time, state, forces and status, the
+counts and the safety events) and frees the device for a new handshake.
+
+The wall clock is ``time.monotonic`` (CLOCK_MONOTONIC, shared by every process
+of the machine, so a test can compare its own times with the log's).  A late
+tick is run at once (the physics always advances by dt); when more than
+``MAX_BEHIND`` s behind, the clock is resynchronised and counted.
+"""
+
+from __future__ import annotations
+
+import json
+import secrets
+import select
+import socket
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from assistlab.app.bridge import protocol as P
+from assistlab.app.bridge.safety import RAMP_TIME, WATCHDOG_TIMEOUT, ForceTable, Safety
+from assistlab.app.device import ROBOT_FORCE_MAX, SimulatedDevice
+from assistlab.app.world import DT, World
+
+GOAL_RADIUS = 0.005       #: m, as assistlab.trials.loop
+GOAL_SPEED = 0.01         #: m/s
+SESSION_TIMEOUT = 1.0     #: s of host silence that ends the session
+MAX_BEHIND = 0.05         #: s behind the wall clock before resynchronising
+
+DROP_REASONS = ("malformed", "version", "foreign", "token", "stale", "unexpected")
+
+
+class Emulator:
+    """The reference device.
+
+    Parameters
+    ----------
+    make_person : callable
+        ``make_person(session_index) -> (person, n_max)``: the person of a
+        session (anything with ``force(k, x, y, vx, vy) -> (fx, fy)`` N) and the
+        most ticks its trial may run.
+    start : (float, float)
+        Where the handle starts, m.
+    goal : (float, float)
+        Where the trial ends (within GOAL_RADIUS, below GOAL_SPEED), m.
+    host, port : str, int
+        The UDP address to bind (default loopback; port 0 picks a free one).
+    force_max, timeout, ramp : float
+        The device's robot force limit (N), its longest watchdog timeout and its ramp (s).
+    log_dir : path, optional
+        Where each session's log goes.
+    clock : callable
+        Seconds, monotonic.
+    """
+
+    def __init__(self, make_person, start, goal, *, host: str = "127.0.0.1", port: int = 0,
+                 force_max: float = ROBOT_FORCE_MAX, timeout: float = WATCHDOG_TIMEOUT, ramp: float = RAMP_TIME,
+                 log_dir=None, session_timeout: float = SESSION_TIMEOUT, clock=time.monotonic, dt: float = DT):
+        self.make_person = make_person
+        self.start_pos = (float(start[0]), float(start[1]))
+        self.goal = (float(goal[0]), float(goal[1]))
+        self.dt = float(dt)
+        self.force_max = float(force_max)
+        self.timeout = float(timeout)
+        self.ramp = float(ramp)
+        self.session_timeout = float(session_timeout)
+        self.log_dir = Path(log_dir) if log_dir is not None else None
+        self.clock = clock
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self.sock.bind((host, int(port)))
+        self.sock.setblocking(False)
+        self.address = self.sock.getsockname()
+        self.drops = dict.fromkeys(DROP_REASONS, 0)
+        self.sessions = 0
+        self.resyncs = 0
+        self.logs: list[Path] = []
+        self.peer = None
+        self._seq = secrets.randbelow(1 << 31)
+        # made ahead of the handshake: building a person's tables takes a second or more,
+        # which must never sit between a packet's arrival and the tick that reads it
+        self._person = make_person(0)
+
+    # -- packets ----------------------------------------------------------------
+    def _send(self, data: bytes, addr) -> None:
+        try:
+            self.sock.sendto(data, addr)
+        except OSError:   # the host's port is gone (ICMP unreachable): the watchdog handles it
+            pass
+
+    def _next_seq(self) -> int:
+        self._seq = (self._seq + 1) & 0xFFFFFFFF
+        return self._seq
+
+    def _drop(self, reason: str) -> None:
+        self.drops[reason] += 1
+
+    def _receive(self) -> None:
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65536)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:       # e.g. ECONNREFUSED reported for an earlier send
+                continue
+            now = self.clock()    # the arrival time feeds the watchdog
+            try:
+                pkt = P.decode(data)
+            except P.Malformed as exc:
+                self._drop(exc.reason)
+                if exc.reason == "version" and len(data) >= P.HEADER.size:
+                    _, _, kind, token, _ = P.HEADER.unpack_from(data)
+                    if kind == P.KIND_HELLO and self.peer is None:
+                        self._send(P.encode_hello_ack(token, self._next_seq(), P.HELLO_VERSION, self.dt,
+                                                      self.force_max, self.timeout, self.ramp), addr)
+                continue
+            if isinstance(pkt, P.Hello):
+                self._hello(pkt, addr, now)
+            elif self.peer is None or addr != self.peer:
+                self._drop("foreign")
+            elif pkt.token != self.token:
+                self._drop("token")
+            elif pkt.seq <= self.host_seq:
+                self._drop("stale")
+            else:
+                self._command(pkt, now)
+
+    def _hello(self, h: P.Hello, addr, now: float) -> None:
+        if self.peer is not None:
+            if addr == self.peer and h.token == self.token:      # the host repeats its hello
+                self._ack(h, P.HELLO_OK, addr)
+                return
+            self._drop("foreign")
+            self._ack(h, P.HELLO_BUSY, addr)
+            return
+        result = P.HELLO_OK
+        if h.token == 0:
+            self._drop("malformed")
+            return
+        if abs(h.dt - self.dt) > 1e-9:
+            result = P.HELLO_DT
+        elif h.units != P.UNITS_SI:
+            result = P.HELLO_UNITS
+        elif h.table_rows != P.TABLE_ROWS:
+            result = P.HELLO_ROWS
+        elif h.mode not in (P.MODE_TABLE, P.MODE_DIRECT):
+            result = P.HELLO_MODE
+        if result != P.HELLO_OK:
+            self._ack(h, result, addr)
+            return
+        self._open(h, addr, now)
+        self._ack(h, P.HELLO_OK, addr)
+
+    def _ack(self, h: P.Hello, result: int, addr) -> None:
+        fmax = min(self.force_max, h.force_max) if h.force_max > 0 else self.force_max
+        timeout = min(self.timeout, h.timeout) if h.timeout > 0 else self.timeout
+        self._send(P.encode_hello_ack(h.token, self._next_seq(), result, self.dt, fmax, timeout, self.ramp), addr)
+
+    def _open(self, h: P.Hello, addr, now: float) -> None:
+        self.peer, self.token, self.host_seq = addr, h.token, h.seq
+        self.mode = h.mode
+        fmax = min(self.force_max, h.force_max) if h.force_max > 0 else self.force_max
+        timeout = min(self.timeout, h.timeout) if h.timeout > 0 else self.timeout
+        self.safety = Safety(force_max=fmax, timeout=timeout, ramp=self.ramp)
+        self.safety.packet(now)
+        self.table = ForceTable()
+        self.direct = None
+        self.world = World(dt=self.dt, start=self.start_pos)
+        self.device = SimulatedDevice(self.world, robot_force_max=fmax)
+        self.person, self.n_max = self._person
+        self._person = None
+        self.tick = 0
+        self.started = False
+        self.ended = None            # why the trial ended, once it has
+        self.stopped = False
+        self.rows: list[tuple] = []
+        self.session_drops = dict(self.drops)
+        self.opened_at = now
+        self.sessions += 1
+        print(f"session {self.sessions}: opened by {addr[0]}:{addr[1]} ({'table' if h.mode == P.MODE_TABLE else 'direct'}"
+              f" mode, force limit {fmax:g} N, timeout {timeout * 1e3:g} ms)", flush=True)
+
+    def _command(self, pkt, now: float) -> None:
+        self.host_seq = pkt.seq
+        if isinstance(pkt, P.Stop):
+            self.safety.packet(now)
+            self.stopped = True
+            self.safety.disarm(now)
+            return
+        if isinstance(pkt, P.Table):
+            if self.mode != P.MODE_TABLE:
+                self._drop("unexpected")
+                return
+            self.safety.packet(now)
+            if self.table.store(pkt.start_tick, pkt.rows, self.tick):
+                self.safety.arm(now)
+                self.started = True
+        elif isinstance(pkt, P.Force):
+            if self.mode != P.MODE_DIRECT:
+                self._drop("unexpected")
+                return
+            self.safety.packet(now)
+            self.direct = (pkt.force[0], pkt.force[1])
+            self.safety.arm(now)
+            self.started = True
+        else:
+            self._drop("unexpected")
+
+    # -- the 1 kHz loop -----------------------------------------------------------
+    def _tick(self, now: float) -> None:
+        if self.peer is None:
+            return
+        host_silent = now - (self.safety.last_rx or self.opened_at) > self.session_timeout
+        if self.ended is None and (self.stopped or host_silent):
+            self._end("stopped by the host" if self.stopped else "host lost (no packet for "
+                      f"{self.session_timeout:g} s)", now)
+        if self.ended is not None:
+            if self.stopped or host_silent:
+                self._close()
+                return
+            self._send_state(self.tick, self.device.state(), (0.0, 0.0), (0.0, 0.0), P.STATUS_TRIAL_END)
+            return
+        dev = self.device
+        x, y, vx, vy = dev.state()
+        if not self.started:
+            self._send_state(0, (x, y, vx, vy), (0.0, 0.0), (0.0, 0.0), P.STATUS_TABLE_EMPTY)
+            return
+        k = self.tick
+        hx, hy = dev.sense_human(*self.person.force(k, x, y, vx, vy))
+        cmd = self.table.force(k, x, y, vx, vy) if self.mode == P.MODE_TABLE else self.direct
+        rx, ry, status = self.safety.apply(now, cmd, x, y)
+        rx, ry = dev.command_robot(rx, ry)
+        self._send_state(k, (x, y, vx, vy), (hx, hy), (rx, ry), status)
+        self.rows.append((now, k * self.dt, x, y, vx, vy, hx, hy, rx, ry, status, self.table.end))
+        gx, gy = self.goal
+        if (x - gx) ** 2 + (y - gy) ** 2 < GOAL_RADIUS ** 2 and vx * vx + vy * vy < GOAL_SPEED ** 2:
+            self._end("goal", now)
+            return
+        if k + 1 >= self.n_max:
+            self._end("time limit", now)
+            return
+        dev.step()
+        self.tick = k + 1
+
+    def _send_state(self, k, xi, fh, fr, status) -> None:
+        status |= P.STATUS_SESSION | (P.STATUS_DIRECT if self.mode == P.MODE_DIRECT else 0)
+        if self.stopped:
+            status |= P.STATUS_STOPPED
+        dropped = sum(self.drops.values()) - sum(self.session_drops.values())
+        self._send(P.encode_state(self.token, self._next_seq(), k, k * self.dt, xi[:2], xi[2:], fh, fr, status,
+                                  self.host_seq, self.table.end, dropped), self.peer)
+
+    def _end(self, why: str, now: float) -> None:
+        self.ended = why
+        self.safety.events.append((now, f"trial end: {why}"))
+        path = self._write_log(why)
+        print(f"session {self.sessions}: trial ended ({why}) after {len(self.rows)} ticks"
+              + (f", log {path}" if path else ""), flush=True)
+
+    def _close(self) -> None:
+        print(f"session {self.sessions}: closed", flush=True)
+        self.peer = None
+
+    def _write_log(self, why: str):
+        if self.log_dir is None:
+            return None
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        rows = np.array(self.rows, dtype=float).reshape(-1, 12)
+        info = {"ended": why, "dt": self.dt, "timeout": self.safety.timeout, "ramp": self.safety.ramp,
+                "force_max": self.safety.force_max, "mode": "table" if self.mode == P.MODE_TABLE else "direct",
+                "counts": asdict(self.safety.counts), "limits": asdict(self.device.limits),
+                "drops": {k: self.drops[k] - self.session_drops[k] for k in DROP_REASONS},
+                "last_rx": self.safety.last_rx, "events": self.safety.events, "resyncs": self.resyncs}
+        path = self.log_dir / f"session-{self.sessions:03d}.npz"
+        tmp = path.with_suffix(".tmp.npz")
+        np.savez(tmp, wall=rows[:, 0], t=rows[:, 1], pos=rows[:, 2:4], vel=rows[:, 4:6], force_human=rows[:, 6:8],
+                 force_robot=rows[:, 8:10], status=rows[:, 10].astype(np.uint32), table_end=rows[:, 11].astype(np.int64),
+                 info=np.array(json.dumps(info)))
+        tmp.replace(path)
+        self.logs.append(path)
+        return path
+
+    def run(self, sessions: int | None = None, max_seconds: float | None = None) -> None:
+        """Run the 1 kHz loop until ``sessions`` sessions have closed, or for ``max_seconds``."""
+        clock, dt = self.clock, self.dt
+        t_begin = t_next = clock()
+        closed = 0
+        try:
+            while True:
+                now = clock()
+                wait = t_next - now
+                if wait > 0:
+                    # sleep on the socket: a packet that arrives meanwhile is read (and stamped) at once
+                    if select.select([self.sock], [], [], wait)[0]:
+                        self._receive()
+                    continue
+                if -wait > MAX_BEHIND:
+                    self.resyncs += 1
+                    t_next = now
+                self._receive()
+                now = clock()
+                was_open = self.peer is not None
+                self._tick(now)
+                if was_open and self.peer is None:
+                    closed += 1
+                    if sessions is not None and closed >= sessions:
+                        return
+                    self._person = self.make_person(self.sessions)   # before the next handshake
+                t_next += dt
+                if max_seconds is not None and now - t_begin > max_seconds:
+                    return
+        finally:
+            if self.peer is not None and self.ended is None:
+                self._end("emulator stopped", clock())
+
+    def close(self) -> None:
+        self.sock.close()

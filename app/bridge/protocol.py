@@ -1,0 +1,326 @@
+"""The device bridge's wire protocol: fixed-size, little-endian, versioned UDP packets.
+
+A haptic device runs its own 1 kHz admittance loop (it renders M = 40 kg,
+D = 90 Ns/m, paper Sec. V.A) and talks to assistlab over UDP.  Every packet
+starts with the same 16-byte header; its ``kind`` fixes its size, so a packet
+whose size is not the size of its kind is malformed.  All numbers are
+little-endian, floats are IEEE 754 binary64, units are SI (m, m/s, N, s).
+These C structs are the contract (``#pragma pack(1)``, no padding; offsets
+in bytes; ``tests/app/test_bridge_protocol.py`` checks them against the code)::
+
+    /* every packet: 16 bytes */
+    struct Header {
+        uint32_t magic;      /*  0  0x424C5341, the bytes "ASLB" */
+        uint16_t version;    /*  4  PROTOCOL_VERSION = 1 */
+        uint16_t kind;       /*  6  1 state, 2 hello, 3 hello_ack, 4 table, 5 force, 6 stop */
+        uint32_t token;      /*  8  session token, chosen by the host in its hello */
+        uint32_t seq;        /* 12  per-sender sequence number, +1 per packet */
+    };
+
+    /* device -> host, every tick (1 kHz) after the handshake: 120 bytes */
+    struct State {
+        struct Header h;     /*   0  kind 1 */
+        uint64_t tick;       /*  16  device tick k of this state (counts from the start of the session) */
+        double   time;       /*  24  device time of tick k, s (k dt) */
+        double   pos[2];     /*  32  handle position x[k], m */
+        double   vel[2];     /*  48  handle velocity v[k], m/s */
+        double   f_human[2]; /*  64  measured human force acting from k to k+1, N */
+        double   f_robot[2]; /*  80  robot force actually applied from k to k+1, N (walls included) */
+        uint32_t status;     /*  96  STATUS_* bits */
+        uint32_t ack_seq;    /* 100  seq of the last host packet the device accepted */
+        int64_t  table_end;  /* 104  first tick the table does not cover (-1: no table) */
+        uint32_t dropped;    /* 112  host-side packets the device has dropped so far */
+        uint32_t reserved;   /* 116  0 */
+    };
+
+    /* host -> device: open a session: 56 bytes */
+    struct Hello {
+        struct Header h;     /*  0  kind 2; h.token = the new session's token (nonzero) */
+        double   dt;         /* 16  control period the host plans with, s */
+        uint32_t units;      /* 24  UNITS_SI = 1 */
+        uint32_t mode;       /* 28  MODE_TABLE = 1, MODE_DIRECT = 2 */
+        double   force_max;  /* 32  robot force limit the host expects (norm), N */
+        double   timeout;    /* 40  watchdog timeout the host asks for, s */
+        uint32_t table_rows; /* 48  TABLE_ROWS the host sends per table packet */
+        uint32_t reserved;   /* 52  0 */
+    };
+
+    /* device -> host, the answer to a hello: 56 bytes */
+    struct HelloAck {
+        struct Header h;     /*  0  kind 3; h.token echoes the hello's */
+        uint32_t result;     /* 16  0 accepted, else HELLO_* reason code */
+        uint32_t reserved;   /* 20  0 */
+        double   dt;         /* 24  the device's period, s */
+        double   force_max;  /* 32  the limit the device enforces: min(its own, the host's), N */
+        double   timeout;    /* 40  the watchdog timeout in force, s */
+        double   ramp;       /* 48  time the robot force takes to ramp to zero, s */
+    };
+
+    /* host -> device, table mode, re-sent at 50-100 Hz: 32 + 128 * 112 = 14368 bytes */
+    struct TableRow {
+        double K[2][4];      /* feedback gain K[k], row-major, N/m and Ns/m */
+        double mean[4];      /* reference state mean[k] = (x, y, vx, vy), m and m/s */
+        double u_ff[2];      /* feed-forward u_ff[k], N */
+    };                       /* 112 bytes */
+    struct Table {
+        struct Header h;     /*  0  kind 4 */
+        uint64_t start_tick; /* 16  device tick of rows[0] */
+        uint32_t rows;       /* 24  valid rows, 1..TABLE_ROWS */
+        uint32_t reserved;   /* 28  0 */
+        struct TableRow row[128]; /* 32  rows past `rows` are ignored (send zeros) */
+    };
+
+    /* host -> device, direct mode, once per tick: 40 bytes */
+    struct Force {
+        struct Header h;     /*  0  kind 5 */
+        uint64_t tick;       /* 16  the device tick whose state the force was computed from */
+        double   force[2];   /* 24  robot force to apply from now on, N */
+    };
+
+    /* host -> device: end the session, force to zero now: 24 bytes */
+    struct Stop {
+        struct Header h;     /*  0  kind 6 */
+        uint32_t reason;     /* 16  0 trial over, 1 operator, 2 error */
+        uint32_t reserved;   /* 20  0 */
+    };
+
+The device computes the robot force itself every tick, from the table row of
+that tick (paper eq. (7), plus the feed-forward exactly as the in-process
+plugins subtract it, :meth:`assistlab.controllers.base.Controller._force_ff`)::
+
+    u_r[k] = -K[k] (xi[k] - mean[k]) - u_ff[k],     xi = (x, y, vx, vy),
+
+so Python's timing never sits inside the 1 kHz loop.  A newer table replaces
+the rows from its ``start_tick`` on (the receding-horizon plan moves with the
+estimated phase).
+
+Sessions and safety (the device side's reference behaviour,
+:mod:`assistlab.app.bridge.safety`; the emulator implements it):
+
+* A device binds to 127.0.0.1 unless told otherwise.  It answers a Hello whose
+  version, dt (within 1e-9 s), units and table rows match its own; nothing is
+  applied before.  After the handshake it accepts packets only from that peer's
+  address and with that token; a new Hello is accepted only when no session is
+  active (the last one stopped, or its host has been silent for
+  ``SESSION_TIMEOUT``).
+* Host packets must carry increasing ``seq``: duplicates and older packets
+  (reordered) are dropped, counted, never acted on; so are malformed packets
+  (bad magic, size, kind, non-finite numbers), other versions, foreign peers and
+  wrong tokens.  Every drop is counted by reason.
+* Watchdog: when no valid host packet has arrived for ``timeout`` (default
+  20 ms), or the table has no row for the current tick, the robot force ramps
+  linearly to zero within ``ramp`` = 50 ms and the status says why
+  (``STATUS_WATCHDOG`` / ``STATUS_TABLE_EMPTY``, with ``STATUS_RAMPING`` until
+  zero).  It resumes only on a new valid table covering the current tick (or, in
+  direct mode, a new Force packet).
+* Robot force limit (norm, ``STATUS_FORCE_LIMIT``), workspace box
+  (``STATUS_WORKSPACE_LIMIT``: a passive spring-damper wall pushes back), e-stop
+  (``STATUS_ESTOP``: latched, force zero at once).
+
+Sizes: a Table is 14 368 bytes, above a 1500-byte Ethernet MTU; IP fragments it
+(10 fragments), which a dedicated lab link carries, but a lost fragment loses
+the packet: the table's margin (128 ms at 1 kHz) rides out several losses.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+
+import numpy as np
+
+MAGIC = 0x424C5341           #: b"ASLB" little-endian
+PROTOCOL_VERSION = 1
+UNITS_SI = 1
+MODE_TABLE, MODE_DIRECT = 1, 2
+TABLE_ROWS = 128             #: rows per Table packet
+ROW_FLOATS = 14              #: K (8), mean (4), u_ff (2)
+
+KIND_STATE, KIND_HELLO, KIND_HELLO_ACK, KIND_TABLE, KIND_FORCE, KIND_STOP = 1, 2, 3, 4, 5, 6
+
+STATUS_WATCHDOG = 1 << 0        #: no valid host packet within the timeout
+STATUS_TABLE_EMPTY = 1 << 1     #: the table has no row for this tick
+STATUS_FORCE_LIMIT = 1 << 2     #: the commanded robot force was clipped to the limit
+STATUS_WORKSPACE_LIMIT = 1 << 3  #: the handle is outside the workspace box
+STATUS_ESTOP = 1 << 4           #: emergency stop latched
+STATUS_RAMPING = 1 << 5         #: the robot force is ramping to zero
+STATUS_SESSION = 1 << 6         #: a session is open
+STATUS_DIRECT = 1 << 7          #: direct mode (else table mode)
+STATUS_TRIAL_END = 1 << 8       #: the emulator's scripted trial has ended
+STATUS_STOPPED = 1 << 9         #: the host sent Stop
+
+HELLO_OK, HELLO_VERSION, HELLO_DT, HELLO_UNITS, HELLO_BUSY, HELLO_ROWS, HELLO_MODE = 0, 1, 2, 3, 4, 5, 6
+
+HEADER = struct.Struct("<IHHII")
+STATE = struct.Struct("<IHHII Q d 2d 2d 2d 2d I I q I I")
+HELLO = struct.Struct("<IHHII d I I d d I I")
+HELLO_ACK = struct.Struct("<IHHII I I d d d d")
+TABLE_HEAD = struct.Struct("<IHHII Q I I")
+TABLE_SIZE = TABLE_HEAD.size + TABLE_ROWS * ROW_FLOATS * 8
+FORCE = struct.Struct("<IHHII Q 2d")
+STOP = struct.Struct("<IHHII I I")
+
+SIZES = {KIND_STATE: STATE.size, KIND_HELLO: HELLO.size, KIND_HELLO_ACK: HELLO_ACK.size,
+         KIND_TABLE: TABLE_SIZE, KIND_FORCE: FORCE.size, KIND_STOP: STOP.size}
+
+
+class Malformed(ValueError):
+    """A packet that is not a valid packet of this protocol version (``reason`` names why)."""
+
+    def __init__(self, reason: str, detail: str = ""):
+        super().__init__(f"{reason}: {detail}" if detail else reason)
+        self.reason = reason
+
+
+@dataclass
+class State:
+    token: int
+    seq: int
+    tick: int
+    time: float
+    pos: tuple
+    vel: tuple
+    f_human: tuple
+    f_robot: tuple
+    status: int
+    ack_seq: int
+    table_end: int
+    dropped: int
+
+
+@dataclass
+class Hello:
+    token: int
+    seq: int
+    dt: float
+    units: int
+    mode: int
+    force_max: float
+    timeout: float
+    table_rows: int
+
+
+@dataclass
+class HelloAck:
+    token: int
+    seq: int
+    result: int
+    dt: float
+    force_max: float
+    timeout: float
+    ramp: float
+
+
+@dataclass
+class Table:
+    token: int
+    seq: int
+    start_tick: int
+    rows: np.ndarray   #: (n, 14): K row-major (8), mean (4), u_ff (2)
+
+
+@dataclass
+class Force:
+    token: int
+    seq: int
+    tick: int
+    force: tuple
+
+
+@dataclass
+class Stop:
+    token: int
+    seq: int
+    reason: int
+
+
+def _head(kind: int, token: int, seq: int) -> tuple:
+    return (MAGIC, PROTOCOL_VERSION, kind, token & 0xFFFFFFFF, seq & 0xFFFFFFFF)
+
+
+def encode_state(token, seq, tick, time, pos, vel, f_human, f_robot, status, ack_seq, table_end, dropped) -> bytes:
+    return STATE.pack(*_head(KIND_STATE, token, seq), tick, time, *pos, *vel, *f_human, *f_robot,
+                      status, ack_seq & 0xFFFFFFFF, table_end, dropped & 0xFFFFFFFF, 0)
+
+
+def encode_hello(token, seq, dt, force_max, timeout, mode=MODE_TABLE, units=UNITS_SI, table_rows=TABLE_ROWS) -> bytes:
+    return HELLO.pack(*_head(KIND_HELLO, token, seq), dt, units, mode, force_max, timeout, table_rows, 0)
+
+
+def encode_hello_ack(token, seq, result, dt, force_max, timeout, ramp) -> bytes:
+    return HELLO_ACK.pack(*_head(KIND_HELLO_ACK, token, seq), result, 0, dt, force_max, timeout, ramp)
+
+
+def encode_table(token, seq, start_tick, rows) -> bytes:
+    """A Table packet; ``rows`` (n, 14) with 1 <= n <= TABLE_ROWS (or (n, 2, 4), (n, 4), (n, 2) as a tuple)."""
+    if isinstance(rows, tuple):
+        K, mean, ff = rows
+        rows = np.column_stack([np.reshape(K, (-1, 8)), mean, ff])
+    rows = np.asarray(rows, dtype="<f8")
+    n = rows.shape[0]
+    if rows.shape[1:] != (ROW_FLOATS,) or not 1 <= n <= TABLE_ROWS:
+        raise ValueError(f"table rows must be (1..{TABLE_ROWS}, {ROW_FLOATS}), got {rows.shape}")
+    body = np.zeros((TABLE_ROWS, ROW_FLOATS), dtype="<f8")
+    body[:n] = rows
+    return TABLE_HEAD.pack(*_head(KIND_TABLE, token, seq), start_tick, n, 0) + body.tobytes()
+
+
+def encode_force(token, seq, tick, force) -> bytes:
+    return FORCE.pack(*_head(KIND_FORCE, token, seq), tick, *force)
+
+
+def encode_stop(token, seq, reason=0) -> bytes:
+    return STOP.pack(*_head(KIND_STOP, token, seq), reason, 0)
+
+
+def _finite(values, what: str) -> None:
+    for v in values:
+        if v != v or v in (float("inf"), float("-inf")):
+            raise Malformed("malformed", f"non-finite {what}")
+
+
+def decode(data: bytes):
+    """One packet -> State, Hello, HelloAck, Table, Force or Stop.
+
+    Raises
+    ------
+    Malformed
+        ``reason`` "malformed" (size, magic, kind, non-finite numbers) or "version".
+    """
+    if len(data) < HEADER.size:
+        raise Malformed("malformed", f"{len(data)} bytes")
+    magic, version, kind, token, seq = HEADER.unpack_from(data)
+    if magic != MAGIC:
+        raise Malformed("malformed", "bad magic")
+    if version != PROTOCOL_VERSION:
+        raise Malformed("version", f"version {version}")
+    size = SIZES.get(kind)
+    if size is None:
+        raise Malformed("malformed", f"kind {kind}")
+    if len(data) != size:
+        raise Malformed("malformed", f"kind {kind} is {size} bytes, got {len(data)}")
+    if kind == KIND_STATE:
+        v = STATE.unpack(data)[5:]
+        _finite(v[1:10], "state")
+        return State(token, seq, v[0], v[1], v[2:4], v[4:6], v[6:8], v[8:10], v[10], v[11], v[12], v[13])
+    if kind == KIND_HELLO:
+        v = HELLO.unpack(data)[5:]
+        _finite((v[0], v[3], v[4]), "hello")
+        return Hello(token, seq, v[0], v[1], v[2], v[3], v[4], v[5])
+    if kind == KIND_HELLO_ACK:
+        v = HELLO_ACK.unpack(data)[5:]
+        return HelloAck(token, seq, v[0], v[2], v[3], v[4], v[5])
+    if kind == KIND_TABLE:
+        _, _, _, _, _, start, n, _ = TABLE_HEAD.unpack_from(data)
+        if not 1 <= n <= TABLE_ROWS:
+            raise Malformed("malformed", f"table rows {n}")
+        rows = np.frombuffer(data, dtype="<f8", count=n * ROW_FLOATS, offset=TABLE_HEAD.size).reshape(n, ROW_FLOATS)
+        if not np.all(np.isfinite(rows)):
+            raise Malformed("malformed", "non-finite table")
+        return Table(token, seq, start, rows)
+    if kind == KIND_FORCE:
+        v = FORCE.unpack(data)[5:]
+        _finite(v[1:], "force")
+        return Force(token, seq, v[0], v[1:3])
+    v = STOP.unpack(data)[5:]
+    return Stop(token, seq, v[0])

@@ -1,0 +1,226 @@
+"""The device side's reference behaviour: the force table, the watchdog ramp, the limits, the e-stop.
+
+Any device that speaks :mod:`assistlab.app.bridge.protocol` must behave like
+this (the emulator runs exactly this code, on the wall clock; the tests run it
+on a simulated clock):
+
+* :class:`ForceTable` holds the rows the host sent and computes, per tick,
+  ``u_r[k] = -K[k] (xi[k] - mean[k]) - u_ff[k]`` (paper eq. (7) and the
+  plugins' feed-forward, :meth:`assistlab.controllers.base.Controller._force_ff`),
+  or says that it has no row for the tick;
+* :class:`Safety` turns the command into the force applied:
+
+  - *watchdog*: no valid host packet for ``timeout`` s (default 20 ms), or no
+    table row for the tick: the force ramps linearly from the last applied
+    force ``f0`` to zero, ``f(t) = f0 (1 - (t - t0) / ramp)`` for
+    ``t0 <= t < t0 + ramp``, zero after; ``t0`` is the instant the timeout
+    expired (``last packet + timeout``) or the tick that found no row, so the
+    force is zero by ``last packet + timeout + ramp`` (ramp = 50 ms).  The ramp
+    keeps ``f0``'s direction and only shrinks: it never overshoots.  Only
+    :meth:`Safety.arm` (a new valid table covering the current tick, or a
+    direct-mode force) restarts the force;
+  - *force limit*: the norm of the command is clipped to ``force_max``;
+  - *workspace*: outside the box the status says so (the device's passive
+    wall pushes back, :class:`assistlab.app.device.SimulatedDevice`);
+  - *e-stop*: latched, the force is zero at once until :meth:`Safety.clear_estop`.
+
+Everything is counted (:class:`SafetyCounts`) and each trip and re-arm logged
+in :attr:`Safety.events` as ``(time, event)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from assistlab.app.bridge import protocol as P
+from assistlab.app.device import ROBOT_FORCE_MAX
+from assistlab.app.world import WORKSPACE
+
+WATCHDOG_TIMEOUT = 0.020   #: s, default host silence before the force ramps down
+RAMP_TIME = 0.050          #: s, the ramp from the last force to zero
+
+
+class ForceTable:
+    """The host's plan rows by device tick, and the eq. (7) force they give.
+
+    Attributes
+    ----------
+    start : int
+        Device tick of the first row held.
+    end : int
+        First tick without a row (``-1`` before any table).
+    """
+
+    def __init__(self):
+        self.start = 0
+        self.end = -1
+        self._rows = np.zeros((0, P.ROW_FLOATS))
+        self._cols = None
+
+    def store(self, start: int, rows: np.ndarray, tick: int) -> bool:
+        """Take a new segment (rows (n, 14)) from ``start`` on; returns whether it covers ``tick``.
+
+        The newest plan wins from its ``start``; rows of the previous table
+        between the current ``tick`` and ``start`` are kept (a segment planned
+        ahead of time must not open a hole).
+        """
+        rows = np.asarray(rows, dtype=float)
+        if start > tick and self.start <= tick < self.end:
+            keep = self._rows[tick - self.start:min(start, self.end) - self.start]
+            if tick + len(keep) == start:
+                rows = np.concatenate([keep, rows])
+                start = tick
+        self.start, self.end = int(start), int(start) + rows.shape[0]
+        self._rows = rows
+        # flat Python lists: the 1 kHz loop indexes floats, not NumPy scalars
+        self._cols = tuple(rows.T.tolist())
+        return self.covers(tick)
+
+    def covers(self, tick: int) -> bool:
+        return self.start <= tick < self.end
+
+    def clear(self) -> None:
+        self.__init__()
+
+    def force(self, tick: int, x: float, y: float, vx: float, vy: float):
+        """``(fx, fy)`` N at ``tick`` for the state ``(x, y, vx, vy)``, or None without a row.
+
+        The same floating-point expression as the in-process plugin
+        (``_force_rows`` minus ``ff``), so the same state gives the same bits.
+        """
+        i = tick - self.start
+        if not 0 <= i < self.end - self.start:
+            return None
+        g0, g1, g2, g3, g4, g5, g6, g7, mx, my, mvx, mvy, f0, f1 = self._cols
+        ex = x - mx[i]
+        ey = y - my[i]
+        evx = vx - mvx[i]
+        evy = vy - mvy[i]
+        return (-(g0[i] * ex + g1[i] * ey + g2[i] * evx + g3[i] * evy) - f0[i],
+                -(g4[i] * ex + g5[i] * ey + g6[i] * evx + g7[i] * evy) - f1[i])
+
+
+@dataclass
+class SafetyCounts:
+    """What the safety layer did, counted."""
+
+    watchdog_trips: int = 0      #: the host fell silent for the timeout
+    table_empty_trips: int = 0   #: the table had no row for the tick
+    ramp_ticks: int = 0          #: ticks spent ramping down with a nonzero force
+    force_limited: int = 0       #: ticks whose command was clipped to the force limit
+    workspace: int = 0           #: ticks outside the workspace box
+    estop_ticks: int = 0         #: ticks with the e-stop latched
+    arms: int = 0                #: (re)starts of the force by a new table or direct force
+
+
+class Safety:
+    """Watchdog, ramp, force and workspace limits and e-stop, on a clock given per tick.
+
+    Parameters
+    ----------
+    force_max : float
+        Robot force limit (norm), N.
+    timeout : float
+        Host silence that trips the watchdog, s.
+    ramp : float
+        Ramp time from the last force to zero, s.
+    workspace : ((x_min, x_max), (y_min, y_max))
+        m.
+    """
+
+    def __init__(self, force_max: float = ROBOT_FORCE_MAX, timeout: float = WATCHDOG_TIMEOUT,
+                 ramp: float = RAMP_TIME, workspace=WORKSPACE):
+        if not (force_max > 0 and timeout > 0 and ramp > 0):
+            raise ValueError(f"force_max, timeout and ramp must be positive, got {force_max}, {timeout}, {ramp}")
+        self.force_max = float(force_max)
+        self.timeout = float(timeout)
+        self.ramp = float(ramp)
+        (self.x_min, self.x_max), (self.y_min, self.y_max) = workspace
+        self.counts = SafetyCounts()
+        self.events: list[tuple[float, str]] = []
+        self.estop = False
+        self.armed = False
+        self.last_rx: float | None = None
+        self._last = (0.0, 0.0)          # the last force applied
+        self._t0 = -math.inf             # the ramp's start
+        self._f0 = (0.0, 0.0)            # the ramp's start force
+        self._why = P.STATUS_TABLE_EMPTY  # why the force is not commanded
+
+    def packet(self, now: float) -> None:
+        """A valid host packet arrived at ``now`` s: it feeds the watchdog."""
+        self.last_rx = float(now)
+
+    def arm(self, now: float) -> None:
+        """A new valid table covering the current tick, or a direct force: the command may act again."""
+        if not self.armed:
+            self.counts.arms += 1
+            self.events.append((float(now), "armed"))
+        self.armed = True
+
+    def disarm(self, now: float, why: int = P.STATUS_STOPPED) -> None:
+        """The host stopped: ramp down from the last force (as a trip, without counting one)."""
+        if self.armed:
+            self._trip(now, now, why, None)
+
+    def press_estop(self, now: float) -> None:
+        self.estop = True
+        self.events.append((float(now), "estop"))
+
+    def clear_estop(self, now: float) -> None:
+        """Release the e-stop; the force stays zero until the next :meth:`arm`."""
+        self.estop = False
+        self.armed = False
+        self._last = self._f0 = (0.0, 0.0)
+        self.events.append((float(now), "estop cleared"))
+
+    def _trip(self, now, t0, why, counter) -> None:
+        self.armed = False
+        self._t0, self._f0, self._why = t0, self._last, why
+        if counter is not None:
+            setattr(self.counts, counter, getattr(self.counts, counter) + 1)
+        self.events.append((float(now), {P.STATUS_WATCHDOG: "watchdog", P.STATUS_TABLE_EMPTY: "table empty",
+                                         P.STATUS_STOPPED: "stopped"}.get(why, str(why))))
+
+    def apply(self, now: float, command, x: float, y: float) -> tuple[float, float, int]:
+        """The robot force to apply at ``now`` s for ``command`` (``(fx, fy)`` N or None), and the status bits.
+
+        ``(x, y)`` m is the handle position (for the workspace flag).
+        """
+        status = 0
+        if x < self.x_min or x > self.x_max or y < self.y_min or y > self.y_max:
+            status |= P.STATUS_WORKSPACE_LIMIT
+            self.counts.workspace += 1
+        if self.estop:
+            self.armed = False
+            self._last = self._f0 = (0.0, 0.0)
+            self.counts.estop_ticks += 1
+            return 0.0, 0.0, status | P.STATUS_ESTOP
+        if self.armed:
+            deadline = (self.last_rx if self.last_rx is not None else -math.inf) + self.timeout
+            if now > deadline:
+                self._trip(now, deadline, P.STATUS_WATCHDOG, "watchdog_trips")
+            elif command is None:
+                self._trip(now, now, P.STATUS_TABLE_EMPTY, "table_empty_trips")
+            else:
+                fx, fy = command
+                n2 = fx * fx + fy * fy
+                if n2 > self.force_max * self.force_max:
+                    s = self.force_max / math.sqrt(n2)
+                    fx, fy = fx * s, fy * s
+                    status |= P.STATUS_FORCE_LIMIT
+                    self.counts.force_limited += 1
+                self._last = (fx, fy)
+                return fx, fy, status
+        # not commanded: ramp the last force down to zero
+        status |= self._why
+        s = 1.0 - (now - self._t0) / self.ramp
+        if s <= 0.0 or self._f0 == (0.0, 0.0):
+            self._last = (0.0, 0.0)
+            return 0.0, 0.0, status
+        s = min(s, 1.0)
+        self.counts.ramp_ticks += 1
+        self._last = (self._f0[0] * s, self._f0[1] * s)
+        return self._last[0], self._last[1], status | P.STATUS_RAMPING

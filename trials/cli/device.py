@@ -1,0 +1,131 @@
+"""``assistlab device``: the device bridge's reference emulator, and a headless trial through a device.
+
+``assistlab device emulate --port P [--human PROFILE]`` runs the reference
+device (:mod:`assistlab.app.bridge.emulator`): the pymunk world at 1 kHz on the
+wall clock with a scripted person, speaking the bridge protocol
+(:mod:`assistlab.app.bridge.protocol`) on 127.0.0.1 unless ``--host`` says
+otherwise.  It prints ``listening on udp://HOST:PORT`` first (``--port 0``
+picks a free port), then one line per session event.
+
+``assistlab device trial --device udp://HOST:PORT --controller C`` runs one
+trial through the device (:mod:`assistlab.trials.device_trial`), in table mode
+(default) or direct mode, and writes ``trial.npz``, ``metrics.json`` and
+``link.json`` (round trip, lost and late packets, table margin, watchdog ticks).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from assistlab import controllers
+from assistlab.app.bridge.client import parse_address
+from assistlab.app.bridge.emulator import Emulator
+from assistlab.app.bridge.safety import WATCHDOG_TIMEOUT
+from assistlab.app.device import ROBOT_FORCE_MAX
+from assistlab.app.track import Track
+from assistlab.app.world import DT
+from assistlab.models.errors import InputError
+from assistlab.models.fileio import atomic_savez, atomic_write_text
+from assistlab.models.reference import Reference
+from assistlab.trials.cli.argtypes import key_value, positive_int, positive_seconds, seed_type
+from assistlab.trials.device_trial import TABLE_RATE, run_device_trial
+from assistlab.trials.humans import PROFILES, profile_params
+from assistlab.trials.loop import trial_person
+from assistlab.trials.table import metrics_table
+
+HELP = "the device bridge: run the reference device emulator, or a headless trial through a device"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    sub = p.add_subparsers(dest="device_verb", metavar="ACTION", parser_class=type(p))
+    sub.required = True
+    e = sub.add_parser("emulate", help="run the reference device emulator (1 kHz, wall clock)")
+    e.add_argument("--port", type=int, default=0, help="UDP port (default 0: a free one, printed)")
+    e.add_argument("--host", default="127.0.0.1", help="address to bind (default: 127.0.0.1, loopback only)")
+    e.add_argument("--human", default="leader", help=f"scripted profile: {', '.join(PROFILES)} (default: leader)")
+    e.add_argument("--human-param", type=key_value, action="append", default=[], metavar="KEY=VALUE")
+    e.add_argument("--seed", type=seed_type, default=0, help="seed of the person's noise (every session, default 0)")
+    e.add_argument("--time-limit", type=positive_seconds, help="s (default: the person's duration + 15 s)")
+    e.add_argument("--timeout", type=positive_seconds, default=WATCHDOG_TIMEOUT,
+                   help=f"longest watchdog timeout, s (default {WATCHDOG_TIMEOUT:g})")
+    e.add_argument("--force-max", type=positive_seconds, default=ROBOT_FORCE_MAX,
+                   help=f"robot force limit (norm), N (default {ROBOT_FORCE_MAX:g})")
+    e.add_argument("--log", type=Path, help="folder for the session logs (session-NNN.npz)")
+    e.add_argument("--sessions", type=positive_int, help="exit after this many sessions (default: run until Ctrl-C)")
+    t = sub.add_parser("trial", help="run one headless trial through a device")
+    t.add_argument("--device", required=True, help="udp://HOST:PORT")
+    t.add_argument("--controller", default="none", help="none, lqr|a, risk-neutral|b, risk-averse|c, risk-seeking|d")
+    t.add_argument("--reference", type=Path, help="reference.npz (a-d; default: the built-in demo participant's model)")
+    t.add_argument("--phase", choices=("time", "hmm", "path"), default="time")
+    t.add_argument("--feedforward", action="store_true")
+    t.add_argument("--mode", choices=("table", "direct"), default="table")
+    t.add_argument("--rate", type=positive_seconds, default=TABLE_RATE, help=f"table re-sends, Hz (default {TABLE_RATE:g})")
+    t.add_argument("--out", type=Path, default=Path("device-trial-out"))
+
+
+def run(args) -> int:
+    if args.device_verb == "emulate":
+        return _emulate(args)
+    return _trial(args)
+
+
+def _emulate(args) -> int:
+    params = dict(args.human_param)
+    profile_params(args.human, **params)
+    if not 0 <= args.port < 65536:
+        raise InputError(f"--port must be 0-65535, got {args.port}")
+    track = Track()
+
+    def make_person(_session):
+        person, _, n_max = trial_person(args.human, track, args.seed, DT, params, args.time_limit)
+        return person, n_max
+
+    try:
+        emu = Emulator(make_person, track.start, track.goal, host=args.host, port=args.port,
+                       force_max=args.force_max, timeout=args.timeout, log_dir=args.log)
+    except OSError as exc:
+        raise InputError(f"cannot bind udp://{args.host}:{args.port}: {exc.strerror}") from None
+    host, port = emu.address
+    print(f"listening on udp://{host}:{port} (person {args.human}, seed {args.seed})", flush=True)
+    try:
+        emu.run(sessions=args.sessions)
+    finally:
+        emu.close()
+    return 0
+
+
+def _trial(args) -> int:
+    address = parse_address(args.device)
+    name = controllers.canonical(args.controller)
+    reference = Reference.load(args.reference) if args.reference else None
+    assisted = controllers.get(name).needs_reference
+    if reference is None and assisted:
+        # as in 'assistlab trial': the package assistlab.trials.env imports gymnasium (optional)
+        from assistlab.trials.env.defaults import default_reference
+        reference = default_reference()
+        print("no --reference: using the built-in task model (the demo participant's)")
+    params = {}
+    if assisted and args.phase != "time":
+        params["phase"] = args.phase
+    if assisted and args.feedforward:
+        params["feedforward"] = True
+    result = run_device_trial(name, address=address, reference=reference, mode=args.mode,
+                              controller_params=params, rate=args.rate)
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_savez(out / "trial.npz", **result.log, info=np.array(json.dumps(result.info)))
+    atomic_write_text(out / "metrics.json", json.dumps(result.metrics, indent=2) + "\n")
+    atomic_write_text(out / "link.json", json.dumps(result.link, indent=2) + "\n")
+    if result.metrics:
+        print(metrics_table(result.metrics, title=f"device trial: controller={result.info['controller']} "
+                            f"mode={args.mode} ({result.info['ended']})"))
+    link = result.link
+    print(f"link: {link['states']} states, {link['lost']} lost, {link['late']} late, rtt p50 "
+          f"{link['rtt_p50'] * 1e3:.2f} ms p99 {link['rtt_p99'] * 1e3:.2f} ms, table margin min "
+          f"{link['table_margin_min']} ticks")
+    print(f"wrote {out / 'trial.npz'}, {out / 'metrics.json'}, {out / 'link.json'}")
+    return 0 if result.complete else 1
