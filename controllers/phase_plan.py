@@ -190,7 +190,8 @@ def make_estimator(phase: str, reference: Reference):
         if reference.phase_model is None:
             raise InputError(f"{reference.source}: phase 'hmm' needs the task model's HMM, which this reference "
                              "does not hold (refit with 'assistlab model fit', or use phase 'path')")
-        return ForwardPhase(reference.phase_model, dpos, reference.dt, period=UPDATE_EVERY * reference.dt)
+        return ForwardPhase(reference.phase_model, dpos, reference.dt, period=UPDATE_EVERY * reference.dt,
+                            pos=reference.mean[:, :2])
     return PathPhase(reference.mean[:, :2], dpos, reference.dt, period=UPDATE_EVERY * reference.dt)
 
 

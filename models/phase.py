@@ -176,6 +176,13 @@ class ForwardPhase:
         Probability per update of starting the task again.
     tau_rate : float
         Time constant of the phase-derivative low-pass, s.
+    pos : ndarray (T, 2), optional
+        The mean path on the grid of ``dpos``: when given, the phase is refined to
+        the nearest point of the path within ``refine`` s of nominal time of the
+        HMM's estimate (the HMM decides where in the task, the path how far
+        along exactly: its estimate is off by about a state's spread otherwise).
+    refine : float
+        Half-width of that search, s.
     observe : tuple of str
         The features of :data:`OBS_FEATURES` the emissions use (the marginal
         of the states' Gaussians).  Default position only: velocity and force
@@ -195,7 +202,7 @@ class ForwardPhase:
 
     def __init__(self, model: PhaseModel, dpos=None, dt_tau: float = 1e-3, *, period: float = PERIOD,
                  durations: str = "explicit", min_fraction: float = 0.4, restart: float = 1e-6,
-                 tau_rate: float = 0.2, observe=("x", "y")):
+                 tau_rate: float = 0.2, pos=None, refine: float = 0.3, observe=("x", "y")):
         if durations not in ("explicit", "geometric"):
             raise InputError(f"durations must be 'explicit' or 'geometric', got {durations!r}")
         if not (period > 0 and 0 < min_fraction <= 1 and 0 <= restart < 1):
@@ -256,6 +263,9 @@ class ForwardPhase:
         self._n_stages = int(n.sum())
         self._rate = _RateFilter(dt_tau, np.zeros((2, 2)) if dpos is None else np.asarray(dpos, dtype=float),
                                  self.period, tau_rate)
+        self._pos = None if pos is None else np.asarray(pos, dtype=float)
+        self._dt_tau = float(dt_tau)
+        self._w = max(1, int(round(refine / dt_tau)))
         self.reset()
 
     def reset(self) -> None:
@@ -316,6 +326,12 @@ class ForwardPhase:
             t_i = self._offset + self._slope @ o[self._obs]
         np.minimum(np.maximum(t_i, self._t_lo, out=t_i), self._t_hi, out=t_i)
         tau = float(gamma @ t_i)
+        if self._pos is not None:
+            j = int(round(tau / self._dt_tau))
+            lo = min(max(j - self._w, 0), self._pos.shape[0] - 1)
+            seg = self._pos[lo:j + self._w + 1]
+            d = (seg[:, 0] - o[0]) ** 2 + (seg[:, 1] - o[1]) ** 2
+            tau = (lo + int(np.argmin(d))) * self._dt_tau
         self.gamma = gamma
         dtau = tau - self.tau
         self.tau = tau

@@ -77,7 +77,7 @@ def _warp(t):
     return np.minimum(tau, 10.0), rate
 
 
-@pytest.mark.parametrize("kind", ["explicit", "geometric", "path"])
+@pytest.mark.parametrize("kind", ["explicit", "geometric", "path", "refined"])
 def test_phase_follows_a_time_warp_with_a_pause(kind):
     """0.5x, 2x, a pause, 1x: the estimate follows the known warp within RMS 0.15 s of nominal time."""
     t = np.arange(0, 12.0, 0.01)
@@ -88,7 +88,12 @@ def test_phase_follows_a_time_warp_with_a_pause(kind):
     grid = np.arange(0, 10.001, 1e-3)
     gp, gd = _path(grid)
     pm = _synthetic_model()
-    est = PathPhase(gp, gd, 1e-3) if kind == "path" else ForwardPhase(pm, gd, 1e-3, durations=kind)
+    if kind == "path":
+        est = PathPhase(gp, gd, 1e-3)
+    elif kind == "refined":     # the HMM, then the nearest point of the path near its estimate
+        est = ForwardPhase(pm, gd, 1e-3, pos=gp)
+    else:
+        est = ForwardPhase(pm, gd, 1e-3, durations=kind)
     got = np.array([est.update(o) for o in obs])
     moving = tau < 9.5         # at the very end the path stops: the phase is not observable there
     err = got[moving, 0] - tau[moving]
@@ -107,7 +112,7 @@ def test_forward_phase_recovers_from_a_restart():
     pos, dpos = _path(tau)
     obs = np.column_stack([pos, dpos * 2, np.zeros((len(t), 2))])
     grid = np.arange(0, 10.001, 1e-3)
-    est = ForwardPhase(_synthetic_model(), _path(grid)[1], 1e-3)
+    est = ForwardPhase(_synthetic_model(), _path(grid)[1], 1e-3, pos=_path(grid)[0])
     got = np.array([est.update(o)[0] for o in obs])
     assert got[295] > 5.0
     late = t > 4.0
