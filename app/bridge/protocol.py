@@ -56,12 +56,14 @@ in bytes; ``tests/app/test_bridge_protocol.py`` checks them against the code)::
         double   ramp;       /* 48  time the robot force takes to ramp to zero, s */
     };
 
-    /* host -> device, table mode, re-sent at 50-100 Hz: 32 + 128 * 112 = 14368 bytes */
+    /* one tick of the plan: 112 bytes */
     struct TableRow {
-        double K[2][4];      /* feedback gain K[k], row-major, N/m and Ns/m */
-        double mean[4];      /* reference state mean[k] = (x, y, vx, vy), m and m/s */
-        double u_ff[2];      /* feed-forward u_ff[k], N */
-    };                       /* 112 bytes */
+        double K[2][4];      /*   0  feedback gain K[k], row-major, N/m and Ns/m */
+        double mean[4];      /*  64  reference state mean[k] = (x, y, vx, vy), m and m/s */
+        double u_ff[2];      /*  96  feed-forward u_ff[k], N */
+    };
+
+    /* host -> device, table mode, re-sent at 50-100 Hz: 32 + 128 * 112 = 14368 bytes */
     struct Table {
         struct Header h;     /*  0  kind 4 */
         uint64_t start_tick; /* 16  device tick of rows[0] */

@@ -1,0 +1,144 @@
+"""The wire protocol: the C structs of the module docstring are the packets the code sends.
+
+The docstring's structs are parsed into ``ctypes`` structures (``_pack_ = 1``, an
+independent layout engine): their sizes and field offsets must equal the
+documented ones and the sizes of :data:`protocol.SIZES`, and a packet the code
+encodes must read back field by field through the ctypes view.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import re
+
+import numpy as np
+import pytest
+
+from assistlab.app.bridge import protocol as P
+
+C_TYPES = {"uint16_t": ctypes.c_uint16, "uint32_t": ctypes.c_uint32, "uint64_t": ctypes.c_uint64,
+           "int64_t": ctypes.c_int64, "double": ctypes.c_double}
+
+
+def documented_structs():
+    """name -> (ctypes structure, {field: documented offset}, documented size)."""
+    doc = P.__doc__
+    out = {}
+    pattern = re.compile(r"/\*[^\n]*?(\d+) bytes \*/\s*\n\s*struct (\w+) \{\n(.*?)\n\s*\};", re.S)
+    for size, name, body in pattern.findall(doc):
+        fields, offsets = [], {}
+        for line in body.splitlines():
+            m = re.match(r"\s*(struct \w+|\w+)\s+(\w+)((?:\[\d+\])*);\s*/\*\s*(\d+)?", line)
+            assert m, f"cannot read the line {line!r} of struct {name}"
+            ctype, field, dims, offset = m.groups()
+            t = out[ctype.split()[1]][0] if ctype.startswith("struct") else C_TYPES[ctype]
+            for d in reversed(re.findall(r"\[(\d+)\]", dims)):
+                t = t * int(d)
+            fields.append((field, t))
+            if offset is not None:
+                offsets[field] = int(offset)
+        cls = type(name, (ctypes.LittleEndianStructure,), {"_pack_": 1, "_fields_": fields})
+        out[name] = (cls, offsets, int(size))
+    return out
+
+
+STRUCTS = documented_structs()
+KINDS = {"State": P.KIND_STATE, "Hello": P.KIND_HELLO, "HelloAck": P.KIND_HELLO_ACK, "Table": P.KIND_TABLE,
+         "Force": P.KIND_FORCE, "Stop": P.KIND_STOP}
+
+
+def test_the_docstring_documents_every_packet():
+    assert set(STRUCTS) == {"Header", "TableRow", *KINDS}
+
+
+@pytest.mark.parametrize("name", sorted(STRUCTS))
+def test_documented_offsets_and_sizes_are_the_layout(name):
+    cls, offsets, size = STRUCTS[name]
+    assert len(offsets) == len(cls._fields_), f"{name}: every field documents its offset"
+    for field, offset in offsets.items():
+        assert getattr(cls, field).offset == offset, (name, field)
+    if size is not None:
+        assert ctypes.sizeof(cls) == size
+    if name in KINDS:
+        assert ctypes.sizeof(cls) == P.SIZES[KINDS[name]]
+    if name == "Header":
+        assert ctypes.sizeof(cls) == P.HEADER.size == 16
+    if name == "TableRow":
+        assert ctypes.sizeof(cls) == P.ROW_FLOATS * 8
+
+
+def view(name, data: bytes):
+    return STRUCTS[name][0].from_buffer_copy(data)
+
+
+def check_header(h, kind, token, seq):
+    assert (h.magic, h.version, h.kind, h.token, h.seq) == (P.MAGIC, P.PROTOCOL_VERSION, kind, token, seq)
+
+
+def test_state_reads_back_through_the_c_layout():
+    data = P.encode_state(0xDEADBEEF, 7, 123456789012, 1.25, (0.1, -0.2), (0.3, -0.4), (5.5, -6.5), (7.5, -8.5),
+                          P.STATUS_WATCHDOG | P.STATUS_RAMPING, 99, -1, 3)
+    s = view("State", data)
+    check_header(s.h, P.KIND_STATE, 0xDEADBEEF, 7)
+    assert (s.tick, s.time, list(s.pos), list(s.vel)) == (123456789012, 1.25, [0.1, -0.2], [0.3, -0.4])
+    assert (list(s.f_human), list(s.f_robot)) == ([5.5, -6.5], [7.5, -8.5])
+    assert (s.status, s.ack_seq, s.table_end, s.dropped, s.reserved) == (0b100001, 99, -1, 3, 0)
+    d = P.decode(data)
+    assert (d.tick, d.pos, d.f_robot, d.table_end) == (123456789012, (0.1, -0.2), (7.5, -8.5), -1)
+
+
+def test_hello_ack_force_stop_read_back():
+    h = view("Hello", P.encode_hello(5, 1, 1e-3, 60.0, 0.02, mode=P.MODE_DIRECT))
+    check_header(h.h, P.KIND_HELLO, 5, 1)
+    assert (h.dt, h.units, h.mode, h.force_max, h.timeout, h.table_rows) == (1e-3, 1, 2, 60.0, 0.02, 128)
+    a = view("HelloAck", P.encode_hello_ack(5, 2, P.HELLO_DT, 1e-3, 40.0, 0.01, 0.05))
+    check_header(a.h, P.KIND_HELLO_ACK, 5, 2)
+    assert (a.result, a.dt, a.force_max, a.timeout, a.ramp) == (P.HELLO_DT, 1e-3, 40.0, 0.01, 0.05)
+    f = view("Force", P.encode_force(5, 3, 42, (1.5, -2.5)))
+    assert (f.tick, list(f.force)) == (42, [1.5, -2.5])
+    s = view("Stop", P.encode_stop(5, 4, 2))
+    check_header(s.h, P.KIND_STOP, 5, 4)
+    assert s.reason == 2
+
+
+def test_table_rows_are_K_row_major_then_mean_then_feedforward():
+    rng = np.random.default_rng(0)
+    K, mean, ff = rng.normal(size=(3, 2, 4)), rng.normal(size=(3, 4)), rng.normal(size=(3, 2))
+    data = P.encode_table(9, 10, 1000, (K, mean, ff))
+    t = view("Table", data)
+    assert (t.start_tick, t.rows) == (1000, 3)
+    for i in range(3):
+        assert [[t.row[i].K[r][c] for c in range(4)] for r in range(2)] == K[i].tolist()
+        assert list(t.row[i].mean) == mean[i].tolist()
+        assert list(t.row[i].u_ff) == ff[i].tolist()
+    assert list(t.row[3].K[0]) == [0.0] * 4          # rows past `rows` are zeros
+    d = P.decode(data)
+    np.testing.assert_array_equal(d.rows, np.column_stack([K.reshape(3, 8), mean, ff]))
+
+
+@pytest.mark.parametrize("mutate, reason", [
+    (lambda b: b[:-1], "malformed"),                               # short
+    (lambda b: b + b"\0", "malformed"),                            # long
+    (lambda b: b"XXXX" + b[4:], "malformed"),                      # magic
+    (lambda b: b[:4] + (2).to_bytes(2, "little") + b[6:], "version"),
+    (lambda b: b[:6] + (77).to_bytes(2, "little") + b[8:], "malformed"),   # kind
+    (lambda b: b[:24] + np.float64(np.nan).tobytes() + b[32:], "malformed"),  # NaN force
+    (lambda b: b"", "malformed"),
+])
+def test_malformed_packets_are_refused_with_a_reason(mutate, reason):
+    good = P.encode_force(1, 1, 0, (1.0, 2.0))
+    assert P.decode(good).force == (1.0, 2.0)
+    with pytest.raises(P.Malformed) as exc:
+        P.decode(mutate(good))
+    assert exc.value.reason == reason
+
+
+def test_a_table_with_nan_or_too_many_rows_is_malformed():
+    data = bytearray(P.encode_table(1, 1, 0, np.ones((2, 14))))
+    data[P.TABLE_HEAD.size:P.TABLE_HEAD.size + 8] = np.float64(np.inf).tobytes()
+    with pytest.raises(P.Malformed):
+        P.decode(bytes(data))
+    data = bytearray(P.encode_table(1, 1, 0, np.ones((2, 14))))
+    data[24:28] = (P.TABLE_ROWS + 1).to_bytes(4, "little")
+    with pytest.raises(P.Malformed):
+        P.decode(bytes(data))

@@ -1,0 +1,159 @@
+"""The device side's reference behaviour on a simulated clock (no sleeps): ramp, limits, e-stop, table.
+
+Expected values come from the specification written out here (the ramp's closed
+form, the norm clip), and the table's force from the in-process controller plugin.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import reference_builders as refs
+
+from assistlab import controllers
+from assistlab.app.bridge import protocol as P
+from assistlab.app.bridge.client import TablePlanner
+from assistlab.app.bridge.safety import ForceTable, Safety
+
+DT = 1e-3
+CMD = (30.0, -40.0)   # 50 N, inside the 60 N limit
+
+
+def run(safety, t0, t1, command=CMD, packets=True, pos=(0.0, 0.0)):
+    """Ticks at 1 ms from t0 to t1 (exclusive); a host packet before each tick when ``packets``."""
+    out = []
+    for k in range(int(round(t0 / DT)), int(round(t1 / DT))):
+        now = k * DT
+        if packets:
+            safety.packet(now)
+        out.append((now, *safety.apply(now, command, *pos)))
+    return out
+
+
+def test_host_silence_ramps_linearly_to_zero_within_50_ms_after_the_timeout():
+    s = Safety(timeout=0.020, ramp=0.050)
+    s.packet(0.0)
+    s.arm(0.0)
+    before = run(s, 0.0, 0.100)
+    assert all((fx, fy) == CMD and st == 0 for _, fx, fy, st in before)
+    last_rx = s.last_rx                     # 0.099 s
+    after = run(s, 0.100, 0.250, packets=False)
+    t0 = last_rx + 0.020
+    for now, fx, fy, st in after:
+        # the specification: f = f0 (1 - (t - t0) / ramp) for t0 < t < t0 + ramp, else f0 before, 0 after
+        scale = 1.0 if now <= t0 else max(0.0, 1.0 - (now - t0) / 0.050)
+        assert fx == pytest.approx(CMD[0] * scale, abs=1e-12) and fy == pytest.approx(CMD[1] * scale, abs=1e-12)
+        if now > t0:
+            assert st & P.STATUS_WATCHDOG
+        if now >= t0 + 0.050 - 1e-12:
+            assert (fx, fy) == (0.0, 0.0)
+    norms = [math.hypot(fx, fy) for _, fx, fy, _ in after]
+    assert all(b <= a for a, b in zip(norms, norms[1:]))              # never grows again
+    assert all(fx >= 0 and fy <= 0 for _, fx, fy, _ in after)          # never crosses zero
+    assert s.counts.watchdog_trips == 1 and s.counts.ramp_ticks > 0
+    assert [e for _, e in s.events] == ["armed", "watchdog"]
+
+
+def test_only_a_new_valid_table_restarts_the_force():
+    s = Safety()
+    s.packet(0.0)
+    s.arm(0.0)
+    run(s, 0.0, 0.010)
+    run(s, 0.010, 0.200, packets=False)                # tripped, ramped to zero
+    resumed = run(s, 0.200, 0.300)                     # packets again (e.g. stale tables), no arm
+    assert all((fx, fy) == (0.0, 0.0) for _, fx, fy, _ in resumed)
+    s.arm(0.300)
+    assert run(s, 0.300, 0.302)[0][1:3] == CMD
+    assert s.counts.arms == 2
+
+
+def test_no_row_for_the_tick_ramps_down_and_says_table_empty():
+    s = Safety(ramp=0.050)
+    s.packet(0.0)
+    s.arm(0.0)
+    run(s, 0.0, 0.005)
+    out = run(s, 0.005, 0.080, command=None)           # packets keep coming, but the table has run out
+    assert all(st & P.STATUS_TABLE_EMPTY and not st & P.STATUS_WATCHDOG for *_, st in out)
+    for now, fx, _, _ in out:
+        assert fx == pytest.approx(CMD[0] * max(0.0, 1.0 - (now - 0.005) / 0.050), abs=1e-12)
+    assert s.counts.table_empty_trips == 1
+
+
+def test_a_stall_longer_than_the_ramp_gives_zero_at_the_first_tick_after_it():
+    s = Safety()
+    s.packet(0.0)
+    s.arm(0.0)
+    s.apply(0.0, CMD, 0.0, 0.0)
+    assert s.apply(0.5, CMD, 0.0, 0.0)[:2] == (0.0, 0.0)
+
+
+def test_force_limit_clips_the_norm_and_keeps_the_direction():
+    s = Safety(force_max=60.0)
+    s.packet(0.0)
+    s.arm(0.0)
+    fx, fy, st = s.apply(0.0, (90.0, -120.0), 0.0, 0.0)   # 150 N
+    assert (fx, fy) == pytest.approx((36.0, -48.0), abs=1e-12) and st & P.STATUS_FORCE_LIMIT
+    assert s.counts.force_limited == 1
+
+
+def test_workspace_flag_and_estop():
+    s = Safety(workspace=((-0.1, 0.1), (-0.1, 0.1)))
+    s.packet(0.0)
+    s.arm(0.0)
+    assert s.apply(0.0, CMD, 0.2, 0.0)[2] & P.STATUS_WORKSPACE_LIMIT
+    assert s.counts.workspace == 1
+    s.press_estop(0.001)
+    fx, fy, st = s.apply(0.001, CMD, 0.0, 0.0)
+    assert (fx, fy) == (0.0, 0.0) and st & P.STATUS_ESTOP          # at once, no ramp
+    s.clear_estop(0.002)
+    s.packet(0.002)
+    assert s.apply(0.002, CMD, 0.0, 0.0)[:2] == (0.0, 0.0)          # until a new table arms it
+    s.arm(0.003)
+    assert s.apply(0.003, CMD, 0.0, 0.0)[:2] == CMD
+    assert s.counts.estop_ticks == 1
+
+
+def test_table_force_is_the_in_process_plugins_bit_for_bit():
+    ref = refs.random_reference(400, seed=3)
+    A, B = refs.plant()
+    ctrl = controllers.get("risk-neutral", feedforward=True).plan(A, B, DT, ref)
+    force = ctrl.loop_force()
+    planner = TablePlanner(ctrl, DT)
+    table = ForceTable()
+    rng = np.random.default_rng(1)
+    for k0 in (0, 128, 256, 384):            # past the horizon (T - 1 = 399) too: hold gain, no feed-forward
+        table.store(k0, planner.rows(k0, P.TABLE_ROWS), k0)
+        for k in range(k0, k0 + P.TABLE_ROWS):
+            xi = ref.mean[min(k, 399)] + rng.normal(scale=[0.01, 0.01, 0.05, 0.05])
+            assert table.force(k, *xi) == force(k, *xi)
+    assert table.force(k0 + P.TABLE_ROWS, 0.0, 0.0, 0.0, 0.0) is None
+
+
+def test_a_segment_that_starts_ahead_keeps_the_rows_before_it():
+    table = ForceTable()
+    rows = np.arange(10 * 14, dtype=float).reshape(10, 14)
+    assert table.store(100, rows, 100)
+    new = -np.ones((5, 14))
+    assert table.store(105, new, 102)          # now = 102: rows 102..104 of the old table stay
+    assert (table.start, table.end) == (102, 110)
+    assert not table.store(200, new, 150)      # a segment in the future with a hole: nothing at 150
+    assert table.force(150, 0, 0, 0, 0) is None
+
+
+def test_phase_aware_rows_give_the_plugins_force_between_estimator_updates():
+    ref = refs.random_reference(600, seed=4)
+    A, B = refs.plant()
+    ctrl = controllers.get("risk-neutral", phase="path", feedforward=True).plan(A, B, DT, ref)
+    inproc = controllers.get("risk-neutral", phase="path", feedforward=True).plan(A, B, DT, ref).loop_force()
+    planner = TablePlanner(ctrl, DT)
+    table = ForceTable()
+    rng = np.random.default_rng(2)
+    for k in range(0, 95):
+        xi = ref.mean[k] + rng.normal(scale=[0.002, 0.002, 0.01, 0.01])
+        expected = inproc(k, *xi)
+        assert planner.observe(k, *xi) == expected       # direct mode: the plugin's own force
+        if k % 10 == 0:                                  # the host sends the plan right after each update
+            table.store(k, planner.rows(k, 10), k)
+        assert table.force(k, *xi) == expected
