@@ -21,6 +21,7 @@ def _write_demo(path, n=600, dt=0.01, shift=0.0, **override):
     return path
 
 
+@pytest.mark.slow
 def test_fit_writes_model_reference_and_plot(tmp_path, capsys):
     a = _write_demo(tmp_path / "a.npz")
     b = _write_demo(tmp_path / "b.npz", shift=0.005)

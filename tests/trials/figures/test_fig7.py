@@ -19,6 +19,7 @@ def ref_path(tmp_path_factory):
     return path
 
 
+@pytest.mark.slow
 def test_fig7_layout(ref_path):
     ref = Reference.load(ref_path)
     planned = controllers.plan_paper_set(A, B, refs.DT, ref)

@@ -29,6 +29,9 @@ repetitions = 1
 """
 
 
+# every test here runs an operator study (about 6 s alone) or a subprocess that starts one
+pytestmark = pytest.mark.slow
+
 @pytest.fixture(scope="module")
 def operator_study(tmp_path_factory):
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")

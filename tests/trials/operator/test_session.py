@@ -130,6 +130,7 @@ def test_arrow_keys_push_through_posted_events(window):
     assert replay_error(log) < 1e-12
 
 
+@pytest.mark.slow
 def test_study_flow_returns_the_trial_and_the_rating(window):
     loop = autopilot_loop(window, rating=6)
     out = operator_trial(loop, "none", title="Trial 1 of 1", countdown=2)
@@ -154,6 +155,7 @@ class EscapeAt(MouseAutopilot):
             pg.event.post(pg.event.Event(pg.KEYDOWN, key=pg.K_ESCAPE, mod=0, unicode="\x1b"))
 
 
+@pytest.mark.slow
 def test_escape_aborts_the_trial_and_keeps_the_finished_one(window, tmp_path):
     loop = autopilot_loop(window, rating=None)
     first = operator_trial(loop, "none", countdown=0, ask_rating=False)
@@ -168,6 +170,7 @@ def test_escape_aborts_the_trial_and_keeps_the_finished_one(window, tmp_path):
     np.testing.assert_array_equal(kept["pos"], first.result.log["pos"])
 
 
+@pytest.mark.slow
 def test_recording_holds_the_signals_and_the_window_frames(window, tmp_path):
     rr = pytest.importorskip("rerun")
     loop = autopilot_loop(window)
@@ -236,6 +239,7 @@ def test_play_bad_input_exits_2_with_one_line(argv, words, capsys):
     assert err.count("\n") == 1 and words in err
 
 
+@pytest.mark.slow
 def test_open_session_with_a_scripted_stick_runs_the_whole_flow():
     from assistlab.trials.operator.session import open_session
     loop = open_session("gamepad", headless=True, autopilot="leader", rating=3)
@@ -251,6 +255,7 @@ def test_open_session_with_a_scripted_stick_runs_the_whole_flow():
     assert replay_error(out.result.log) < 1e-12
 
 
+@pytest.mark.slow
 def test_play_out_saves_finished_runs_only(tmp_path, capsys):
     out = tmp_path / "runs"
     # a leader run reaches the goal in ~10.7 s (~640 frames); the second run is cut by --frames

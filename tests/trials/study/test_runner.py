@@ -13,6 +13,7 @@ from assistlab.trials.study.runner import run_study
 from assistlab.trials.study.spec import load_study
 
 
+@pytest.mark.slow
 def test_output_layout_and_rows(finished):
     r = rows(finished)
     assert list(r[0].keys()) == list(COLUMNS)
@@ -39,6 +40,7 @@ def test_output_layout_and_rows(finished):
     assert firsts[0] != firsts[1]
 
 
+@pytest.mark.slow
 def test_rerun_skips_everything(finished, capsys):
     before = (finished / "trials.csv").read_bytes()
     study = load_study(Path(finished).parent / "study.toml")
@@ -47,6 +49,7 @@ def test_rerun_skips_everything(finished, capsys):
     assert (finished / "trials.csv").read_bytes() == before
 
 
+@pytest.mark.slow
 def test_changed_study_is_refused_without_restart(finished, tmp_path, capsys):
     changed = write(tmp_path, STUDY.replace("repetitions = 2", "repetitions = 3"))
     assert main(["study", str(changed), "--out", str(finished), "--no-record"]) == 2
