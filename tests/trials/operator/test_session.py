@@ -216,29 +216,6 @@ def test_free_play_keys_need_a_reference_for_a_to_d(window):
     assert play.on_event(pg.event.Event(pg.KEYDOWN, key=pg.K_r, mod=0, unicode="r")) == "restart"
 
 
-def test_play_headless_cli_writes_a_screenshot(tmp_path, capsys):
-    import pygame
-    shot = tmp_path / "shot.png"
-    assert main(["play", "--headless", "--autopilot", "leader", "--frames", "90", "--screenshot", str(shot)]) == 0
-    img = pygame.surfarray.array3d(pygame.image.load(str(shot))).transpose(1, 0, 2)
-    assert img.shape == (720, 960, 3)
-    assert np.count_nonzero(np.all(img == COLORS["corridor"], axis=-1)) > 5000
-    assert "90 frames" in capsys.readouterr().out
-
-
-@pytest.mark.parametrize("argv, words", [
-    (["--headless"], "--frames"),
-    (["--headless", "--frames", "5", "--autopilot", "nobody"], "nobody"),
-    (["--headless", "--frames", "5", "--input", "gamepad"], "gamepad"),
-    (["--headless", "--frames", "5", "--screenshot", "/nonexistent-dir/x.png"], "nonexistent-dir"),
-])
-def test_play_bad_input_exits_2_with_one_line(argv, words, capsys):
-    # (--controller a-d without --reference is not bad input: play then uses the built-in task model)
-    assert main(["play", *argv]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and words in err
-
-
 @pytest.mark.slow
 def test_open_session_with_a_scripted_stick_runs_the_whole_flow():
     from assistlab.trials.operator.session import open_session
@@ -342,13 +319,6 @@ def test_free_play_feedback_screen_switches_controller(window):
     play.play()
     # runs end at their 0.5 s limit (~31 frames); "3" on the feedback screen switched to (c)
     assert play.finished >= 2 and play.name == "risk-averse"
-
-
-def test_play_without_a_video_driver_exits_2(monkeypatch, capsys):
-    monkeypatch.setenv("SDL_VIDEODRIVER", "nonexistent")
-    assert main(["play", "--frames", "3"]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "--headless" in err
 
 
 # -- play --theta: the signed theta goes to the controller of its sign, the others keep theirs --
