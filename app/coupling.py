@@ -13,7 +13,7 @@ body's ``velocity_func``, which Chipmunk calls after ``x += dt v``.  That is
 symplectic Euler, whose energy stays bounded; the same spring computed before
 ``space.step`` (on ``x[k]``) is explicit Euler and gains energy by
 ``(1 + w^2 dt^2)`` per step, ``w^2 = K_c / M`` (DESIGN.md sec. 4;
-``tests/test_window_coupling.py`` checks both).
+``tests/app/test_coupling.py`` checks both).
 
 The velocity update itself stays exactly eq. (3), with ``u = u_h + u_r`` and
 the viscous ``-D v[k]`` on the old velocity, so a trial logged with

@@ -11,7 +11,7 @@ exactly the explicit-Euler model of eq. (3):
 
 ``space.damping`` is not used: it is a fraction of velocity kept per second,
 not a viscous coefficient.  The controllers plan with :func:`discrete_model`,
-the very (A, B) integrated here (``tests/test_world.py`` proves it).
+the very (A, B) integrated here (``tests/app/test_world.py`` proves it).
 """
 
 from __future__ import annotations
@@ -104,7 +104,7 @@ class World:
         d = self.damping
         # Chipmunk's own calls: Space.step's Python wrapper spends twice the
         # step itself on add/remove/post-step bookkeeping that a one-body space
-        # never needs.  tests/test_world.py checks this path against the public API.
+        # never needs.  tests/app/test_world.py checks this path against the public API.
         _cp.cpBodySetForce(self._cp_body, (ux - d * vx, uy - d * vy))
         _cp.cpSpaceStep(self._cp_space, self.dt)
         self.steps += 1
