@@ -125,6 +125,7 @@ def run_device_trial(controller="none", *, address, reference: Reference | None 
 def _session(client: DeviceClient, planner: TablePlanner, mode: str, period: float, max_seconds: float,
              clock, on_state):
     rows: dict[int, tuple] = {}
+    seqs: dict[int, int] = {}
     table = mode == "table"
     H = P.TABLE_ROWS
     if table:
@@ -149,9 +150,12 @@ def _session(client: DeviceClient, planner: TablePlanner, mode: str, period: flo
             if s.status & P.STATUS_TRIAL_END:
                 ended = "goal"
                 break
-            if latest is not None and s.tick < latest.tick:
-                continue
-            rows[s.tick] = (*s.pos, *s.vel, *s.f_human, *s.f_robot, s.status, 0)
+            prev = seqs.get(s.tick)
+            if prev is None or ((s.seq - prev) & 0xFFFFFFFF) < 1 << 31:   # the newest packet of a tick wins
+                seqs[s.tick] = s.seq        # (tick 0 repeats until the trial starts)
+                rows[s.tick] = (*s.pos, *s.vel, *s.f_human, *s.f_robot, s.status, 0)
+            if latest is not None and s.tick <= latest.tick:
+                continue       # late (reordered): logged, but the control moved on
             f = planner.observe(s.tick, *s.pos, *s.vel)
             if f is not None:
                 force = f
@@ -180,7 +184,8 @@ def _session(client: DeviceClient, planner: TablePlanner, mode: str, period: flo
             client.send_force(latest.tick, force)
     st = client.stats
     rtt = np.array(st.rtt) if st.rtt else np.array([np.nan])
-    link = {"states": st.states, "lost": st.lost, "late": st.late, "drops": dict(st.drops), "sent": st.sent,
+    link = {"states": st.states, "lost": st.lost, "late": st.late, "duplicates": st.duplicates,
+            "drops": dict(st.drops), "sent": st.sent,
             "rtt_p50": float(np.nanpercentile(rtt, 50)), "rtt_p99": float(np.nanpercentile(rtt, 99)),
             "rtt_samples": len(st.rtt), "table_margin_min": margin, "status_ticks": flagged, "ended": ended}
     if ended == "silent":

@@ -52,9 +52,10 @@ def parse_address(text: str) -> tuple[str, int]:
 class LinkStats:
     """What the host saw of the link."""
 
-    states: int = 0            #: state packets received (valid, in order)
-    lost: int = 0              #: state packets missing (gaps in the device's seq)
-    late: int = 0              #: state packets that arrived after a newer one (dropped)
+    states: int = 0            #: state packets received (valid, once each)
+    lost: int = 0              #: device packets not (yet) received: gaps in the device's seq
+    late: int = 0              #: state packets that arrived after a newer one (logged, not acted on)
+    duplicates: int = 0        #: device packets received twice (dropped)
     drops: dict = field(default_factory=lambda: {"malformed": 0, "version": 0, "foreign": 0, "token": 0})
     rtt: list = field(default_factory=list)     #: s, host packet sent -> first state acknowledging it
     sent: int = 0
@@ -125,6 +126,7 @@ class DeviceClient:
                                              f"session: {HELLO_REASONS.get(pkt.result, pkt.result)}")
                         self.ack = pkt
                         self._device_seq = pkt.seq
+                        self._seen, self._span = {pkt.seq}, 1
                         return pkt
         raise InputError(f"no device answers at udp://{self.address[0]}:{self.address[1]} (waited {wait:g} s)")
 
@@ -149,20 +151,25 @@ class DeviceClient:
             yield pkt, addr
 
     def poll(self, wait: float = 0.0) -> list[P.State]:
-        """The new state packets, oldest first (late ones dropped and counted)."""
+        """The state packets received, in arrival order (each once; late ones are counted)."""
         out = []
         now = None
         for pkt, _ in self._packets(wait):
             if pkt.token != self.token:
                 self.stats.drops["token"] += 1
                 continue
-            # the device numbers every packet it sends us (states and acks): gaps are losses
+            # the device numbers every packet it sends us (states and acks): what never arrives is lost
             d = (pkt.seq - self._device_seq) & 0xFFFFFFFF
-            if d == 0 or d >= 1 << 31:
-                self.stats.late += 1
+            if pkt.seq in self._seen:
+                self.stats.duplicates += 1
                 continue
-            self.stats.lost += d - 1
-            self._device_seq = pkt.seq
+            self._seen.add(pkt.seq)
+            if d >= 1 << 31:
+                self.stats.late += 1          # older than one already received: logged, never acted on
+            else:
+                self._device_seq = pkt.seq
+                self._span += d
+            self.stats.lost = self._span - len(self._seen)
             if not isinstance(pkt, P.State):
                 continue
             self.stats.states += 1

@@ -1,0 +1,99 @@
+"""The emulator's session rules on loopback: handshake checks, one peer, one token, increasing seq.
+
+The emulator runs in a thread of this process with a person who does not push
+(no pymunk trial to wait for); every packet that must be dropped carries a
+command that would push hard if it were acted on.
+"""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from assistlab.app.bridge import protocol as P
+from assistlab.app.bridge.client import DeviceClient
+from assistlab.app.bridge.emulator import Emulator
+from assistlab.models.errors import InputError
+
+
+class Still:
+    def force(self, k, x, y, vx, vy):
+        return (0.0, 0.0)
+
+
+@pytest.fixture
+def emulator():
+    emu = Emulator(lambda i: (Still(), 10**6), (0.0, 0.0), (1.0, 1.0))
+    thread = threading.Thread(target=emu.run, kwargs={"sessions": 1, "max_seconds": 20.0}, daemon=True)
+    thread.start()
+    yield emu
+    thread.join(25)
+    emu.close()
+
+
+def push_table(start=0):
+    """Rows that push with 50 N wherever the handle is (K = 0, u_ff = -50 N in x)."""
+    rows = np.zeros((P.TABLE_ROWS, P.ROW_FLOATS))
+    rows[:, 12] = -50.0
+    return rows
+
+
+def drain(client, seconds):
+    states = []
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        states += client.poll(wait=0.002)
+    return states
+
+
+def test_foreign_malformed_wrong_token_and_stale_packets_are_counted_and_never_acted_on(emulator):
+    client = DeviceClient(emulator.address)
+    client.connect()
+    zero = np.zeros((P.TABLE_ROWS, P.ROW_FLOATS))
+    client.send_table(0, zero)                        # the valid plan: no force
+    drain(client, 0.05)
+    rogue = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rogue.bind(("127.0.0.1", 0))
+    dev = emulator.address
+    seq = client.seq + 1000
+    bad = [
+        (rogue, P.encode_table(client.token, seq, 0, push_table())),            # foreign peer, right token
+        (client.sock, P.encode_table(client.token ^ 1, seq + 1, 0, push_table())),  # wrong token
+        (client.sock, b"\x00" * 40),                                            # garbage
+        (client.sock, P.encode_force(client.token, seq + 2, 0, (50.0, 0.0))[:-1]),  # truncated
+        (client.sock, P.HEADER.pack(P.MAGIC, 2, P.KIND_TABLE, client.token, seq + 3) + b"\0" * (P.TABLE_SIZE - 16)),
+        (client.sock, P.encode_table(client.token, client.seq, 0, push_table())),  # an old seq (replayed)
+    ]
+    for sock, data in bad:
+        sock.sendto(data, dev)
+    client.send_table(0, zero)
+    again = P.encode_table(client.token, client.seq, 0, push_table())
+    client.sock.sendto(again, dev)                   # same seq as the last valid one: a duplicate
+    states = drain(client, 0.2)
+    rogue.close()
+    assert emulator.drops == {"malformed": 2, "version": 1, "foreign": 1, "token": 1, "stale": 2, "unexpected": 0}
+    assert states and all(s.f_robot == (0.0, 0.0) for s in states)
+    assert states[-1].dropped == 7
+    client.stop()
+    drain(client, 0.05)
+    client.close()
+
+
+def test_the_handshake_refuses_another_dt_and_a_second_host(emulator):
+    other_dt = DeviceClient(emulator.address, dt=2e-3)
+    with pytest.raises(InputError, match="refused the session: dt"):
+        other_dt.connect(wait=2.0)
+    other_dt.close()
+    host = DeviceClient(emulator.address)
+    host.connect()
+    second = DeviceClient(emulator.address)
+    with pytest.raises(InputError, match="busy with another session"):
+        second.connect(wait=2.0)
+    second.close()
+    host.stop()
+    drain(host, 0.05)
+    host.close()
