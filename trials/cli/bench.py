@@ -7,7 +7,7 @@ import importlib
 from assistlab.trials.benchmarks import AREAS
 from assistlab.trials.table import fmt, grid
 
-HELP = "measure the hot paths (trial loop, model fit, Riccati plan, recording, window) and check targets"
+HELP = "measure the hot paths (trial loop, model fit, Riccati plan, recording, window, study throughput) and check targets"
 
 
 def add_arguments(p):

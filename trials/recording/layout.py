@@ -56,8 +56,10 @@ class RecordingError(RuntimeError):
 
 #: rows between the loop's calls of the recorder's ``chunk`` in headless trials: each chunk is
 #: written (a ``send_columns`` call per entity) as the trial runs, so a killed trial keeps
-#: every chunk before the last (2 s of a trial at 1 kHz, about 0.1 s of wall time)
-CHUNK_STEPS = 2000
+#: every chunk before the last (5 s of a trial at 1 kHz, about 0.25 s of wall time).  Rerun's
+#: cost per chunk is fixed (Arrow schema, encoding): a 10.7 s trial's 13 signals cost ~150 ms of
+#: CPU in chunks of 1000 rows, ~86 ms of 2000, ~65 ms of 4000 or more (2026-12-16, loaded box)
+CHUNK_STEPS = 5000
 #: display rate of the world entities, Hz
 DISPLAY_RATE = 60.0
 #: length of a force arrow per newton, m/N (as in the window: a typical 4 N is 8 mm, twice the

@@ -31,11 +31,12 @@ def strict():
 @pytest.mark.parametrize("error", [RuntimeError("sensor failure"), KeyboardInterrupt()],
                          ids=["exception", "ctrl-c"])
 def test_interrupted_trial_keeps_rows_and_says_incomplete(tmp_path, error, capsys):
-    stop = 3 * CHUNK_STEPS + 517          # inside a chunk: the rows after the last chunk count too
+    stop = CHUNK_STEPS + 517          # inside a chunk: the rows after the last chunk count too
     path = tmp_path / "trial.rrd"
     with pytest.raises(type(error)):
         run_trial("none", human=FailingHuman(stop, error), seed=0, record=Recorder(path))
     full = run_trial("none", human=FailingHuman(-1, error), seed=0).log
+    assert full["t"].shape[0] > stop
     rec = read_recording(path)
     assert rec.status == "interrupted" and not rec.complete and rec.footer
     assert rec.rows == stop
@@ -70,7 +71,7 @@ KILLED = textwrap.dedent("""
 def test_killed_process_leaves_a_readable_incomplete_recording(tmp_path, chunk):
     """SIGKILL in the middle of a trial: the file has no footer and still says running, and holds
     exactly the rows of the chunks written before the kill, bit for bit."""
-    stop = 5 * 1000 + 300
+    stop = 7 * 1000 + 300
     path = tmp_path / "trial.rrd"
     script = KILLED.format(tests=str(TESTS), stop=stop, path=str(path), chunk=chunk)
     proc = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, timeout=120)
