@@ -25,6 +25,7 @@ nav:
       - File formats: reference/file-formats.md
       - Rerun recordings: reference/recordings.md
       - Gymnasium environment: reference/gymnasium.md
+      - Device bridge: reference/device-bridge.md
       - Python API:
           - Overview: reference/api/index.md
           - assistlab.models: reference/api/models.md
@@ -41,6 +42,7 @@ nav:
       - Phase-aware assistance: explanation/phase.md
       - Scripted humans: explanation/humans.md
       - Metrics: explanation/metrics.md
+      - Study statistics: explanation/statistics.md
       - The operator window: explanation/operator.md
       - Findings: explanation/findings.md
   - Development:
