@@ -19,8 +19,10 @@ import time
 
 import numpy as np
 import pytest
-from bridge_helpers import EmulatorProcess, FaultProxy, leader_reference
+from bridge_helpers import leader_reference
 
+from assistlab.app.bridge.faults import FaultProxy
+from assistlab.app.bridge.process import EmulatorProcess
 from assistlab.app.bridge.safety import RAMP_TIME, WATCHDOG_TIMEOUT
 from assistlab.trials.device_trial import run_device_trial
 from assistlab.trials.loop import run_trial
