@@ -143,7 +143,7 @@ def _game_rollout(c, A, B, z0):
         zs.append(z)
         us.append(u)
         ws.append(w)
-    cost += z @ Q[T - 1] @ z
+    cost += z @ c.Pi_[T - 1] @ z        # the terminal cost the recursion starts from (Q[T-1] or the DARE's)
     return np.array(us), np.array(ws), np.array(zs), float(cost)
 
 
@@ -210,7 +210,7 @@ def check_solve_ocp(A, B, dt, controller: str, T: int = 50) -> Check:
 
     def terminal(x, v):
         z = x[:4]
-        return z @ Q[T - 1] @ z
+        return z @ c.Pi_[T - 1] @ z        # the plan's terminal cost (Q[T-1] or the DARE's)
 
     timepts = np.arange(T) * dt
     x0 = np.concatenate([z0, [1.0, 0.0]])
@@ -247,7 +247,8 @@ def check_feedforward(A, B, dt, controller: str, T: int = 500) -> Check:
     Q = c.weights_ if c.weights_.ndim == 3 else np.einsum("ti,ij->tij", c.weights_, np.eye(4))
     Qa[:, :4, :4] = Q
     Ba = np.vstack([B, np.zeros((1, 2))])
-    Pi = Qa[T - 1].copy()
+    Pi = np.zeros((n, n))
+    Pi[:4, :4] = c.Pi_[T - 1]             # the plan's terminal cost (Q[T-1] or the DARE's)
     Rinv = np.linalg.inv(c.R)
     err = 0.0
     for k in range(T - 2, -1, -1):
