@@ -67,7 +67,8 @@ class DeviceTrialResult:
 
 def run_device_trial(controller="none", *, address, reference: Reference | None = None, mode: str = "table",
                      controller_params: dict | None = None, rate: float = TABLE_RATE, track: Track | None = None,
-                     max_seconds: float = 120.0, clock=time.monotonic, on_state=None) -> DeviceTrialResult:
+                     max_seconds: float = 120.0, clock=time.monotonic, on_state=None,
+                     connect_wait: float = 3.0) -> DeviceTrialResult:
     """Run one trial with the device at ``address`` (``(host, port)``).
 
     Parameters
@@ -84,6 +85,13 @@ def run_device_trial(controller="none", *, address, reference: Reference | None 
         Wall-time bound of the whole trial, s.
     on_state : callable, optional
         Called with each received :class:`~assistlab.app.bridge.protocol.State` (tests use it).
+    connect_wait : float
+        s to wait for the device's answer to the hello.
+
+    Raises
+    ------
+    InputError
+        No device answers, or it refuses the session (the reason named).
     """
     if not rate > 0:
         raise InputError(f"table rate must be positive, got {rate}")
@@ -97,7 +105,7 @@ def run_device_trial(controller="none", *, address, reference: Reference | None 
     planner = TablePlanner(ctrl, dt)
     client = DeviceClient(address, mode=mode, dt=dt)
     try:
-        ack = client.connect()
+        ack = client.connect(wait=connect_wait)
         rows, link, complete = _session(client, planner, mode, 1.0 / rate, max_seconds, clock, on_state)
         client.stop()
     finally:

@@ -64,6 +64,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     t.add_argument("--feedforward", action="store_true")
     t.add_argument("--mode", choices=("table", "direct"), default="table")
     t.add_argument("--rate", type=positive_seconds, default=TABLE_RATE, help=f"table re-sends, Hz (default {TABLE_RATE:g})")
+    t.add_argument("--wait", type=positive_seconds, default=3.0, help="s to wait for the device's answer (default 3)")
     t.add_argument("--out", type=Path, default=Path("device-trial-out"))
 
 
@@ -114,7 +115,7 @@ def _trial(args) -> int:
     if assisted and args.feedforward:
         params["feedforward"] = True
     result = run_device_trial(name, address=address, reference=reference, mode=args.mode,
-                              controller_params=params, rate=args.rate)
+                              controller_params=params, rate=args.rate, connect_wait=args.wait)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     atomic_savez(out / "trial.npz", **result.log, info=np.array(json.dumps(result.info)))
