@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-HELP = "summarise a study folder: controller x profile table with 95 percent CIs, box plots, Fig. 7 per participant"
+HELP = ("summarise a study folder: table with 95 percent CIs, hypotheses H1-H3 (mixed models, Wilcoxon with Holm, "
+        "effect sizes, power), paired-line and interval figures, Fig. 7 per participant")
 
 
 def add_arguments(p):

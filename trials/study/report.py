@@ -1,8 +1,25 @@
-"""``assistlab report``: a study's results as tables and figures.
+"""``assistlab report``: a study's results as tables, tests of its hypotheses, and figures.
 
-The table groups evaluation trials by controller and human profile and gives,
-for each metric, the mean and the 95 % confidence interval of the mean
-(Student's t with n - 1 degrees of freedom; no interval for n = 1).
+``report.md`` holds, in order:
+
+1. the descriptive table: evaluation trials grouped by condition, controller and human
+   profile, for each metric the mean and the 95 % confidence interval of the mean
+   (Student's t with n - 1 degrees of freedom; no interval for n = 1);
+2. the hypotheses H1-H3 of the paper's open question
+   (:data:`assistlab.trials.study.statistics.HYPOTHESES`), where the study has their
+   conditions and at least two participants: each comparison's test (Wilcoxon
+   signed-rank on the participants' cell means, Holm within the hypothesis), the
+   estimate (mean paired difference) with its 95 % bootstrap interval, Cohen's d_z with
+   its interval, p, the mixed model's contrast p, the participants needed for 80 %
+   power, and a one-line verdict;
+3. per metric the mixed model ``metric ~ controller * intent + (1 | participant)`` and,
+   per intent, Friedman's test across controllers (all pairs by Wilcoxon with Holm in
+   ``statistics.csv``);
+4. the operator questionnaires, where there are any (``questionnaires.csv``).
+
+Figures: ``paired.png`` (each participant's mean per condition, joined across the
+controllers of an intent) and ``intervals.png`` (means with 95 % intervals per
+intent and controller), and Fig. 7 per participant.
 """
 
 from __future__ import annotations
@@ -21,7 +38,8 @@ from assistlab.models.errors import InputError
 from assistlab.models.fileio import atomic_write_text
 from assistlab.models.reference import Reference
 from assistlab.trials.figures import fig7
-from assistlab.trials.figures.output import save_png
+from assistlab.trials.figures.study import LETTER, interval_plot, paired_lines
+from assistlab.trials.study import statistics as st
 from assistlab.trials.study.results import read_rows
 from assistlab.trials.table import grid
 
@@ -99,46 +117,92 @@ def tables(summary: list[dict]) -> tuple[str, str, str]:
     return text, buf.getvalue(), "\n".join(md) + "\n"
 
 
-def boxplots(rows: list[dict], path: Path) -> Path:
-    """Box plots of each report metric by condition (evaluation trials and the unassisted run 1)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def _p(p: float) -> str:
+    return "n/a" if p != p else ("< 0.001" if p < 0.001 else f"{p:.3f}")
 
-    from assistlab.trials.figures.style import CONTROLLER_COLORS
 
-    labels = []
-    by = defaultdict(list)
-    color = {}
-    for r in rows:
-        if r["phase"] == "evaluation":
-            key = f"{r['condition']} ({r['controller']})"
-            color[key] = r["controller"]
-        elif r["phase"] == "acquisition" and r["condition"] == "run1":
-            key = color.setdefault("unassisted", "unassisted")
-        else:
+def _num(x: float, key: str = "") -> str:
+    x = x * _SCALE.get(key, 1.0)
+    return "n/a" if x != x else f"{x:.3g}"
+
+
+def _interval(ci, key: str = "") -> str:
+    return f"[{_num(ci[0], key)}, {_num(ci[1], key)}]"
+
+
+def _cell_name(cell) -> str:
+    return f"{LETTER.get(cell[0], cell[0])} {cell[1]}"
+
+
+def hypotheses_markdown(results: list[st.HypothesisResult]) -> str:
+    """The hypotheses section of report.md (empty when none could be tested)."""
+    tested = [r for r in results if r.comparisons]
+    if not tested:
+        return ""
+    md = ["", "## Hypotheses", "",
+          "Each comparison A - B pairs the participants' means over repetitions. Test: Wilcoxon signed-rank "
+          "(two-sided), p Holm-corrected within the hypothesis; estimate: mean paired difference with its 95 % "
+          "percentile bootstrap interval over participants (seeded); d_z = mean / sd of the differences, with "
+          "its bootstrap interval; LMM p: the mixed model's Wald contrast of the two cells; n for 80 %: "
+          "participants a paired t test needs at the observed d_z (alpha 0.05). Errors in mm.", ""]
+    for r in tested:
+        h = r.hypothesis
+        md += [f"### {h.name}: {h.statement}", "",
+               "| metric | A | B | n | mean A | mean B | A - B [95 % CI] | d_z [95 % CI] | p | p (Holm) | LMM p | n for 80 % |",
+               "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for c in r.comparisons:
+            n80 = "> 100000" if c.n_needed == float("inf") else f"{c.n_needed:.0f}"
+            md.append(f"| {REPORT_METRICS.get(c.metric, (c.metric,))[0]} | {_cell_name(c.a)} | {_cell_name(c.b)} | {c.n} "
+                      f"| {_num(c.mean_a, c.metric)} | {_num(c.mean_b, c.metric)} "
+                      f"| {_num(c.diff, c.metric)} {_interval(c.diff_ci, c.metric)} | {c.dz:.2f} [{c.dz_ci[0]:.2f}, {c.dz_ci[1]:.2f}] "
+                      f"| {_p(c.p)} | {_p(c.p_holm)} | {_p(c.p_lmm)} | {n80} |")
+        lower = sum(c.diff < 0 and c.p_holm < st.ALPHA for c in r.comparisons)
+        md += ["", f"**Verdict ({h.name}): {r.verdict}** ({lower} of {len(r.comparisons)} comparisons significantly lower "
+                   f"as expected at the {st.ALPHA:g} level after Holm"
+                   + (f"; not in this study: {len(r.missing)}" if r.missing else "") + ").", ""]
+    return "\n".join(md) + "\n"
+
+
+def models_markdown(rows: list[dict], models: dict) -> tuple[str, str]:
+    """(report.md section, statistics.csv) of the mixed models and the non-parametric checks, per metric."""
+    md = ["", "## Mixed models and non-parametric checks", "",
+          "Per metric: `metric ~ C(controller) * C(intent) + (1 | participant)` (statsmodels MixedLM, REML; "
+          "treatment coding, the first level alphabetically the reference). Friedman across the controllers of "
+          "each intent on the participants' means; all pairs by Wilcoxon with Holm in statistics.csv.", "",
+          "| metric | model | participant sd | residual sd | Friedman per intent (chi2, p) |", "|---|---|---|---|---|"]
+    csv = ["kind,metric,term,estimate,ci_low,ci_high,p,p_holm"]
+    for key in REPORT_METRICS:
+        df = st.evaluation_frame(rows, key)
+        if df.empty or df["participant"].nunique() < 2:
             continue
-        if key not in labels:
-            labels.append(key)
-        by[key].append(r)
-    labels.sort(key=lambda k: (k != "unassisted", k))
-    fig, axes = plt.subplots(1, len(REPORT_METRICS), figsize=(4 * len(REPORT_METRICS), 4), squeeze=False)
-    for ax, (key, (title, unit)) in zip(axes[0], REPORT_METRICS.items()):
-        data = [[r[key] * _SCALE.get(key, 1.0) for r in by[lab] if r[key] == r[key]] for lab in labels]
-        bp = ax.boxplot(data, patch_artist=True, widths=0.6)
-        for patch, lab in zip(bp["boxes"], labels):
-            patch.set_facecolor(CONTROLLER_COLORS.get(color[lab], "#bbbbbb"))
-            patch.set_alpha(0.75)
-        for i, d in enumerate(data, start=1):
-            ax.plot(np.full(len(d), i) + np.linspace(-0.08, 0.08, len(d)), d, "k.", ms=4, alpha=0.6)
-        ax.set_xticks(range(1, len(labels) + 1), labels, rotation=30, ha="right")
-        ax.set_title(f"{title} ({unit})")
-        ax.grid(axis="y", alpha=0.3)
-    fig.suptitle("evaluation trials by condition")
-    fig.tight_layout()
-    save_png(fig, path, dpi=110)
-    plt.close(fig)
-    return path
+        model = models[key] if key in models else st.mixed_model(df)
+        models[key] = model
+        if model is not None:
+            ci = model.conf_int()
+            for term, est in model.params.items():
+                csv.append(f"lmm,{key},\"{term}\",{est!r},{ci.loc[term, 0]!r},{ci.loc[term, 1]!r},{model.pvalues[term]!r},")
+        wide = st.cell_means(df)
+        checks = []
+        for intent in sorted(df["intent"].unique()):
+            check = st.pairwise(wide, intent)
+            if check is None:
+                continue
+            checks.append(f"{intent}: {check.chi2:.1f}, {_p(check.p)}")
+            csv.append(f"friedman,{key},{intent},{check.chi2!r},,,{check.p!r},")
+            for a, b, p, q in check.pairs:
+                csv.append(f"wilcoxon,{key},{intent}: {a} - {b},,,,{p!r},{q!r}")
+        unit = REPORT_METRICS[key][1]
+        sc = _SCALE.get(key, 1.0)
+        if model is None:
+            fit = "n/a (the metric does not vary, or the fit is singular) | | "
+        else:
+            fit = (f"`{model.formula}`{'' if model.converged else ' (not converged)'} "
+                   f"| {math.sqrt(max(model.group_var, 0)) * sc:.3g} | {math.sqrt(max(model.residual_var, 0)) * sc:.3g} ")
+        friedman = "; ".join(checks) or "n/a (fewer than 3 controllers, or no variation)"
+        md.append(f"| {REPORT_METRICS[key][0]} ({unit}) | {fit}| {friedman} |")
+    if len(csv) == 1:
+        return "", ""
+    return "\n".join(md) + "\n", "\n".join(csv) + "\n"
 
 
 def participant_fig7(out: Path, pid: str, path: Path, reference: Reference | None = None) -> Path | None:
@@ -155,6 +219,18 @@ def participant_fig7(out: Path, pid: str, path: Path, reference: Reference | Non
                      title=f"participant {pid}: gains of (a)-(d) on the final task model")
 
 
+def fig7_participants(rows: list[dict]) -> list[str]:
+    """Who gets a Fig. 7: every participant written out by id, and the first member of each population group."""
+    first: dict = {}
+    named = set()
+    for r in rows:
+        if r.get("group"):
+            first[r["group"]] = min(first.get(r["group"], r["participant"]), r["participant"])
+        else:
+            named.add(r["participant"])
+    return sorted(named | set(first.values()))
+
+
 def report(out, *, figures: bool = True, echo=print) -> dict:
     """Write ``report.csv``, ``report.md`` and the figures of the study in ``out``.
 
@@ -169,7 +245,7 @@ def report(out, *, figures: bool = True, echo=print) -> dict:
         raise InputError(f"{out / 'trials.csv'}: no finished trials yet")
     references = {}
     if figures:
-        for pid in sorted({r["participant"] for r in rows}):
+        for pid in fig7_participants(rows):
             ref_path = out / "participants" / pid / "reference.npz"
             if ref_path.exists():
                 references[pid] = Reference.load(ref_path)
@@ -177,12 +253,23 @@ def report(out, *, figures: bool = True, echo=print) -> dict:
                 echo(f"note: no fig7-{pid}.png: {ref_path} does not exist (acquisition unfinished)")
     summary = summarise(rows)
     text, csv_text, md = tables(summary)
+    models: dict = {}
+    results = [st.test_hypothesis(rows, h, seed=i, models=models) for i, h in enumerate(st.HYPOTHESES)]
+    hyp_md = hypotheses_markdown(results)
+    model_md, stats_csv = models_markdown(rows, models)
     atomic_write_text(out / "report.csv", csv_text)
-    atomic_write_text(out / "report.md", md)
+    atomic_write_text(out / "report.md", md + hyp_md + model_md)
     echo(text)
+    for r in results:
+        if r.comparisons:
+            echo(f"{r.hypothesis.name}: {r.verdict}")
     written = [out / "report.csv", out / "report.md"]
+    if stats_csv:
+        atomic_write_text(out / "statistics.csv", stats_csv)
+        written.append(out / "statistics.csv")
     if figures:
-        written.append(boxplots(rows, out / "boxplots.png"))
+        written.append(paired_lines(rows, REPORT_METRICS, out / "paired.png", _SCALE))
+        written.append(interval_plot(rows, REPORT_METRICS, out / "intervals.png", _SCALE))
         for pid, reference in references.items():
             written.append(participant_fig7(out, pid, out / f"fig7-{pid}.png", reference))
-    return {"summary": summary, "written": written}
+    return {"summary": summary, "written": written, "hypotheses": results}

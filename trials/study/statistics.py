@@ -83,6 +83,15 @@ class MixedModel:
     residual_var: float
     converged: bool
     frame: pd.DataFrame = field(repr=False, default=None)
+    #: the metric was fitted standardised, ``(value - centre) / sd``: ``result`` is in those units
+    sd: float = 1.0
+    centre: float = 0.0
+
+    def conf_int(self) -> pd.DataFrame:
+        """95 % Wald intervals of the fixed effects, in the metric's units (columns 0, 1)."""
+        ci = self.result.conf_int().loc[self.result.fe_params.index] * self.sd
+        ci.iloc[0] += self.centre
+        return ci
 
     def contrast(self, a: tuple[str, str], b: tuple[str, str]) -> tuple[float, float, float, float]:
         """Estimate, 95 % Wald interval and p of the cell mean difference ``a - b`` (cells ``(controller, intent)``)."""
@@ -96,27 +105,52 @@ class MixedModel:
             rows.append(X[hit[0]])
         X = np.array(rows)
         t = self.result.t_test((X[0] - X[1])[None, :])   # over the fixed effects only
-        est, se = float(np.ravel(t.effect)[0]), float(np.ravel(t.sd)[0])
+        est, se = float(np.ravel(t.effect)[0]) * self.sd, float(np.ravel(t.sd)[0]) * self.sd
         p = float(np.ravel(t.pvalue)[0])
         z = stats.norm.ppf(0.975)
         return est, est - z * se, est + z * se, p
 
 
-def mixed_model(df: pd.DataFrame) -> MixedModel:
+def mixed_model(df: pd.DataFrame) -> MixedModel | None:
     """Fit the linear mixed model of one metric's frame (:func:`evaluation_frame`) by REML.
 
-    A factor with one level (one intent only, say) is left out of the formula.
+    A factor with one level (one intent only, say) is left out of the formula.  When
+    the study does not cross every controller with every intent, the interaction
+    model is not estimable; the cell-means model ``value ~ C(cell)`` (one level per
+    controller and intent present) is fitted instead: the same cell means, the same
+    contrasts.  None when the metric does not vary or the fit fails (singular).
     """
+    if df["value"].nunique() < 2:
+        return None
+    # fitted on the standardised metric (an RMS error of a few mm has a variance of 1e-5 m^2, at which
+    # the optimiser's tolerances break down), then scaled back: estimates by sd, variances by sd^2
+    centre, sd = float(df["value"].mean()), float(df["value"].std())
+    df = df.assign(value=(df["value"] - centre) / sd)
     terms = [f"C({f})" for f in ("controller", "intent") if df[f].nunique() > 1]
-    formula = "value ~ " + (" * ".join(terms) if terms else "1")
+    crossed = len(df.groupby(["controller", "intent"])) == df["controller"].nunique() * df["intent"].nunique()
+    if len(terms) == 2 and not crossed:
+        df = df.assign(cell=df["controller"] + ":" + df["intent"])
+        formula = "value ~ C(cell)"
+    else:
+        formula = "value ~ " + (" * ".join(terms) if terms else "1")
     with warnings.catch_warnings():
         # a boundary fit (no participant variance) or a slow convergence warns; the fit is still reported
         warnings.simplefilter("ignore")
-        model = smf.mixedlm(formula, df, groups=df["participant"])
-        result = model.fit(reml=True, method=["lbfgs", "powell"])
+        result = None
+        # L-BFGS first; at the boundary (no participant variance) it can meet a singular Hessian: Powell then
+        for method in ("lbfgs", "powell"):
+            try:
+                result = smf.mixedlm(formula, df, groups=df["participant"]).fit(reml=True, method=method)
+                break
+            except (np.linalg.LinAlgError, ValueError):
+                continue
+        if result is None:
+            return None
     group_var = float(np.asarray(result.cov_re)[0, 0]) if result.cov_re.size else 0.0
-    return MixedModel(formula, result, result.fe_params, result.pvalues[result.fe_params.index],
-                      group_var, float(result.scale), bool(result.converged), df)
+    params = result.fe_params * sd
+    params.iloc[0] += centre        # the intercept: the reference cell's mean
+    return MixedModel(formula, result, params, result.pvalues[result.fe_params.index],
+                      group_var * sd**2, float(result.scale) * sd**2, bool(result.converged), df, sd, centre)
 
 
 # --- non-parametric checks ------------------------------------------------------------------------
@@ -158,7 +192,7 @@ class PairwiseCheck:
 def pairwise(wide: pd.DataFrame, intent: str) -> PairwiseCheck | None:
     """The non-parametric check of one intent's controllers (None with fewer than 3 controllers or 2 participants)."""
     cols = [c for c in wide.columns if c[1] == intent]
-    if len(cols) < 3 or len(wide) < 2:
+    if len(cols) < 3 or len(wide) < 2 or np.ptp(wide[cols].to_numpy()) == 0:
         return None
     sub = wide[cols]
     chi2, p = friedman(sub)

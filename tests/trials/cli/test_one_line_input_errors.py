@@ -52,7 +52,7 @@ def test_report_checks_references_before_writing(tmp_path, capsys):
              cov=np.tile(np.eye(4), (T, 1, 1)), force_mean=np.zeros((T, 2)), force_cov=np.tile(np.eye(2), (T, 1, 1)))
     assert main(["report", str(out)]) == 2
     assert "mean contains NaN or inf" in one_line(capsys)
-    assert not any((out / n).exists() for n in ("report.csv", "report.md", "boxplots.png"))
+    assert not any((out / n).exists() for n in ("report.csv", "report.md", "paired.png", "intervals.png", "statistics.csv"))
 
 
 def test_report_says_when_a_figure_is_skipped(tmp_path, capsys):

@@ -35,7 +35,7 @@ def ahead(x, n):
 
 def test_demo_writes_everything(demo):
     out, rows, _, _ = demo
-    for name in ("trials.csv", "manifest.json", "report.md", "report.csv", "fig7.png", "boxplots.png"):
+    for name in ("trials.csv", "manifest.json", "report.md", "report.csv", "fig7.png", "paired.png", "intervals.png"):
         assert (out / name).is_file(), name
     assert len(rows) == 2 + 8 * 3          # acquisition, then 8 conditions x 3 repetitions
     for r in rows:

@@ -26,4 +26,5 @@ def test_report_tables_and_figures(finished, capsys):
     from scipy import stats
     half = stats.t.ppf(0.975, len(r) - 1) * np.std(r, ddof=1) / np.sqrt(len(r))
     assert float(cell["human_effort_mean_ci95"]) == pytest.approx(half)
-    assert (finished / "boxplots.png").stat().st_size > 10_000
+    for name in ("paired.png", "intervals.png"):
+        assert (finished / name).stat().st_size > 10_000
