@@ -223,21 +223,22 @@ class PhaseForce:
         self._rate = 1.0
         self._g = (0.0,) * 8
         self._ff = (0.0, 0.0)
-        self.phase: list[float] = []
-        self.phase_rate: list[float] = []
-        self.updates: list[tuple] = []        # (k, K (8,), f (2,)) at each estimator update
+        # (k, tau, rate, K (8,), f (2,)) at each estimator update: every step's phase follows from them
+        self.updates: list[tuple] = []
+        self.steps = 0
         self._previous = None
 
     def _restart(self) -> None:
         """Step 0 again: a new run (the last one's record kept for :meth:`applied`)."""
-        self._previous = (self.phase, self.phase_rate, self.updates)
-        self.phase, self.phase_rate, self.updates = [], [], []
+        self._previous = (self.updates, self.steps)
+        self.updates, self.steps = [], 0
         self.est.reset()
         self._pv = (0.0, 0.0)
 
     def force(self, k: int, x: float, y: float, vx: float, vy: float) -> tuple[float, float]:
-        if k == 0 and self.phase:
+        if k == 0 and self.steps:
             self._restart()
+        self.steps = k + 1
         if k % UPDATE_EVERY == 0:
             ux = uy = 0.0
             if self._observes_force and k:
@@ -249,12 +250,10 @@ class PhaseForce:
             self._k0, self._tau0, self._rate = k, tau, rate
             self._g = tuple(K.tolist())
             self._ff = tuple(f.tolist())
-            self.updates.append((k, K, f))
+            self.updates.append((k, tau, rate, K, f))
         self._pv = (vx, vy)
         rate = self._rate
         tau = self._tau0 + rate * (k - self._k0) * self.dt
-        self.phase.append(tau)
-        self.phase_rate.append(rate)
         i = int(tau / self.dt + 0.5)
         i = 0 if i < 0 else (self._T - 1 if i >= self._T else i)
         ex = x - self._px[i]
@@ -271,14 +270,17 @@ class PhaseForce:
         Of the current run, or of the last one if the current is shorter than n (an operator session
         may start the next run before it logs the last).
         """
-        record = (self.phase, self.phase_rate, self.updates)
-        if len(self.phase) < n and self._previous is not None and len(self._previous[0]) >= n:
-            record = self._previous
-        phase = np.asarray(record[0][:n], dtype=float)
-        rate = np.asarray(record[1][:n], dtype=float)
+        updates, steps = self.updates, self.steps
+        if steps < n and self._previous is not None and self._previous[1] >= n:
+            updates, steps = self._previous
+        n = min(n, steps)
+        k = np.arange(n)
+        k0 = np.array([u[0] for u in updates], dtype=int)
+        which = np.searchsorted(k0, k, side="right") - 1
+        rate = np.array([u[2] for u in updates])[which]
+        # the loop's own arithmetic, step by step: tau_k = tau + r (k - k0) dt
+        phase = np.array([u[1] for u in updates])[which] + rate * (k - k0[which]) * self.dt
         idx = np.clip((phase / self.dt + 0.5).astype(int), 0, self._T - 1)
         ref_mean = np.column_stack([pos[idx], dpos[idx] * rate[:, None]])
-        ks = np.array([u[0] for u in record[2]], dtype=int)
-        Ks = np.array([u[1] for u in record[2]]).reshape(-1, 2, 4)
-        which = np.searchsorted(ks, np.arange(len(phase)), side="right") - 1
+        Ks = np.array([u[3] for u in updates]).reshape(-1, 2, 4)
         return {"phase": phase, "phase_rate": rate, "ref_mean": ref_mean, "gains": Ks[which]}

@@ -179,8 +179,9 @@ class ForwardPhase:
     pos : ndarray (T, 2), optional
         The mean path on the grid of ``dpos``: when given, the phase is refined to
         the nearest point of the path within ``refine`` s of nominal time of the
-        HMM's estimate (the HMM decides where in the task, the path how far
-        along exactly: its estimate is off by about a state's spread otherwise).
+        HMM's estimate ``sum_i gamma_i mu_t,i`` (the HMM decides where in the
+        task, the path how far along exactly), instead of the within-state GMR
+        inverse.
     refine : float
         Half-width of that search, s.
     observe : tuple of str
@@ -319,24 +320,30 @@ class ForwardPhase:
         o = np.asarray(o, dtype=float)
         alpha = self.step(o)
         gamma = np.add.reduceat(alpha, self._first)
-        if self._xy:
-            t_i = self._offset + self._sx * o[0]
-            t_i += self._sy * o[1]
-        else:
-            t_i = self._offset + self._slope @ o[self._obs]
-        np.minimum(np.maximum(t_i, self._t_lo, out=t_i), self._t_hi, out=t_i)
-        tau = float(gamma @ t_i)
         if self._pos is not None:
-            j = int(round(tau / self._dt_tau))
-            lo = min(max(j - self._w, 0), self._pos.shape[0] - 1)
-            seg = self._pos[lo:j + self._w + 1]
-            d = (seg[:, 0] - o[0]) ** 2 + (seg[:, 1] - o[1]) ** 2
-            tau = (lo + int(np.argmin(d))) * self._dt_tau
+            # the path decides how far along: the states' time means give the search's centre
+            tau = self._refine(float(gamma @ self._mu_t), o)
+        else:
+            if self._xy:
+                t_i = self._offset + self._sx * o[0]
+                t_i += self._sy * o[1]
+            else:
+                t_i = self._offset + self._slope @ o[self._obs]
+            np.minimum(np.maximum(t_i, self._t_lo, out=t_i), self._t_hi, out=t_i)
+            tau = float(gamma @ t_i)
         self.gamma = gamma
         dtau = tau - self.tau
         self.tau = tau
         self.rate = self._rate.update(dtau, tau, float(o[2]), float(o[3]))
         return self.tau, self.rate
+
+    def _refine(self, centre: float, o) -> float:
+        """The nearest point of the mean path within ``refine`` s of ``centre``, as a phase."""
+        j = int(round(centre / self._dt_tau))
+        lo = min(max(j - self._w, 0), self._pos.shape[0] - 1)
+        seg = self._pos[lo:max(j + self._w + 1, lo + 1)]
+        d = (seg[:, 0] - o[0]) ** 2 + (seg[:, 1] - o[1]) ** 2
+        return (lo + int(np.argmin(d))) * self._dt_tau
 
     def filter(self, observations) -> np.ndarray:
         """State posteriors after each of ``observations (N, 6)``, shape (N, K) (from a reset).

@@ -168,8 +168,9 @@ class OperatorLoop:
                ("time", f"{run.t:.2f} s"), ("effort", f"human {he:.1f} N  robot {re:.1f} N"),
                ("lag", f"{lag}  overruns {self.stats.overruns}"), ("input", self.input.status())]
         pf = getattr(run.ctrl, "phase_force_", None)
-        if pf is not None and pf.phase:     # phase-aware: where in the task the robot thinks the person is
-            hud.insert(3, ("phase", f"{pf.phase[-1]:.2f} s  rate {pf.phase_rate[-1]:.2f}"))
+        if pf is not None and pf.updates:   # phase-aware: where in the task the robot thinks the person is
+            _, tau, rate = pf.updates[-1][:3]
+            hud.insert(3, ("phase", f"{tau:.2f} s  rate {rate:.2f}"))
         cursor = self.input.cursor()
         return SceneState(pos=(x, y), force_human=fh, force_robot=fr, k=run.k, trail=run.trail(),
                           cursor=cursor, grabbing=run.device.cursor is not None,
