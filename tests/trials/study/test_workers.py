@@ -103,9 +103,9 @@ def test_ctrl_c_while_spawned_workers_start_stops_cleanly(finished, tmp_path):
     assert "Traceback" not in err and "internal error" not in err, err
 
 
-def test_workers_with_a_scheduler_exit_2(finished, tmp_path, capsys):
+def test_workers_with_a_scheduler_exit_2(tmp_path, capsys):
     """--workers would be ignored on a Dask cluster: refused before anything is written."""
-    study = Path(finished).parent / "study.toml"
+    study = write(tmp_path, STUDY)
     out = tmp_path / "out"
     for n in ("2", "1"):   # an explicit 1 too: it would be ignored all the same
         assert main(["study", str(study), "--out", str(out), "--workers", n, "--scheduler", "tcp://127.0.0.1:1"]) == 2
