@@ -16,6 +16,7 @@ the throughput, and ``--workers 2`` gives at least 1.7x ``--workers 1``.
 from __future__ import annotations
 
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -88,13 +89,17 @@ def usable_cores() -> int:
 
 
 def run_once(study: Path, out: Path, workers: int, record: bool) -> dict:
-    """One ``assistlab study`` in a fresh interpreter: wall time (s), load average before and after."""
+    """One ``assistlab study`` in a fresh interpreter: wall time (s), CPU time of it and its workers (s),
+    load average, the model fits' time (s)."""
     cmd = [sys.executable, "-m", "assistlab.trials.cli.main", "study", str(study), "--out", str(out),
            "--workers", str(workers)] + ([] if record else ["--no-record"])
     load0 = os.getloadavg()[0]
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True)
     wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
     if proc.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed: {proc.stderr.strip()[-500:]}")
     rows = sum(1 for _ in open(out / "trials.csv")) - 1
@@ -104,7 +109,7 @@ def run_once(study: Path, out: Path, workers: int, record: bool) -> dict:
     for model in out.glob("participants/*/**/model.npz"):
         with np.load(model) as f:
             fits += float(f["fit_seconds"]) if "fit_seconds" in f.files else 0.0
-    return {"wall": wall, "load": (load0 + os.getloadavg()[0]) / 2, "fits": fits}
+    return {"wall": wall, "cpu": cpu, "load": (load0 + os.getloadavg()[0]) / 2, "fits": fits}
 
 
 def run(quick: bool = False) -> list[Row]:
@@ -132,6 +137,7 @@ def run(quick: bool = False) -> list[Row]:
         what = "with recordings" if record else "without recordings"
         rows.append(Row(f"--workers {workers}, {what}: {TRIALS} trials in", m["wall"], "s"))
         rows.append(Row(f"--workers {workers}, {what}: throughput", rate[(workers, record)], "trials/s"))
+        rows.append(Row(f"--workers {workers}, {what}: CPU time (all processes)", m["cpu"], "s"))
         rows.append(Row(f"--workers {workers}, {what}: model fits (8, summed over workers)", m["fits"], "s"))
     cost = 1.0 - rate[(n, True)] / rate[(n, False)]
     note = "" if n == 2 else f" (targets are for 2 cores; {n} here)"
@@ -142,5 +148,9 @@ def run(quick: bool = False) -> list[Row]:
         what = "with recordings" if record else "without recordings"
         rows.append(Row(f"--workers {n} over --workers 1, {what}", speedup, "x",
                         f">= {SPEEDUP_TARGET:g}", None if quick else speedup >= SPEEDUP_TARGET))
+    # CPU time does not depend on other load: the work a configuration adds, whatever the machine does
+    rows.append(Row(f"CPU cost of recordings at --workers {n}", (best[(n, True)]["cpu"] / best[(n, False)]["cpu"] - 1) * 100, "%"))
+    rows.append(Row(f"CPU of --workers {n} over --workers 1 (start-up, duplicated work), without recordings",
+                    best[(n, False)]["cpu"] / best[(1, False)]["cpu"], "x"))
     rows.append(Row(f"load average during the runs (median; {usable_cores()} usable cores)", float(np.median(loads)), ""))
     return rows

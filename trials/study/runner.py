@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import importlib
 import json
 import multiprocessing
 import platform
@@ -156,6 +157,24 @@ def trial_row(spec: TrialSpec, result) -> dict:
     return row
 
 
+#: references loaded in this process: (path, mtime ns, size) -> Reference
+_REFERENCES: dict = {}
+
+
+def load_reference(path) -> Reference:
+    """``Reference.load``, once per file version in a process: a study's evaluation trials share a few
+    references, and validating one (an eigendecomposition per step) cost ~0.1 s a trial, ~10 %
+    of a study (assistlab bench --only study)."""
+    path = Path(path)
+    st = path.stat()
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    if key not in _REFERENCES:
+        if len(_REFERENCES) >= 16:
+            _REFERENCES.pop(next(iter(_REFERENCES)))
+        _REFERENCES[key] = Reference.load(path)
+    return _REFERENCES[key]
+
+
 def execute_trial(study: Study, spec: TrialSpec, out: str, reference_path: str | None, record: bool) -> dict:
     """Run one scripted trial and write its folder; returns its ``trials.csv`` row.
 
@@ -163,7 +182,7 @@ def execute_trial(study: Study, spec: TrialSpec, out: str, reference_path: str |
     workers can run it; the folder is written before the row is returned.
     """
     folder = fresh_folder(out, spec)
-    reference = Reference.load(reference_path) if reference_path else None
+    reference = load_reference(reference_path) if reference_path else None
     info = trial_info(study, spec)
     recorder = None
     if record:
@@ -329,7 +348,7 @@ def check_conditions(study: Study, index: int, out: Path) -> None:
     acquisition is kept, see :func:`prepare_output`).
     """
     pid = study.participants[index].id
-    reference = Reference.load(participant_dir(out, pid) / "reference.npz")
+    reference = load_reference(participant_dir(out, pid) / "reference.npz")
     A, B = discrete_model(dt=reference.dt)
     for i, c in enumerate(study.conditions):
         try:
@@ -367,6 +386,26 @@ def _sigint_blocked():
         signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
+#: modules the trials import lazily (scipy.signal: assistlab.trials.humans.scripted, to keep the
+#: command line quick); a forking pool imports them before it forks, so that no worker imports them again
+WORKER_IMPORTS = ("scipy.signal",)
+
+
+def start_method() -> str:
+    """How local workers start: ``fork`` on Linux while this process has not imported rerun, else ``spawn``.
+
+    A forked worker starts with this process's imports (numpy, scipy, hmmlearn, pymunk,
+    the controllers): a spawned one imports them again, ~1-3 s a worker, which the
+    88-trial study's ``--workers 2`` paid on top of its ~20 s.  Rerun's runtime
+    threads (started by ``import rerun``) do not survive a fork, so a process that has
+    recorded (a script, a test) spawns its workers; ``assistlab study`` imports rerun only
+    in the workers.  macOS and Windows always spawn.
+    """
+    if sys.platform.startswith("linux") and "rerun" not in sys.modules:
+        return "fork"
+    return "spawn"
+
+
 class _Pool:
     """Local processes or a Dask cluster behind one submit/wait interface."""
 
@@ -383,10 +422,14 @@ class _Pool:
             except (OSError, TimeoutError, ValueError) as exc:
                 raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
         elif workers > 1:
-            # spawned, not forked: a worker starts clean, without a copy of the parent's Rerun
-            # streams and threads (assistlab.trials.recording.streams)
+            method = start_method()
+            if method == "fork":
+                for name in WORKER_IMPORTS:   # once here rather than in every worker
+                    importlib.import_module(name)
             self.executor = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint,
-                                                mp_context=multiprocessing.get_context("spawn"))
+                                                mp_context=multiprocessing.get_context(method))
+        #: workers are forked (cheap to start again)
+        self.forks = self.executor is not None and start_method() == "fork"
 
     @property
     def parallel(self) -> bool:
@@ -472,8 +515,9 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
     ``operator(study, out, record)`` of a context manager with
     ``run_participant(index, finished, take, left)``, such as
     :class:`assistlab.trials.operator.participant.OperatorSessions`: the study
-    package imports no window code.  Local workers are spawned, not
-    forked: a script that calls this with ``workers > 1`` needs the usual
+    package imports no window code.  Local workers are forked on Linux
+    unless this process has imported rerun, else spawned (:func:`start_method`): a
+    script that calls this with ``workers > 1`` needs the usual
     ``if __name__ == "__main__":`` guard.
 
     Returns
@@ -527,6 +571,11 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
                     acquire(study, i, str(out), finished, record, on_row=lambda row: (take(row), stop.checkpoint()))
             for i in scripted:
                 check_conditions(study, i, out)
+            if pool.forks:
+                # evaluation workers forked now inherit what the checks computed (the references,
+                # the risk bounds of assistlab.controllers.plugins): each would compute them again
+                pool.close()
+                pool = _Pool(workers, scheduler)
             refs = {i: str(participant_dir(out, study.participants[i].id) / "reference.npz") for i in scripted}
             pending = [s for s in ev if s.path not in finished and s.participant_index in refs]
             if pool.parallel:
