@@ -38,6 +38,7 @@ from assistlab.trials.metrics import trial_metrics
 
 TABLE_RATE = 100.0      #: Hz, table re-sends
 SILENCE = 1.0           #: s without a state packet: the device is gone, the trial is interrupted
+FRAME_PERIOD = 1.0 / 60.0   #: s between ``on_frame`` calls (a window's frames)
 
 
 @dataclass
@@ -68,7 +69,7 @@ class DeviceTrialResult:
 def run_device_trial(controller="none", *, address, reference: Reference | None = None, mode: str = "table",
                      controller_params: dict | None = None, rate: float = TABLE_RATE, track: Track | None = None,
                      max_seconds: float = 120.0, clock=time.monotonic, on_state=None,
-                     connect_wait: float = 3.0) -> DeviceTrialResult:
+                     connect_wait: float = 3.0, on_frame=None) -> DeviceTrialResult:
     """Run one trial with the device at ``address`` (``(host, port)``).
 
     Parameters
@@ -87,6 +88,9 @@ def run_device_trial(controller="none", *, address, reference: Reference | None 
         Called with each received :class:`~assistlab.app.bridge.protocol.State` (tests use it).
     connect_wait : float
         s to wait for the device's answer to the hello.
+    on_frame : callable, optional
+        ``on_frame(latest_state or None, rows) -> bool``, every ``FRAME_PERIOD`` s (a window draws
+        and reads its keys); returning False ends the trial (``info["ended"] = "aborted"``).
 
     Raises
     ------
@@ -106,7 +110,7 @@ def run_device_trial(controller="none", *, address, reference: Reference | None 
     client = DeviceClient(address, mode=mode, dt=dt)
     try:
         ack = client.connect(wait=connect_wait)
-        rows, link, complete = _session(client, planner, mode, 1.0 / rate, max_seconds, clock, on_state)
+        rows, link, complete = _session(client, planner, mode, 1.0 / rate, max_seconds, clock, on_state, on_frame)
         client.stop()
     finally:
         client.close()
@@ -131,7 +135,7 @@ def run_device_trial(controller="none", *, address, reference: Reference | None 
 
 
 def _session(client: DeviceClient, planner: TablePlanner, mode: str, period: float, max_seconds: float,
-             clock, on_state):
+             clock, on_state, on_frame):
     rows: dict[int, tuple] = {}
     seqs: dict[int, int] = {}
     table = mode == "table"
@@ -143,6 +147,7 @@ def _session(client: DeviceClient, planner: TablePlanner, mode: str, period: flo
     margin = None
     flagged = {"watchdog": 0, "table_empty": 0, "ramping": 0}
     ended = None
+    t_frame = -FRAME_PERIOD
     while ended is None:
         now = clock()
         if now - t0 > max_seconds:
@@ -156,7 +161,7 @@ def _session(client: DeviceClient, planner: TablePlanner, mode: str, period: flo
             if on_state is not None:
                 on_state(s)
             if s.status & P.STATUS_TRIAL_END:
-                ended = "goal"
+                ended = "trial end"
                 break
             prev = seqs.get(s.tick)
             if prev is None or ((s.seq - prev) & 0xFFFFFFFF) < 1 << 31:   # the newest packet of a tick wins
@@ -182,6 +187,11 @@ def _session(client: DeviceClient, planner: TablePlanner, mode: str, period: flo
         if now - t_heard > SILENCE:
             ended = "silent"
             break
+        if on_frame is not None and now - t_frame >= FRAME_PERIOD:
+            t_frame = now
+            if on_frame(latest, rows) is False:
+                ended = "aborted"
+                break
         if latest is None:
             continue
         if table:
@@ -199,4 +209,4 @@ def _session(client: DeviceClient, planner: TablePlanner, mode: str, period: flo
     if ended == "silent":
         print(f"device trial interrupted: the device stopped answering for {SILENCE:g} s "
               f"(kept {len(rows)} ticks)", flush=True)
-    return rows, link, ended in ("goal",)
+    return rows, link, ended == "trial end"

@@ -103,6 +103,7 @@ class Emulator:
         # made ahead of the handshake: building a person's tables takes a second or more,
         # which must never sit between a packet's arrival and the tick that reads it
         self._person = make_person(0)
+        self._stop = False
 
     # -- packets ----------------------------------------------------------------
     def _send(self, data: bytes, addr) -> None:
@@ -330,11 +331,15 @@ class Emulator:
                         return
                     self._person = self.make_person(self.sessions)   # before the next handshake
                 t_next += dt
-                if max_seconds is not None and now - t_begin > max_seconds:
+                if self._stop or (max_seconds is not None and now - t_begin > max_seconds):
                     return
         finally:
             if self.peer is not None and self.ended is None:
                 self._end("emulator stopped", clock())
+
+    def stop(self) -> None:
+        """Ask :meth:`run` (in another thread) to return after its current tick."""
+        self._stop = True
 
     def close(self) -> None:
         self.sock.close()

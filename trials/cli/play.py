@@ -9,6 +9,12 @@ drives the window through the real input path, ``--frames N`` frames are
 drawn on a simulated 60 Hz clock (``--realtime`` locks them to the wall clock),
 and ``--screenshot FILE.png`` keeps the last one.
 
+``--device udp://HOST:PORT`` runs on a haptic device through the bridge (for
+example ``assistlab device emulate``; :mod:`assistlab.trials.operator.device_play`):
+the person is at the device, the window draws the state it sends and the bridge's
+signals, keys 0-4 start the next run with another controller (``--device-mode
+direct`` sends a force per tick instead of the plan's table).
+
 ``--theta X`` is the signed theta of eq. (10)-(13), as in ``gains`` and
 ``trial``; here it goes to the one controller of its sign, risk-averse (c) for
 X < 0 or risk-seeking (d) for X > 0, and the others keep their defaults (a, b:
@@ -67,6 +73,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--time-limit", type=float, default=PLAY_TIME_LIMIT,
                    help=f"s per run (default: {PLAY_TIME_LIMIT:g})")
     p.add_argument("--size", type=_size, default=(960, 720), help="window size WxH (default: 960x720)")
+    p.add_argument("--device", metavar="udp://HOST:PORT",
+                   help="run on a haptic device through the bridge (e.g. 'assistlab device emulate'): the person "
+                        "is at the device, the window shows its state")
+    p.add_argument("--device-mode", choices=("table", "direct"), default="table",
+                   help="with --device: send the plan's table (default) or a force per tick")
 
 
 def _check(args):
@@ -91,6 +102,12 @@ def _check(args):
         raise InputError(f"--time-limit must be in (0, 3600) s, got {args.time_limit}")
     if args.autopilot is not None:
         profile_params(args.autopilot)
+    if args.device is not None:
+        from assistlab.app.bridge.client import parse_address
+
+        args.device_address = parse_address(args.device)
+        if args.autopilot is not None:
+            raise InputError("--device: the person is at the device (the emulator's --human), not an --autopilot")
     name = controllers.canonical(args.controller)
     reference = Reference.load(args.reference) if args.reference else None
     if reference is None and controllers.get(name).needs_reference:
@@ -167,6 +184,8 @@ def _play(args, name, reference, planned: dict) -> int:
         inp = None
     window = Window(track, reference, render_mode="rgb_array" if args.headless else "human",
                     size=args.size, title="assistlab play")
+    if args.device is not None:
+        return _play_device(args, window, name, reference)
     try:
         if inp is None:
             inp = make_input(args.input)
@@ -186,6 +205,28 @@ def _play(args, name, reference, planned: dict) -> int:
     print(f"play: {s['frames']} frames, {s['steps']} physics steps, frame time p50 {s['frame_ms_p50']:.2f} ms "
           f"p99 {s['frame_ms_p99']:.2f} ms, lag {lag}, overruns {s['overruns']}, "
           f"dropped steps {s['dropped_steps']}; runs finished {session.finished}")
+    for path in session.saved:
+        print(f"wrote {path}")
+    if args.screenshot is not None:
+        print(f"wrote {args.screenshot}")
+    return 0
+
+
+def _play_device(args, window, name, reference) -> int:
+    from assistlab.trials.operator.device_play import DevicePlay
+    from assistlab.trials.operator.freeplay import plan_params
+
+    try:
+        session = DevicePlay(window, args.device_address, name, reference,
+                             lambda n: plan_params(n, args.theta, args.phase), mode=args.device_mode,
+                             max_frames=args.frames, out=args.out)
+        session.play()
+        if args.screenshot is not None:
+            window.save(args.screenshot)
+    finally:
+        window.close()
+    print(f"play: {session.frames} frames through {args.device} ({args.device_mode} mode); runs finished "
+          f"{session.finished}")
     for path in session.saved:
         print(f"wrote {path}")
     if args.screenshot is not None:
