@@ -18,7 +18,8 @@ the device tick) starts at the first valid command after the handshake (the
 world is held still before, state packets say tick 0), so that tick k is the
 person's step k as in process; the trial ends at the goal or the person's time
 limit (``STATUS_TRIAL_END``), on Stop, or when the host has been silent for
-``session_timeout`` (1 s); each ending writes the session's log
+``session_timeout`` (1 s); :meth:`Emulator.press_estop` (``SIGUSR1`` to
+``assistlab device emulate``; ``SIGUSR2`` releases it) is the e-stop button; each ending writes the session's log
 (``session-NNN.npz``: every tick's wall time, state, forces and status, the
 counts and the safety events) and frees the device for a new handshake.
 
@@ -104,6 +105,7 @@ class Emulator:
         # which must never sit between a packet's arrival and the tick that reads it
         self._person = make_person(0)
         self._stop = False
+        self.estop = False           # latched across sessions until cleared
 
     # -- packets ----------------------------------------------------------------
     def _send(self, data: bytes, addr) -> None:
@@ -244,10 +246,13 @@ class Emulator:
                 return
             self._send_state(self.tick, self.device.state(), (0.0, 0.0), (0.0, 0.0), P.STATUS_TRIAL_END)
             return
+        if self.estop != self.safety.estop:
+            (self.safety.press_estop if self.estop else self.safety.clear_estop)(now)
         dev = self.device
         x, y, vx, vy = dev.state()
         if not self.started:
-            self._send_state(0, (x, y, vx, vy), (0.0, 0.0), (0.0, 0.0), P.STATUS_TABLE_EMPTY)
+            self._send_state(0, (x, y, vx, vy), (0.0, 0.0), (0.0, 0.0),
+                             P.STATUS_TABLE_EMPTY | (P.STATUS_ESTOP if self.estop else 0))
             return
         k = self.tick
         hx, hy = dev.sense_human(*self.person.force(k, x, y, vx, vy))
@@ -336,6 +341,14 @@ class Emulator:
         finally:
             if self.peer is not None and self.ended is None:
                 self._end("emulator stopped", clock())
+
+    def press_estop(self) -> None:
+        """The e-stop button (safe from a signal handler or another thread): force zero at the next tick, latched."""
+        self.estop = True
+
+    def clear_estop(self) -> None:
+        """Release the e-stop; the force restarts only with the host's next valid table (or direct force)."""
+        self.estop = False
 
     def stop(self) -> None:
         """Ask :meth:`run` (in another thread) to return after its current tick."""

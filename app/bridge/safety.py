@@ -154,7 +154,10 @@ class Safety:
         self.last_rx = float(now)
 
     def arm(self, now: float) -> None:
-        """A new valid table covering the current tick, or a direct force: the command may act again."""
+        """A new valid table covering the current tick, or a direct force: the command may act again
+        (not while the e-stop is latched)."""
+        if self.estop:
+            return
         if not self.armed:
             self.counts.arms += 1
             self.events.append((float(now), "armed"))
@@ -167,6 +170,7 @@ class Safety:
 
     def press_estop(self, now: float) -> None:
         self.estop = True
+        self.armed = False
         self.events.append((float(now), "estop"))
 
     def clear_estop(self, now: float) -> None:

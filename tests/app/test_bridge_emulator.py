@@ -97,3 +97,34 @@ def test_the_handshake_refuses_another_dt_and_a_second_host(emulator):
     host.stop()
     drain(host, 0.05)
     host.close()
+
+
+def hold(client, seconds, rows):
+    """Drain while re-sending ``rows`` every 10 ms from the newest tick (as the host does)."""
+    states, tick = [], 0
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        client.send_table(tick, rows)
+        got = drain(client, 0.01)
+        states += got
+        tick = max([tick] + [s.tick for s in got])
+    return states
+
+
+def test_the_estop_zeroes_the_force_at_once_and_only_a_new_table_restarts_it(emulator):
+    client = DeviceClient(emulator.address)
+    client.connect()
+    pushing = [s for s in hold(client, 0.1, push_table()) if s.tick > 0]   # 50 N along +x wherever the handle is
+    assert pushing and pushing[-1].f_robot == (50.0, 0.0)
+    emulator.press_estop()
+    stopped = hold(client, 0.1, push_table())
+    first = next(i for i, s in enumerate(stopped) if s.status & P.STATUS_ESTOP)
+    assert all(s.f_robot == (0.0, 0.0) and s.status & P.STATUS_ESTOP for s in stopped[first:])   # zero at once, latched
+    emulator.clear_estop()
+    released = drain(client, 0.005)                  # released, but no new table yet: still zero
+    assert released and all(s.f_robot == (0.0, 0.0) for s in released if not s.status & P.STATUS_ESTOP)
+    assert hold(client, 0.1, push_table())[-1].f_robot == (50.0, 0.0)   # the next table re-arms it
+    assert emulator.safety.counts.estop_ticks > 0 and emulator.safety.counts.arms == 2
+    client.stop()
+    drain(client, 0.05)
+    client.close()

@@ -5,7 +5,8 @@ device (:mod:`assistlab.app.bridge.emulator`): the pymunk world at 1 kHz on the
 wall clock with a scripted person, speaking the bridge protocol
 (:mod:`assistlab.app.bridge.protocol`) on 127.0.0.1 unless ``--host`` says
 otherwise.  It prints ``listening on udp://HOST:PORT`` first (``--port 0``
-picks a free port), then one line per session event.
+picks a free port), then one line per session event.  ``kill -USR1 PID``
+presses its e-stop (latched), ``kill -USR2 PID`` releases it.
 
 ``assistlab device trial --device udp://HOST:PORT --controller C`` runs one
 trial through the device (:mod:`assistlab.trials.device_trial`), in table mode
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 from pathlib import Path
 
 import numpy as np
@@ -91,6 +93,9 @@ def _emulate(args) -> int:
     except OSError as exc:
         raise InputError(f"cannot bind udp://{args.host}:{args.port}: {exc.strerror}") from None
     host, port = emu.address
+    if hasattr(signal, "SIGUSR1"):   # the e-stop button: SIGUSR1 presses it, SIGUSR2 releases it
+        signal.signal(signal.SIGUSR1, lambda *_: emu.press_estop())
+        signal.signal(signal.SIGUSR2, lambda *_: emu.clear_estop())
     print(f"listening on udp://{host}:{port} (person {args.human}, seed {args.seed})", flush=True)
     try:
         emu.run(sessions=args.sessions)
