@@ -7,14 +7,16 @@ from pathlib import Path
 from assistlab.models.errors import InputError
 from assistlab.trials.cli.argtypes import WORKERS_PER_CPU, max_workers, worker_count
 from assistlab.trials.humans import profile_params
-from assistlab.trials.study.spec import load_study
+from assistlab.trials.study import library
 
 HELP = "run (or resume) a study: acquisition, practice and evaluation trials, into an output folder"
 
 
 def add_arguments(p):
-    p.add_argument("study", type=Path, help="the study file (TOML; see docs/reference/study-file.md)")
-    p.add_argument("--out", type=Path, required=True, help="output folder; re-run the same command to resume")
+    p.add_argument("study", nargs="?",
+                   help="the study file (TOML; see docs/reference/study-file.md) or the name of a built-in study (--list)")
+    p.add_argument("--list", action="store_true", help="name the studies shipped with assistlab, and stop")
+    p.add_argument("--out", type=Path, help="output folder (required to run); re-run the same command to resume")
     p.add_argument("--workers", type=worker_count, default=None,
                    help=f"local worker processes, at most {WORKERS_PER_CPU} per CPU ({max_workers()} here; default: 1)")
     p.add_argument("--scheduler", metavar="ADDRESS",
@@ -37,7 +39,15 @@ def run(args) -> int:
     from assistlab.trials.operator.participant import OperatorSessions
     from assistlab.trials.study.runner import run_study
 
-    study = load_study(args.study)
+    if args.list:
+        for name in library.names():
+            print(f"{name}: {library.describe(name)}")
+        return 0
+    if args.study is None:
+        raise InputError("give a study file or a built-in study's name (assistlab study --list)")
+    if args.out is None:
+        raise InputError("--out DIR is required: the folder the study writes (and resumes) into")
+    study = library.resolve(args.study)
     if args.scheduler and args.workers is not None:
         raise InputError("--workers and --scheduler: give one (the Dask cluster decides how many workers run)")
     if args.headless and not args.autopilot:
