@@ -111,16 +111,24 @@ class DeviceClient:
         return self.seq
 
     def connect(self, wait: float = 3.0) -> P.HelloAck:
-        """Handshake: send the hello every 50 ms until the device answers (at most ``wait`` s)."""
+        """Handshake: send the hello every 50 ms until the device accepts (at most ``wait`` s).
+
+        A device busy with another session is asked again until ``wait`` runs out (it may be
+        closing the last one); any other refusal raises at once.
+        """
         mode = P.MODE_TABLE if self.mode == "table" else P.MODE_DIRECT
         deadline = self.clock() + wait
         hello_seq = self._next()
+        busy = False
         while self.clock() < deadline:
             self._send(P.encode_hello(self.token, hello_seq, self.dt, self.force_max, self.timeout, mode))
             end = min(self.clock() + 0.05, deadline)
             while self.clock() < end:
                 for pkt, _ in self._packets(0.005):
                     if isinstance(pkt, P.HelloAck) and pkt.token == self.token:
+                        if pkt.result == P.HELLO_BUSY:
+                            busy = True       # the device may be closing its last session: ask again
+                            continue
                         if pkt.result != P.HELLO_OK:
                             raise InputError(f"device udp://{self.address[0]}:{self.address[1]} refused the "
                                              f"session: {HELLO_REASONS.get(pkt.result, pkt.result)}")
@@ -128,6 +136,9 @@ class DeviceClient:
                         self._device_seq = pkt.seq
                         self._seen, self._span = {pkt.seq}, 1
                         return pkt
+        if busy:
+            raise InputError(f"device udp://{self.address[0]}:{self.address[1]} refused the session: "
+                             f"{HELLO_REASONS[P.HELLO_BUSY]} (waited {wait:g} s)")
         raise InputError(f"no device answers at udp://{self.address[0]}:{self.address[1]} (waited {wait:g} s)")
 
     def _packets(self, wait: float = 0.0):
@@ -188,8 +199,11 @@ class DeviceClient:
     def send_force(self, tick: int, force) -> None:
         self._send(P.encode_force(self.token, self._next(), tick, force))
 
-    def stop(self, reason: int = 0) -> None:
-        self._send(P.encode_stop(self.token, self._next(), reason))
+    def stop(self, reason: int = 0, copies: int = 3) -> None:
+        """End the session; sent ``copies`` times (each its own seq): a lost Stop would hold the
+        device for its session timeout."""
+        for _ in range(copies):
+            self._send(P.encode_stop(self.token, self._next(), reason))
 
     def close(self) -> None:
         self.sock.close()

@@ -92,7 +92,7 @@ def test_the_handshake_refuses_another_dt_and_a_second_host(emulator):
     host.connect()
     second = DeviceClient(emulator.address)
     with pytest.raises(InputError, match="busy with another session"):
-        second.connect(wait=2.0)
+        second.connect(wait=0.5)
     second.close()
     host.stop()
     drain(host, 0.05)

@@ -11,9 +11,11 @@ person's intention are divided by the same trial's in process (``run_trial``).
 Target (issue 17): table mode within 5 % of in process at 20 ms and 5 % loss;
 direct mode is reported without a target.  Round trip: host packet sent ->
 first state acknowledging it (includes the wait for the device's next tick,
-up to 1 ms).  Jitter: gaps between the emulator's ticks on the wall clock, and
-each tick's lateness against ``t0 + k dt``; watchdog trips per trial are
+up to 1 ms).  Jitter: gaps between the emulator's ticks on the wall clock (a late
+tick is run at once, so a stall shows as one long gap and then short ones); watchdog trips per trial are
 reported too, since on a loaded machine a stalled host trips the 20 ms watchdog.
+One more table-mode trial at 20 ms and 5 % loss uses ``phase = "hmm"`` (the plan
+moves with the estimated phase), against the same phase-aware trial in process.
 """
 
 from __future__ import annotations
@@ -50,55 +52,62 @@ def _effort(fh) -> float:
     return float(np.linalg.norm(fh[:-1], axis=1).mean())
 
 
+def _through(emu, ref, mode, faults, params, intended):
+    """One trial through the bridge: (effort, intent error, watchdog trips, link) from the emulator's log."""
+    proxy = FaultProxy(emu.address, seed=SEED, **faults) if faults else None
+    try:
+        result = run_device_trial(CONTROLLER, address=proxy.address if proxy else emu.address, reference=ref,
+                                  mode=mode, controller_params=params)
+        line = emu.wait_for("trial ended", 30)
+    finally:
+        if proxy is not None:
+            proxy.close()
+    d = np.load(emu.log_of(line))
+    info = json.loads(str(d["info"]))
+    trips = info["counts"]["watchdog_trips"] + info["counts"]["table_empty_trips"]
+    return _effort(d["force_human"]), _intent_rms(d["pos"], intended), trips, result.link, d
+
+
 def run(quick: bool = False) -> list[Row]:
     # here, not at the top: assistlab.trials.env imports gymnasium, an optional extra
     from assistlab.trials.env.defaults import default_reference
 
     ref = default_reference()
     limit = 4.0 if quick else None
-    inproc = run_trial(CONTROLLER, human="leader", reference=ref, seed=SEED, time_limit=limit)
     intended = trial_person("leader", Track(), SEED, DT, None, limit)[0].intended_pos
-    base_effort = _effort(inproc.log["force_human"])
-    base_intent = _intent_rms(inproc.log["pos"], intended)
+    base = {}
+    for key, params in (("time", {}), ("hmm", {"phase": "hmm"})):
+        inproc = run_trial(CONTROLLER, human="leader", reference=ref, seed=SEED, time_limit=limit,
+                           controller_params=params)
+        base[key] = (_effort(inproc.log["force_human"]), _intent_rms(inproc.log["pos"], intended))
     conditions = CONDITIONS[::3] if quick else CONDITIONS
-    rows, rtts, gaps, late = [], [], [], []
+    runs = [(mode, label, faults, "time") for mode in ("table", "direct") for label, faults in conditions]
+    runs.append(("table", CONDITIONS[-1][0], CONDITIONS[-1][1], "hmm"))    # the plan moving with the phase
+    rows, rtts, gaps = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         emu = EmulatorProcess(Path(tmp), *(["--time-limit", str(limit)] if limit else []))
         try:
-            for mode in ("table", "direct"):
-                for label, faults in conditions:
-                    proxy = FaultProxy(emu.address, seed=SEED, **faults) if faults else None
-                    try:
-                        result = run_device_trial(CONTROLLER, address=proxy.address if proxy else emu.address,
-                                                  reference=ref, mode=mode)
-                        line = emu.wait_for("trial ended", 30)
-                    finally:
-                        if proxy is not None:
-                            proxy.close()
-                    d = np.load(emu.log_of(line))
-                    info = json.loads(str(d["info"]))
-                    effort = _effort(d["force_human"]) / base_effort
-                    intent = _intent_rms(d["pos"], intended) / base_intent
-                    trips = info["counts"]["watchdog_trips"] + info["counts"]["table_empty_trips"]
-                    if faults is None:
-                        rtts += [result.link["rtt_p50"], result.link["rtt_p99"]]
-                        wall = d["wall"]
-                        gaps.append(np.diff(wall))
-                        lateness = (wall - wall[0]) - d["t"]
-                        late.append(lateness - lateness.min())
-                    ok = abs(effort - 1.0) <= TARGET_TABLE if (mode == "table" and label.endswith("loss")) else None
-                    target = f"within {TARGET_TABLE:.0%} of 1" if ok is not None else ""
-                    rows.append(Row(f"{mode} {label}: effort / in process", effort, "", target, ok))
-                    rows.append(Row(f"{mode} {label}: intent error / in process", intent, ""))
-                    rows.append(Row(f"{mode} {label}: watchdog trips", float(trips), "trips"))
+            for mode, label, faults, phase in runs:
+                params = {} if phase == "time" else {"phase": phase}
+                eff, intent, trips, link, d = _through(emu, ref, mode, faults, params, intended)
+                effort = eff / base[phase][0]
+                intent = intent / base[phase][1]
+                if faults is None:
+                    rtts += [link["rtt_p50"], link["rtt_p99"]] if mode == "table" else []
+                    gaps.append(np.diff(d["wall"]))
+                ok = abs(effort - 1.0) <= TARGET_TABLE if (mode == "table" and label.endswith("loss")) else None
+                target = f"within {TARGET_TABLE:.0%} of 1" if ok is not None else ""
+                name = f"{mode}{'' if phase == 'time' else ' phase ' + phase} {label}"
+                rows.append(Row(f"{name}: effort / in process", effort, "", target, ok))
+                rows.append(Row(f"{name}: intent error / in process", intent, ""))
+                rows.append(Row(f"{name}: watchdog trips", float(trips), "trips"))
         finally:
             emu.stop()
     g = np.concatenate(gaps) * 1e3
-    lt = np.concatenate(late) * 1e3
-    rows[:0] = [Row("loopback RTT p50 (table mode, median of trials)", float(np.median(rtts[0::2])) * 1e3, "ms"),
-                Row("loopback RTT p99 (table mode, median of trials)", float(np.median(rtts[1::2])) * 1e3, "ms"),
+    rows[:0] = [Row("loopback RTT p50 (table mode)", float(rtts[0]) * 1e3, "ms"),
+                Row("loopback RTT p99 (table mode)", float(rtts[1]) * 1e3, "ms"),
                 Row("emulator tick gap p50", float(np.percentile(g, 50)), "ms"),
                 Row("emulator tick gap p99", float(np.percentile(g, 99)), "ms"),
                 Row("emulator tick gap max", float(g.max()), "ms"),
-                Row("emulator tick lateness p99", float(np.percentile(lt, 99)), "ms")]
+                Row("emulator tick gaps over 2 ms", float(np.mean(g > 2.0)) * 100, "%")]
     return rows
