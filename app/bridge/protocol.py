@@ -79,7 +79,7 @@ in bytes; ``tests/app/test_bridge_protocol.py`` checks them against the code)::
         double   force[2];   /* 24  robot force to apply from now on, N */
     };
 
-    /* host -> device: end the session, force to zero now: 24 bytes */
+    /* host -> device: end the session (sent 3 times, each its own seq), force ramps to zero: 24 bytes */
     struct Stop {
         struct Header h;     /*  0  kind 6 */
         uint32_t reason;     /* 16  0 trial over, 1 operator, 2 error */
