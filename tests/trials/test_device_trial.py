@@ -116,16 +116,18 @@ def test_sigkill_of_the_host_brings_the_force_to_zero_within_timeout_plus_ramp(e
     log, info = device_log(emulator, emulator.wait_for("trial ended", 15))
     assert "host lost" in info["ended"]
     wall, fr = log["wall"], np.linalg.norm(log["force_robot"], axis=1)
-    assert info["last_rx"] <= killed_at
     assert np.any(fr[wall < killed_at] > 1.0)                 # it was pushing
-    deadline = info["last_rx"] + WATCHDOG_TIMEOUT + RAMP_TIME
+    # the device can only time its last packet's arrival: a packet sent before the kill but read
+    # after it (the emulator stalled) counts, so the deadline is the later of the two
+    deadline = max(info["last_rx"], killed_at) + WATCHDOG_TIMEOUT + RAMP_TIME
     after = wall >= deadline
     assert after.sum() > 500                                  # the log went on for a while after
     assert np.all(fr[after] == 0.0)
-    assert np.all(fr[wall >= killed_at + WATCHDOG_TIMEOUT + RAMP_TIME] == 0.0)
     ramp = (wall > info["last_rx"] + WATCHDOG_TIMEOUT) & ~after
     assert np.all(np.diff(fr[ramp]) <= 1e-12)                 # down, never up
     gaps = np.diff(wall)
-    print(f"last packet {1e3 * (killed_at - info['last_rx']):.1f} ms before the kill; force zero "
-          f"{1e3 * (wall[np.argmax(after)] - info['last_rx']):.1f} ms after it; emulator tick gaps p50 "
+    last_push = wall[np.flatnonzero(fr > 0.0)[-1]]            # the last tick with a nonzero force
+    print(f"last packet read {1e3 * (killed_at - info['last_rx']):.1f} ms before the kill; last nonzero force "
+          f"{1e3 * (last_push - info['last_rx']):.1f} ms after it (timeout + ramp = "
+          f"{1e3 * (WATCHDOG_TIMEOUT + RAMP_TIME):g} ms); emulator tick gaps p50 "
           f"{1e3 * np.median(gaps):.2f} ms p99 {1e3 * np.percentile(gaps, 99):.2f} ms max {1e3 * gaps.max():.1f} ms")
