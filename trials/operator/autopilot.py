@@ -18,6 +18,7 @@ from assistlab.app.track import Track
 from assistlab.app.world import DT
 from assistlab.models.errors import InputError
 from assistlab.trials.humans import intended_trajectory, make_human, profile_params
+from assistlab.trials.study.questionnaires import AUTOPILOT_ANSWERS, HELPFULNESS, TLX
 
 
 def _pygame():
@@ -37,17 +38,33 @@ class ScreenAutopilot:
         The 1-7 rating it gives (None: it skips the question).
     """
 
-    def __init__(self, rating: int | None = 5):
+    def __init__(self, rating: int | None = 5, answers: dict | None = None):
         if rating is not None and not (isinstance(rating, int) and 1 <= rating <= 7):
             raise InputError(f"autopilot rating must be an integer 1-7 or None, got {rating!r}")
         self.rating = rating
+        #: questionnaire item -> the value it answers (a click on the scale's mark, then Return)
+        self.answers = dict(AUTOPILOT_ANSWERS, **(answers or {}))
+        self._items = {item.key: item for item in (*TLX, HELPFULNESS)}
+        self._clicked = None
 
     def reset(self) -> None:
         pass
 
     def post(self, phase: str, k: int, view) -> None:
-        """Post this frame's events for ``phase`` (``trial``, ``instructions``, ``rating``, ...)."""
+        """Post this frame's events for ``phase`` (``trial``, ``instructions``, ``rating``, ``questionnaire:ITEM``, ...)."""
         pg = _pygame()
+        if phase.startswith("questionnaire:"):
+            # a click on the answer's mark through the mouse, on the next frame Return
+            if self._clicked != phase:
+                item = self._items[phase.split(":", 1)[1]]
+                x = item.x_of(self.answers[item.key], view.size[0])
+                pg.event.post(pg.event.Event(pg.MOUSEBUTTONDOWN, pos=(x, view.size[1] // 2), button=1))
+                self._clicked = phase
+            else:
+                pg.event.post(pg.event.Event(pg.KEYDOWN, key=pg.K_RETURN, mod=0, unicode="\r"))
+                self._clicked = None
+            return
+        self._clicked = None
         if phase in ("instructions", "feedback") or (phase == "rating" and self.rating is None):
             pg.event.post(pg.event.Event(pg.KEYDOWN, key=pg.K_SPACE, mod=0, unicode=" "))
         elif phase == "rating":

@@ -17,6 +17,7 @@ from pathlib import Path
 from assistlab.app.window import NO_DISPLAY, no_display
 from assistlab.models.errors import InputError
 from assistlab.models.reference import Reference
+from assistlab.trials.operator import questionnaire
 from assistlab.trials.study.runner import (
     acquire,
     check_conditions,
@@ -116,9 +117,21 @@ class OperatorSession:
                 runner=lambda spec, ref: self.run(spec, ref, total))
         check_conditions(study, index, out)
         ref = str(participant_dir(out, study.participants[index].id) / "reference.npz")
+        specs = [s for s in plan_evaluation(study, index) if s.phase == "evaluation"]
+        block_end = {spec.path: block for block, spec in questionnaire.blocks(specs)}
+        answers = questionnaire.QuestionnaireFile(out / questionnaire.FILE)
+        answered = answers.answered()
         for spec in plan_evaluation(study, index):
             if spec.path not in finished:
                 take(self.run(spec, ref, total))
+            block = block_end.get(spec.path)
+            if block is not None and (spec.participant, block) not in answered:
+                # after the block's last trial (asked again on resume if it was missed)
+                got = questionnaire.ask(self._open(), questionnaire.items_for(spec.controller),
+                                        f"{spec.participant}: condition block {block + 1}")
+                if isinstance(got, str):
+                    raise KeyboardInterrupt     # Esc or a closed window: the finished trials are kept
+                answers.append(spec.participant, spec.condition, block, got)
 
 
 class OperatorSessions:

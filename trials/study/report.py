@@ -40,6 +40,7 @@ from assistlab.models.reference import Reference
 from assistlab.trials.figures import fig7
 from assistlab.trials.figures.study import LETTER, interval_plot, paired_lines
 from assistlab.trials.study import statistics as st
+from assistlab.trials.study.questionnaires import HELPFULNESS, TLX, read_questionnaires
 from assistlab.trials.study.results import read_rows
 from assistlab.trials.table import grid
 
@@ -219,6 +220,33 @@ def participant_fig7(out: Path, pid: str, path: Path, reference: Reference | Non
                      title=f"participant {pid}: gains of (a)-(d) on the final task model")
 
 
+def questionnaires_markdown(path: Path) -> str:
+    """The operator questionnaires section: per condition the mean of each item over its blocks, and the raw TLX."""
+    if not path.is_file():
+        return ""
+    rows = read_questionnaires(path)
+    if not rows:
+        return ""
+    keys = [i.key for i in TLX] + [HELPFULNESS.key]
+    by = defaultdict(lambda: defaultdict(list))
+    tlx = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        by[r["condition"]][r["item"]].append(r["value"])
+        if r["item"] in keys[:-1]:
+            tlx[r["condition"]][(r["participant"], r["block"])].append(r["value"])
+    md = ["", "## Operator questionnaires", "",
+          "Mean over the condition's blocks (n blocks). Raw NASA-TLX: the unweighted mean of the six subscales "
+          "(0-100; performance 0 = perfect); helpfulness 1-7 (assisted conditions). From questionnaires.csv.", "",
+          "| condition | n | raw TLX | " + " | ".join(k.replace("_", " ") for k in keys) + " |",
+          "|---|---|---|" + "---|" * len(keys)]
+    for cond in sorted(by):
+        scores = [np.mean(v) for v in tlx[cond].values() if len(v) == len(TLX)]
+        cells = [f"{np.mean(by[cond][k]):.3g}" if by[cond][k] else "" for k in keys]
+        raw = f"{np.mean(scores):.3g}" if scores else ""
+        md.append(f"| {cond} | {len(tlx[cond]) or len(by[cond][keys[-1]])} | {raw} | " + " | ".join(cells) + " |")
+    return "\n".join(md) + "\n"
+
+
 def fig7_participants(rows: list[dict]) -> list[str]:
     """Who gets a Fig. 7: every participant written out by id, and the first member of each population group."""
     first: dict = {}
@@ -258,7 +286,7 @@ def report(out, *, figures: bool = True, echo=print) -> dict:
     hyp_md = hypotheses_markdown(results)
     model_md, stats_csv = models_markdown(rows, models)
     atomic_write_text(out / "report.csv", csv_text)
-    atomic_write_text(out / "report.md", md + hyp_md + model_md)
+    atomic_write_text(out / "report.md", md + hyp_md + model_md + questionnaires_markdown(out / "questionnaires.csv"))
     echo(text)
     for r in results:
         if r.comparisons:

@@ -1,0 +1,131 @@
+"""Operator questionnaires: the items and ``questionnaires.csv`` (the screens: :mod:`assistlab.trials.operator.questionnaire`).
+
+Raw NASA-TLX (Hart & Staveland 1988; "raw TLX", the unweighted mean of the six
+subscales, Hart 2006, Proc. HFES 50): mental, physical and temporal demand,
+performance, effort and frustration, each 0-100 in steps of 5 (the 21 marks of
+the paper form; performance runs from 0 = perfect to 100 = failure, as on the
+form).  Then, for assisted conditions, how helpful the assistance was, 1-7.
+
+A block is a run of consecutive evaluation trials of one condition in the
+participant's order (:func:`blocks`).  ``questionnaires.csv`` holds
+``participant, condition, block, item, value``, one row per item, appended and fsynced.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+FILE = "questionnaires.csv"
+COLUMNS = ("participant", "condition", "block", "item", "value")
+#: left and right margins of the clickable scale, as fractions of the window width
+MARGIN = 0.1
+
+
+@dataclass(frozen=True)
+class Item:
+    """One question: ``key`` in the file, its title and question, anchors, range and step."""
+
+    key: str
+    title: str
+    question: str
+    low: str
+    high: str
+    lo: int = 0
+    hi: int = 100
+    step: int = 5
+
+    @property
+    def start(self) -> int:
+        """The mark's first position: the middle of the scale."""
+        return self.lo + ((self.hi - self.lo) // (2 * self.step)) * self.step
+
+    def clip(self, value: int) -> int:
+        value = self.lo + round((value - self.lo) / self.step) * self.step
+        return max(self.lo, min(self.hi, value))
+
+    def value_at(self, x: float, width: int) -> int:
+        """The value of a click at pixel column ``x`` of a window ``width`` px wide."""
+        u = (x - MARGIN * width) / ((1 - 2 * MARGIN) * width)
+        return self.clip(self.lo + u * (self.hi - self.lo))
+
+    def x_of(self, value: int, width: int) -> int:
+        """The pixel column of ``value`` on the scale (the inverse of :meth:`value_at`)."""
+        u = (value - self.lo) / (self.hi - self.lo)
+        return int(round((MARGIN + u * (1 - 2 * MARGIN)) * width))
+
+
+TLX = (
+    Item("mental_demand", "Mental demand", "How mentally demanding was the task?", "very low", "very high"),
+    Item("physical_demand", "Physical demand", "How physically demanding was the task?", "very low", "very high"),
+    Item("temporal_demand", "Temporal demand", "How hurried or rushed was the pace of the task?", "very low", "very high"),
+    Item("performance", "Performance", "How successful were you in accomplishing what you were asked to do?",
+         "perfect", "failure"),
+    Item("effort", "Effort", "How hard did you have to work to accomplish your level of performance?", "very low", "very high"),
+    Item("frustration", "Frustration", "How insecure, discouraged, irritated, stressed and annoyed were you?",
+         "very low", "very high"),
+)
+HELPFULNESS = Item("helpfulness", "Helpfulness", "How helpful was the assistance?", "not at all", "very", 1, 7, 1)
+#: what an autopilot answers (tests and headless runs): distinct values, so that a test can tell the items apart
+AUTOPILOT_ANSWERS = {"mental_demand": 35, "physical_demand": 60, "temporal_demand": 25, "performance": 15,
+                     "effort": 55, "frustration": 10, "helpfulness": 6}
+
+
+def items_for(controller: str) -> tuple[Item, ...]:
+    """The TLX, and the helpfulness item where the robot assisted."""
+    return TLX + (() if controller == "none" else (HELPFULNESS,))
+
+
+def blocks(specs) -> list[tuple[int, object]]:
+    """``(block index, last spec)`` of each run of consecutive same-condition evaluation trials, in order."""
+    out = []
+    for i, spec in enumerate(specs):
+        if i + 1 == len(specs) or specs[i + 1].condition != spec.condition:
+            out.append((len(out), spec))
+    return out
+
+
+class QuestionnaireFile:
+    """``questionnaires.csv``: rows appended whole and fsynced (as ``trials.csv``)."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        if not self.path.exists():
+            self._write(",".join(COLUMNS) + "\n")
+
+    def _write(self, text: str) -> None:
+        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        try:
+            os.write(fd, text.encode("utf-8"))
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+    def append(self, participant: str, condition: str, block: int, answers: dict) -> None:
+        """One block's answers, written in one append."""
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        for item, value in answers.items():
+            w.writerow([participant, condition, block, item, value])
+        self._write(buf.getvalue())
+
+    def rows(self) -> list[dict]:
+        return read_questionnaires(self.path)
+
+    def answered(self) -> set[tuple[str, int]]:
+        """``(participant, block)`` of the blocks already answered."""
+        return {(r["participant"], r["block"]) for r in self.rows()}
+
+
+def read_questionnaires(path) -> list[dict]:
+    """The rows of a ``questionnaires.csv`` (block and value as int); a row cut short by a crash is dropped."""
+    text = Path(path).read_text("utf-8")
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    rows = []
+    for r in csv.DictReader(io.StringIO(text, newline="")):
+        rows.append({**r, "block": int(r["block"]), "value": int(r["value"])})
+    return rows
