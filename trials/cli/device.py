@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 from pathlib import Path
 
@@ -42,6 +43,18 @@ from assistlab.trials.table import metrics_table
 HELP = "the device bridge: run the reference device emulator, or a headless trial through a device"
 
 
+def _positive(unit: str):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = float("nan")
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"must be a positive number of {unit}, got '{text}'")
+        return value
+    return parse
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     sub = p.add_subparsers(dest="device_verb", metavar="ACTION", parser_class=type(p))
     sub.required = True
@@ -54,7 +67,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     e.add_argument("--time-limit", type=positive_seconds, help="s (default: the person's duration + 15 s)")
     e.add_argument("--timeout", type=positive_seconds, default=WATCHDOG_TIMEOUT,
                    help=f"longest watchdog timeout, s (default {WATCHDOG_TIMEOUT:g})")
-    e.add_argument("--force-max", type=positive_seconds, default=ROBOT_FORCE_MAX,
+    e.add_argument("--force-max", type=_positive("N"), default=ROBOT_FORCE_MAX,
                    help=f"robot force limit (norm), N (default {ROBOT_FORCE_MAX:g})")
     e.add_argument("--log", type=Path, help="folder for the session logs (session-NNN.npz)")
     e.add_argument("--sessions", type=positive_int, help="exit after this many sessions (default: run until Ctrl-C)")
@@ -65,7 +78,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     t.add_argument("--phase", choices=("time", "hmm", "path"), default="time")
     t.add_argument("--feedforward", action="store_true")
     t.add_argument("--mode", choices=("table", "direct"), default="table")
-    t.add_argument("--rate", type=positive_seconds, default=TABLE_RATE, help=f"table re-sends, Hz (default {TABLE_RATE:g})")
+    t.add_argument("--rate", type=_positive("Hz"), default=TABLE_RATE, help=f"table re-sends, Hz (default {TABLE_RATE:g})")
     t.add_argument("--wait", type=positive_seconds, default=3.0, help="s to wait for the device's answer (default 3)")
     t.add_argument("--out", type=Path, default=Path("device-trial-out"))
 

@@ -48,3 +48,10 @@ def test_emulate_refuses_a_port_in_use_and_an_unknown_person(capsys):
     assert "unknown human profile 'leadr'" in one_line(capsys)
     assert main(["device", "emulate", "--port", "70000"]) == 2
     assert "--port must be 0-65535" in one_line(capsys)
+
+
+def test_force_limit_and_rate_must_be_positive(capsys):
+    assert main(["device", "emulate", "--force-max", "-3"]) == 2
+    assert "--force-max: must be a positive number of N, got '-3'" in one_line(capsys)
+    assert main(["device", "trial", "--device", "udp://127.0.0.1:9", "--rate", "0"]) == 2
+    assert "--rate: must be a positive number of Hz, got '0'" in one_line(capsys)
