@@ -48,7 +48,8 @@ class DeviceTrialResult:
     Attributes
     ----------
     log : dict
-        ``t, pos, vel, force_human, force_robot, status`` of the ticks received; assisted trials
+        ``t, pos, vel, force_human, force_robot, status`` (and in table mode ``table_margin``, ticks)
+        of the ticks received; assisted trials
         add ``ref_mean``, ``gains`` (and ``phase``, ``phase_rate``) as the host's plugin computed them.
     metrics : dict
     info : dict
@@ -118,6 +119,8 @@ def run_device_trial(controller="none", *, address, reference: Reference | None 
     table = np.array([rows[k] for k in ticks]).reshape(-1, 10)
     log = {"t": ticks * dt, "pos": table[:, 0:2], "vel": table[:, 2:4], "force_human": table[:, 4:6],
            "force_robot": table[:, 6:8], "status": table[:, 8].astype(np.uint32)}
+    if mode == "table":
+        log["table_margin"] = table[:, 9].astype(np.int64)   # ticks of plan the device held beyond this one
     n = int(ticks[-1]) + 1 if len(ticks) else 0
     applied = ctrl.applied(n) if n else {}
     for key, value in applied.items():
@@ -166,7 +169,7 @@ def _session(client: DeviceClient, planner: TablePlanner, mode: str, period: flo
             prev = seqs.get(s.tick)
             if prev is None or ((s.seq - prev) & 0xFFFFFFFF) < 1 << 31:   # the newest packet of a tick wins
                 seqs[s.tick] = s.seq        # (tick 0 repeats until the trial starts)
-                rows[s.tick] = (*s.pos, *s.vel, *s.f_human, *s.f_robot, s.status, 0)
+                rows[s.tick] = (*s.pos, *s.vel, *s.f_human, *s.f_robot, s.status, s.table_end - s.tick)
             if latest is not None and s.tick <= latest.tick:
                 continue       # late (reordered): logged, but the control moved on
             f = planner.observe(s.tick, *s.pos, *s.vel)

@@ -15,7 +15,9 @@ up to 1 ms).  Jitter: gaps between the emulator's ticks on the wall clock (a lat
 tick is run at once, so a stall shows as one long gap and then short ones); watchdog trips per trial are
 reported too, since on a loaded machine a stalled host trips the 20 ms watchdog.
 One more table-mode trial at 20 ms and 5 % loss uses ``phase = "hmm"`` (the plan
-moves with the estimated phase), against the same phase-aware trial in process.
+moves with the estimated phase), against the same phase-aware trial in process;
+and one re-sends the table at 200 Hz instead of 100 Hz: at 100 Hz one lost table
+leaves the device 20 ms (plus jitter) without a packet, which trips the 20 ms watchdog.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ from assistlab.app.bridge.process import EmulatorProcess
 from assistlab.app.track import Track
 from assistlab.app.world import DT
 from assistlab.trials.benchmarks import Row
-from assistlab.trials.device_trial import run_device_trial
+from assistlab.trials.device_trial import TABLE_RATE, run_device_trial
 from assistlab.trials.loop import run_trial, trial_person
 
 TITLE = "device bridge: loopback RTT, 1 kHz jitter, effort through the bridge vs in process (delay, loss)"
@@ -52,12 +54,12 @@ def _effort(fh) -> float:
     return float(np.linalg.norm(fh[:-1], axis=1).mean())
 
 
-def _through(emu, ref, mode, faults, params, intended):
+def _through(emu, ref, mode, faults, params, intended, rate=TABLE_RATE):
     """One trial through the bridge: (effort, intent error, watchdog trips, link) from the emulator's log."""
     proxy = FaultProxy(emu.address, seed=SEED, **faults) if faults else None
     try:
         result = run_device_trial(CONTROLLER, address=proxy.address if proxy else emu.address, reference=ref,
-                                  mode=mode, controller_params=params)
+                                  mode=mode, controller_params=params, rate=rate)
         line = emu.wait_for("trial ended", 30)
     finally:
         if proxy is not None:
@@ -81,15 +83,16 @@ def run(quick: bool = False) -> list[Row]:
                            controller_params=params)
         base[key] = (_effort(inproc.log["force_human"]), _intent_rms(inproc.log["pos"], intended))
     conditions = CONDITIONS[::3] if quick else CONDITIONS
-    runs = [(mode, label, faults, "time") for mode in ("table", "direct") for label, faults in conditions]
-    runs.append(("table", CONDITIONS[-1][0], CONDITIONS[-1][1], "hmm"))    # the plan moving with the phase
+    runs = [(mode, label, faults, "time", TABLE_RATE) for mode in ("table", "direct") for label, faults in conditions]
+    runs.append(("table", CONDITIONS[-1][0], CONDITIONS[-1][1], "hmm", TABLE_RATE))    # the plan moving with the phase
+    runs.append(("table", CONDITIONS[-1][0], CONDITIONS[-1][1], "time", 2 * TABLE_RATE))  # a lost table, then not silent
     rows, rtts, gaps = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         emu = EmulatorProcess(Path(tmp), *(["--time-limit", str(limit)] if limit else []))
         try:
-            for mode, label, faults, phase in runs:
+            for mode, label, faults, phase, rate in runs:
                 params = {} if phase == "time" else {"phase": phase}
-                eff, intent, trips, link, d = _through(emu, ref, mode, faults, params, intended)
+                eff, intent, trips, link, d = _through(emu, ref, mode, faults, params, intended, rate)
                 effort = eff / base[phase][0]
                 intent = intent / base[phase][1]
                 if faults is None:
@@ -97,7 +100,8 @@ def run(quick: bool = False) -> list[Row]:
                     gaps.append(np.diff(d["wall"]))
                 ok = abs(effort - 1.0) <= TARGET_TABLE if (mode == "table" and label.endswith("loss")) else None
                 target = f"within {TARGET_TABLE:.0%} of 1" if ok is not None else ""
-                name = f"{mode}{'' if phase == 'time' else ' phase ' + phase} {label}"
+                name = (f"{mode}{'' if phase == 'time' else ' phase ' + phase}"
+                        f"{'' if rate == TABLE_RATE else f' {rate:g} Hz'} {label}")
                 rows.append(Row(f"{name}: effort / in process", effort, "", target, ok))
                 rows.append(Row(f"{name}: intent error / in process", intent, ""))
                 rows.append(Row(f"{name}: watchdog trips", float(trips), "trips"))
