@@ -164,12 +164,15 @@ def test_bound_tends_to_the_closed_form_on_long_horizons():
     ratios = []
     for T in (2000, 6000, 20000):
         ref = refs.reference(T, 3e-3, np.sqrt(s))
-        ratios.append(controllers.admissible_theta(A, B, refs.DT, ref) * s)
-    assert all(r < -1 for r in ratios)
+        ratios.append(controllers.admissible_theta(A, B, refs.DT, ref, terminal="paper") * s)
+        # the DARE terminal cost is the infinite horizon already: its bound is the closed form at every T
+        assert controllers.admissible_theta(A, B, refs.DT, ref) * s == pytest.approx(-1.0, rel=1e-6)
+    assert all(r < -1 for r in ratios)       # the paper's finite horizons admit more
     assert ratios[0] < ratios[1] < ratios[2] < -1 / 1.1
     # the horizon argument truncates the reference: a shorter horizon admits more
     ref = refs.reference(6000, 3e-3, np.sqrt(s))
-    assert controllers.admissible_theta(A, B, refs.DT, ref, horizon=2000) == pytest.approx(ratios[0] / s, rel=1e-5)
+    assert controllers.admissible_theta(A, B, refs.DT, ref, horizon=2000, terminal="paper") == \
+        pytest.approx(ratios[0] / s, rel=1e-5)
 
 
 def test_no_force_variance_has_no_bound():
