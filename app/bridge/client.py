@@ -15,7 +15,10 @@ Table rows from a plan (the same numbers the in-process loop uses):
   100 Hz from those states) and sends the plan it would apply from the last
   update on, ``K`` and ``u_ff`` held, ``mean(k) = [p(tau_k), p'(tau_k) r]`` with
   ``tau_k = tau + r (k - k_update) dt``: the receding-horizon plan moves with the
-  estimated phase each time a table is sent.
+  estimated phase each time a table is sent.  The host sees each state a round
+  trip late and may miss some: an estimator update whose tick was lost waits for
+  the next received tick of the 100 Hz grid, and an estimator that observes the
+  force (from consecutive velocities) then uses the last received one.
 """
 
 from __future__ import annotations
