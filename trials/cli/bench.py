@@ -18,7 +18,7 @@ def add_arguments(p):
 def run(args) -> int:
     rows = []
     for area in args.only or AREAS:
-        module = importlib.import_module(f"assistlab.trials.benchmarks.{area}")
+        module = importlib.import_module(f"assistlab.trials.benchmarks.{area.replace('-', '_')}")
         print(f"[{area}] {module.TITLE} ...", flush=True)
         for row in module.run(quick=args.quick):
             status = "" if row.ok is None else ("ok" if row.ok else "MISSED")

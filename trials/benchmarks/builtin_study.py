@@ -1,0 +1,91 @@
+"""The built-in study risk-sensitivity (issue 15 item 3): is a full run within 10 minutes on 2 cores, with recordings?
+
+A full run is 1,128 trials (24 participants x (2 acquisition + 15 conditions x 3
+repetitions)) and 48 model fits: too long to run in a benchmark.  This runs a
+sample of it, as a user would (``assistlab study`` in a fresh interpreter, with
+recordings, ``--workers 2``): one adaptive and one optimal-control participant,
+every condition, one repetition (34 trials, 4 fits; ``--quick``: 2-s trials and 8
+states).  The CPU time of it and all its processes, per trial, times 1,128 trials
+over 2 cores is the wall time of the full run on an idle 2-core machine (an
+upper bound: the sample's share of acquisition, with its model fits, is larger
+than the full run's, 4 of 34 trials against 48 of 1,128).  The wall time of the
+sample and the load average are shown beside it: on a loaded machine the wall
+time says little.
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+import tomllib
+from pathlib import Path
+
+from assistlab.trials.benchmarks import Row
+from assistlab.trials.study import library
+
+TITLE = "Built-in study risk-sensitivity: a sample of it, and the full run's time on 2 cores"
+TARGET = 600.0          #: s, a full run with recordings on 2 cores
+CORES = 2
+
+
+def _toml(doc: dict) -> str:
+    """The sample's study file (the built-in's, rewritten: the same parser reads it)."""
+    def value(v):
+        if isinstance(v, dict):
+            return "{ " + ", ".join(f"{k} = {value(x)}" for k, x in v.items()) + " }"
+        if isinstance(v, list):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        if isinstance(v, str):
+            return '"' + v.replace('"', '\\"') + '"'
+        return repr(v)
+    out = []
+    for section, body in doc.items():
+        for table in body if isinstance(body, list) else [body]:
+            out.append(f"[[{section}]]" if isinstance(body, list) else f"[{section}]")
+            out += [f"{k} = {value(v)}" for k, v in table.items()]
+            out.append("")
+    return "\n".join(out)
+
+
+def run(quick: bool = False) -> list[Row]:
+    doc = tomllib.loads(library.path("risk-sensitivity").read_text())
+    full_participants = sum(p["n"] for p in doc["participants"])
+    full_trials = full_participants * (2 + len(doc["conditions"]) * doc["evaluation"]["repetitions"])
+    for entry in doc["participants"]:
+        entry["n"] = 1
+    doc["evaluation"]["repetitions"] = 1
+    if quick:
+        doc["evaluation"]["time_limit"] = 2.0
+        doc["acquisition"]["states"] = 8
+    sample = len(doc["participants"]) * (2 + len(doc["conditions"]))
+    with tempfile.TemporaryDirectory(prefix="assistlab-bench-builtin-") as tmp:
+        study = Path(tmp) / "sample.toml"
+        study.write_text(_toml(doc))
+        out = Path(tmp) / "out"
+        cmd = [sys.executable, "-m", "assistlab.trials.cli.main", "study", str(study), "--out", str(out),
+               "--workers", str(CORES)]
+        load0 = os.getloadavg()[0]
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        if proc.returncode != 0:
+            raise RuntimeError(f"{' '.join(cmd)} failed: {proc.stderr.strip()[-500:]}")
+        rows = sum(1 for _ in open(out / "trials.csv")) - 1
+        if rows != sample:
+            raise RuntimeError(f"{out}: {rows} trials, expected {sample}")
+    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    load = (load0 + os.getloadavg()[0]) / 2
+    estimate = cpu / sample * full_trials / CORES
+    return [
+        Row(f"sample ({sample} trials, recordings, --workers {CORES}): wall time (load average {load:.1f})", wall, "s"),
+        Row("sample: CPU time of all its processes", cpu, "s"),
+        Row("CPU time per trial (fits and start-up included)", cpu / sample, "s"),
+        Row(f"full run ({full_trials} trials) on {CORES} idle cores, estimated", estimate, "s",
+            f"<= {TARGET:.0f} s", None if quick else estimate <= TARGET),
+    ]
