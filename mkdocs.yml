@@ -33,6 +33,7 @@ nav:
           - assistlab.app: reference/api/app.md
           - assistlab.trials: reference/api/trials.md
           - assistlab.trials.study: reference/api/study.md
+          - assistlab.trials.operator: reference/api/operator.md
           - assistlab.trials.recording: reference/api/recording.md
           - assistlab.trials.env: reference/api/env.md
   - Explanation:
