@@ -255,7 +255,9 @@ def trial_properties(info: dict) -> tuple[dict, str]:
 # -- cached per reference: a study records many trials of one track and a few references --
 
 _CACHE: dict = {}
-_CACHE_SIZE = 16
+#: entries kept: a style per signal (16) plus the scene, digest and tube of a few tracks and references;
+#: fewer and they evict each other every trial (a 3 MB SHA-256 and ~20 chunks rebuilt per recording)
+_CACHE_SIZE = 64
 
 
 def cached(key, build):
