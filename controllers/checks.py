@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from assistlab.controllers import riccati
 from assistlab.controllers.registry import get
 from assistlab.controllers.synthetic import constant_reference, synthetic_reference
 from assistlab.models.reference import Reference
@@ -187,6 +188,10 @@ def check_solve_ocp(A, B, dt, controller: str, T: int = 50) -> Check:
 
     ref = short_reference(T, dt)
     c = get(controller).plan(A, B, dt, ref)
+    if c.theta_ < 0.0 and c.theta_ <= riccati.guaranteed_theta(c.R, c.sigma_eps_):
+        # the default risk can lie past R^-1 + theta Sigma_eps > 0, where the game has no
+        # convex reduction: check (c) at half of the closed-form bound instead
+        c = get(controller, theta=0.5 * riccati.guaranteed_theta(c.R, c.sigma_eps_)).plan(A, B, dt, ref)
     us, _, _, _ = _game_rollout(c, A, B, Z0)
     z0 = Z0 / np.abs(us).max()
     us, _, _, _ = _game_rollout(c, A, B, z0)
@@ -221,7 +226,7 @@ def check_solve_ocp(A, B, dt, controller: str, T: int = 50) -> Check:
                             print_summary=False)
     v = res.inputs[:, :-1].T
     u_ocp = np.einsum("ij,tjk,tk->ti", Rinv, np.array(R_eff[:-1]), v)
-    detail = "reduced game, R_eff = (R^-1 + theta Sigma_eps)^-1" if c.theta_ != 0.0 else ""
+    detail = f"reduced game at theta={c.theta_:.4g}, R_eff = (R^-1 + theta Sigma_eps)^-1" if c.theta_ != 0.0 else ""
     return Check(f"{c.name}: {T}-step inputs vs control.optimal.solve_ocp", _rel(us, u_ocp), 1e-4, detail)
 
 

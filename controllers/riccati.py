@@ -619,28 +619,50 @@ def _lambda_max_2x2(Rh, S) -> float:
     return float(np.max(0.5 * (m11 + m22) + np.hypot(0.5 * (m11 - m22), m12)))
 
 
-def bisect_bound(breaks, start: float, rtol: float = 1e-6, max_doublings: int = 200) -> float:
-    """The most negative theta for which ``breaks(theta)`` is False.
+def bisect_bound(breaks, start: float, rtol: float = 1e-6, grow: float = 1.25, checks: int = 16,
+                 max_steps: int = 4000) -> float:
+    """The edge of the interval ``[bound, start]`` of thetas for which ``breaks(theta)`` is False.
 
-    ``breaks`` is monotone (a theta that breaks down makes every more negative
-    theta break down, since Pi grows as W shrinks).  ``start < 0`` must not
-    break down.  Returns a theta that does not break down, within ``rtol`` of
-    the bound.
+    For the finite-horizon recursion ``breaks`` is monotone (a theta that
+    breaks down makes every more negative theta break down, since Pi grows as
+    W shrinks).  With the stationary (DARE) terminal cost it need not be: once
+    ``W = B (R^-1 + theta Sigma_eps) B'`` is indefinite the stationary problem
+    can have a solution at one theta and none at a less negative one.  So the
+    search grows by ``grow`` (not by doubling), and the interval found is then
+    checked at ``checks`` evenly spaced thetas; a hole moves the bound to its
+    edge.  ``start < 0`` must not break down.
+
+    Returns
+    -------
+    float
+        A theta that does not break down, within ``rtol`` of the bound, such
+        that the checked thetas between it and ``start`` do not either;
+        ``-inf`` if none breaks down.
     """
     if breaks(start):
         raise ValueError(f"start theta {start} breaks down")
-    good = start
-    bad = start * 2.0
-    for _ in range(max_doublings):
+
+    def edge(good, bad):
+        while abs(bad - good) > rtol * abs(good):
+            mid = 0.5 * (good + bad)
+            if breaks(mid):
+                bad = mid
+            else:
+                good = mid
+        return good
+
+    good, bad = start, start * grow
+    for _ in range(max_steps):
         if breaks(bad):
             break
-        good, bad = bad, bad * 2.0
+        good, bad = bad, bad * grow
     else:
         return -math.inf
-    while abs(bad - good) > rtol * abs(good):
-        mid = 0.5 * (good + bad)
-        if breaks(mid):
-            bad = mid
-        else:
-            good = mid
+    good = edge(good, bad)
+    for _ in range(checks):
+        grid = [start + (good - start) * i / (checks + 1) for i in range(1, checks + 1)]
+        hole = next((i for i, th in enumerate(grid) if breaks(th)), None)
+        if hole is None:
+            return good
+        good = edge(grid[hole - 1] if hole else start, grid[hole])
     return good
