@@ -61,6 +61,10 @@ def test_every_1khz_signal_reads_back_bit_exact(assisted, reference):
         "/signals/var/pos": var[:, :2], "/signals/var/vel": var[:, 2:], "/signals/var/force": fvar,
         "/signals/intent/pos": log["intent_pos"],
     }
+    for key, entity in (("phase", "/signals/phase"), ("phase_rate", "/signals/phase_rate"),
+                        ("true_phase", "/signals/phase/true")):
+        if key in log:   # (N,) -> one series
+            expected[entity] = log[key][:, None]
     assert sorted(e for e in chunks if e.startswith("/signals/")) == sorted(expected)
     for entity, want in expected.items():
         ticks, ns, values = signal_columns(chunks[entity])
@@ -106,8 +110,10 @@ def test_unassisted_trial_has_no_plan_signals(tmp_path):
     path = tmp_path / "none.rrd"
     result = run_trial("none", seed=1, record=Recorder(path))
     rec = read_recording(path)
-    assert sorted(rec.signals) == ["/signals/error", "/signals/force/human", "/signals/force/robot",
-                                   "/signals/intent/pos", "/signals/pos", "/signals/vel"]
+    optional = {"intent_pos": "/signals/intent/pos", "true_phase": "/signals/phase/true"}
+    assert sorted(rec.signals) == sorted(["/signals/error", "/signals/force/human", "/signals/force/robot",
+                                          "/signals/pos", "/signals/vel"]
+                                         + [e for k, e in optional.items() if k in result.log])
     assert "/world/reference/mean" not in rec.entities
     back = rec.trial_log()
     assert sorted(back) == sorted(result.log)
