@@ -158,8 +158,9 @@ def hypotheses_markdown(results: list[st.HypothesisResult]) -> str:
                       f"| {_num(c.diff, c.metric)} {_interval(c.diff_ci, c.metric)} | {c.dz:.2f} [{c.dz_ci[0]:.2f}, {c.dz_ci[1]:.2f}] "
                       f"| {_p(c.p)} | {_p(c.p_holm)} | {_p(c.p_lmm)} | {n80} |")
         lower = sum(c.diff < 0 and c.p_holm < st.ALPHA for c in r.comparisons)
+        higher = sum(c.diff > 0 and c.p_holm < st.ALPHA for c in r.comparisons)
         md += ["", f"**Verdict ({h.name}): {r.verdict}** ({lower} of {len(r.comparisons)} comparisons significantly lower "
-                   f"as expected at the {st.ALPHA:g} level after Holm"
+                   f"as expected, {higher} significantly higher, at the {st.ALPHA:g} level after Holm"
                    + (f"; not in this study: {len(r.missing)}" if r.missing else "") + ").", ""]
     return "\n".join(md) + "\n"
 

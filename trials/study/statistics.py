@@ -334,9 +334,10 @@ def test_hypothesis(rows: list[dict], hypothesis: Hypothesis, seed: int = 0,
     """Run a hypothesis's comparisons; Holm within the family; a one-line verdict.
 
     The verdict: ``supported`` when every comparison is below ``ALPHA`` after Holm and
-    in the expected direction (A lower); ``contradicted`` when any is significant the
-    other way; ``partly supported`` when some, not all, are significant as expected;
-    otherwise ``not shown``.  ``models`` caches the mixed model per metric (fitted here
+    in the expected direction (A lower); ``contradicted`` when some are significant the
+    other way and none as expected; ``mixed`` when some are significant each way;
+    ``partly supported`` when some, not all, are significant as expected and none the
+    other way; otherwise ``not shown``.  ``models`` caches the mixed model per metric (fitted here
     when missing, unless ``lmm`` is False); the verdict rests on the Wilcoxon tests.
     """
     models = {} if models is None else models
@@ -356,6 +357,8 @@ def test_hypothesis(rows: list[dict], hypothesis: Hypothesis, seed: int = 0,
     bad = [c for c in comps if c.p_holm < ALPHA and c.diff > 0]
     if not comps:
         verdict = "not tested (the study has none of its conditions)"
+    elif bad and good:
+        verdict = "mixed"
     elif bad:
         verdict = "contradicted"
     elif len(good) == len(comps) and not missing:

@@ -137,6 +137,9 @@ def test_a_known_effect_is_detected():
         assert c.diff_ci[0] < -0.4 < c.diff_ci[1] and c.dz < 0 and c.n_needed < 24
         assert c.lmm_estimate == pytest.approx(c.diff, abs=1e-6) and c.p_lmm < 0.05
     assert S.test_hypothesis(synthetic(5, effect=-0.4, noise=0.6), hyp, seed=1).verdict == "contradicted"
+    both = S.Hypothesis("Hy", "both ways", (("m", ("risk-averse", "novel"), ("lqr", "novel")),
+                                           ("m", ("lqr", "novel"), ("risk-averse", "novel"))))
+    assert S.test_hypothesis(synthetic(5, effect=0.4, noise=0.6), both, seed=1).verdict == "mixed"
 
 
 def test_no_effect_is_not_detected_in_most_seeds():
