@@ -106,10 +106,11 @@ def test_many_recorded_trials_leave_no_threads_or_memory_behind(tmp_path):
     assert read_recording(tmp_path / "49.rrd").complete
 
 
-def _record_in_fork(folder):
+def _record_in_fork(folder, conn):
     path = folder / "child.rrd"
     run_trial("none", seed=2, time_limit=0.2, record=Recorder(path))
-    return read_recording(path).complete
+    conn.send(read_recording(path).complete)
+    conn.close()
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="fork start method")
@@ -117,7 +118,20 @@ def test_a_forked_child_records_with_streams_of_its_own(tmp_path):
     """A child forked after the parent made its blueprint streams records through its own (the
     parent's cannot be flushed there), and the parent keeps recording after the child has gone."""
     run_trial("none", seed=1, time_limit=0.2, record=Recorder(tmp_path / "parent.rrd"))
-    with multiprocessing.get_context("fork").Pool(1) as pool:
-        assert pool.apply(_record_in_fork, (tmp_path,))
+    # a bare forked Process, not a Pool: Pool.terminate() can deadlock on its queue's lock in a
+    # worker forked from a process with threads (it hung once for 12 minutes here)
+    ctx = multiprocessing.get_context("fork")
+    parent_end, child_end = ctx.Pipe(duplex=False)
+    child = ctx.Process(target=_record_in_fork, args=(tmp_path, child_end))
+    child.start()
+    try:
+        assert parent_end.poll(120), "the forked child did not finish its recording within 120 s"
+        assert parent_end.recv()
+    finally:
+        child.join(10)
+        if child.is_alive():
+            child.kill()
+            child.join()
+    assert child.exitcode == 0
     run_trial("none", seed=3, time_limit=0.2, record=Recorder(tmp_path / "again.rrd"))
     assert read_recording(tmp_path / "again.rrd").complete
