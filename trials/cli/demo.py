@@ -23,6 +23,6 @@ def run(args) -> int:
 
     summary = run_demo(args.out, args.seed, record=not args.no_record, restart=args.restart)
     print(f"\ndemo: {summary['ran']} trials run ({summary['skipped']} already there) in "
-          f"{summary['seconds']:.1f} s -> {args.out}/ (trials.csv, report.md, fig7.png, "
+          f"{summary['seconds']:.1f} s -> {args.out}/ (trials.csv, report.md, fig7.png, paired.png, intervals.png, "
           f"participants/*/evaluation/*/trial.rrd; open one with `assistlab review`)")
     return 0

@@ -28,7 +28,7 @@ DEMO_STUDY = {
         {"name": "c+ff", "controller": "risk-averse", "params": {"feedforward": True}},
         {"name": "d+ff", "controller": "risk-seeking", "params": {"feedforward": True}},
     ],
-    # three repetitions per condition, so that the table's intervals and the box plots have spread
+    # three repetitions per condition, so that the table's intervals and the paired and interval figures have spread
     "evaluation": {"repetitions": 3, "order": "sequential"},
 }
 
