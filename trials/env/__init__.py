@@ -127,7 +127,9 @@ Vector environments
 ``gym.make_vec("assistlab.trials.env:assistlab/PTrack-v0", num_envs=n,
 vectorization_mode="sync" | "async")``; ``reset(seed=s)`` seeds sub-environment
 i with ``s + i`` (Gymnasium's rule), so sub-environment i runs ``run_trial``'s
-person of seed ``s + i``.
+person of seed ``s + i``.  Prefer ``"sync"``: a step at the default control
+period (~0.18 ms) is cheaper than Gymnasium's pipe round trip per async step
+(~0.45 ms), so async workers do not scale (0.84-0.94x for 2 on 2 cores).
 
 Example: the four baselines, one episode each
 ---------------------------------------------
