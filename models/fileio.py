@@ -166,6 +166,21 @@ def output_dir(path, *, keep_empty: bool = True):
         take_back()
 
 
+def durable_append(path, text: str) -> None:
+    """Append ``text`` (UTF-8) to ``path`` in one ``write`` and fsync it.
+
+    A results file grows a row at a time: one append per row, on disk before the call
+    returns, so a crash loses at most the row being written (its reader drops a torn
+    last line).
+    """
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        os.write(fd, text.encode("utf-8"))
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
 def atomic_write_text(path, text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     _atomic_replace(Path(path), lambda fh: fh.write(text.encode("utf-8")))

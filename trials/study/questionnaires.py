@@ -15,9 +15,10 @@ from __future__ import annotations
 
 import csv
 import io
-import os
 from dataclasses import dataclass
 from pathlib import Path
+
+from assistlab.models.fileio import durable_append
 
 FILE = "questionnaires.csv"
 COLUMNS = ("participant", "condition", "block", "item", "value")
@@ -97,12 +98,7 @@ class QuestionnaireFile:
             self._write(",".join(COLUMNS) + "\n")
 
     def _write(self, text: str) -> None:
-        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
-        try:
-            os.write(fd, text.encode("utf-8"))
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+        durable_append(self.path, text)
 
     def append(self, participant: str, condition: str, block: int, answers: dict) -> None:
         """One block's answers, written in one append."""

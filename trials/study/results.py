@@ -5,11 +5,11 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
 from dataclasses import fields
 from pathlib import Path
 
 from assistlab.models.errors import InputError
+from assistlab.models.fileio import durable_append
 from assistlab.trials.humans import HumanParams
 
 #: the fixed leading columns; the metrics follow in :data:`METRIC_COLUMNS` order
@@ -59,12 +59,7 @@ class ResultsFile:
                     fh.truncate(data.rfind(b"\n") + 1)
 
     def _write(self, text: str) -> None:
-        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
-        try:
-            os.write(fd, text.encode("utf-8"))
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+        durable_append(self.path, text)
 
     def append(self, row: dict) -> None:
         """Append one finished trial's row (keys of :data:`COLUMNS`; missing ones stay empty)."""
