@@ -4,12 +4,14 @@
 participant's acquisition (:mod:`assistlab.trials.env.build_reference`); the
 first call builds it in a child process (about 15 s on a laptop; the child
 imports the study runner, so this process never pays for hmmlearn) and writes it to
-``<cache>/<assistlab version>/default-reference.npz``; later calls, in any
+``<cache>/<assistlab version>-<code digest>/default-reference.npz``; later calls, in any
 process, read that file.  ``<cache>`` is ``$ASSISTLAB_CACHE_DIR`` if set, else
 the user's cache folder (``$XDG_CACHE_HOME/assistlab`` or ``~/.cache/assistlab``
 on Linux, ``~/Library/Caches/assistlab`` on macOS, ``%LOCALAPPDATA%\\assistlab``
-on Windows).  The cache is keyed by the installed version only: after changing
-the task-model code in a checkout, delete the folder.
+on Windows).  The cache is keyed by the installed version and a digest of the
+package's source files (everything the build runs: the world, the scripted person,
+the loop, the controllers, the fit), so a checkout whose code changed never reads a
+model built by other code.
 
 Several processes starting at once (the workers of an async vector
 environment) build it once: the builder holds a lock file (POSIX ``flock``; on
@@ -19,6 +21,8 @@ other systems each may build, and the atomic write keeps the file whole).
 from __future__ import annotations
 
 import contextlib
+import functools
+import hashlib
 import os
 import subprocess
 import sys
@@ -45,13 +49,25 @@ def cache_dir() -> Path:
     return base / "assistlab"
 
 
+@functools.lru_cache(maxsize=1)
+def code_digest() -> str:
+    """12 hex digits of BLAKE2b over the package's ``.py`` files (path and content)."""
+    root = Path(__file__).resolve().parents[2]     # the folder that holds app/, controllers/, ...
+    h = hashlib.blake2b(digest_size=6)
+    for package in ("app", "controllers", "models", "trials"):
+        for path in sorted((root / package).rglob("*.py")):
+            h.update(str(path.relative_to(root)).encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()
+
+
 def default_reference_path() -> Path:
-    """Where the default Reference is cached for the installed version."""
+    """Where the default Reference is cached for the installed version and code."""
     try:
         ver = version("assistlab")
     except PackageNotFoundError:   # running from a source tree that is not installed
         ver = "source"
-    return cache_dir() / ver / FILE_NAME
+    return cache_dir() / f"{ver}-{code_digest()}" / FILE_NAME
 
 
 @contextlib.contextmanager

@@ -7,7 +7,14 @@ from importlib.metadata import version
 import numpy as np
 
 from assistlab.trials.env import PTrackEnv
-from assistlab.trials.env.defaults import CACHE_ENV, FILE_NAME, cache_dir, default_reference, default_reference_path
+from assistlab.trials.env.defaults import (
+    CACHE_ENV,
+    FILE_NAME,
+    cache_dir,
+    code_digest,
+    default_reference,
+    default_reference_path,
+)
 
 
 def test_cache_folder(monkeypatch, tmp_path):
@@ -15,7 +22,24 @@ def test_cache_folder(monkeypatch, tmp_path):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     assert cache_dir() == tmp_path / "xdg" / "assistlab"
     monkeypatch.setenv(CACHE_ENV, str(tmp_path / "mine"))
-    assert default_reference_path() == tmp_path / "mine" / version("assistlab") / FILE_NAME
+    assert default_reference_path() == tmp_path / "mine" / f"{version('assistlab')}-{code_digest()}" / FILE_NAME
+
+
+def test_the_cache_key_follows_the_source_files():
+    """The digest is over every .py file of the four packages: recomputed by hand here."""
+    import hashlib
+    from pathlib import Path
+
+    import assistlab.trials.env.defaults as defaults
+
+    root = Path(defaults.__file__).resolve().parents[2]
+    h = hashlib.blake2b(digest_size=6)
+    files = [p for pkg in ("app", "controllers", "models", "trials") for p in sorted((root / pkg).rglob("*.py"))]
+    assert any(p.name == "task_model.py" for p in files) and any(p.name == "loop.py" for p in files)
+    for path in files:
+        h.update(str(path.relative_to(root)).encode())
+        h.update(path.read_bytes())
+    assert code_digest() == h.hexdigest() and len(code_digest()) == 12
 
 
 def test_a_cached_model_is_read_not_rebuilt(monkeypatch, tmp_path, track_reference):
