@@ -213,6 +213,7 @@ class PhaseForce:
         dpos = phase_derivative(reference)
         self._px, self._py = reference.mean[:, 0].tolist(), reference.mean[:, 1].tolist()
         self._dx, self._dy = dpos[:, 0].tolist(), dpos[:, 1].tolist()
+        self._ref_arrays = (reference.mean[:, 0].copy(), reference.mean[:, 1].copy(), dpos[:, 0].copy(), dpos[:, 1].copy())
         self._T = reference.T
         self._observes_force = any(f.startswith("u_") for f in getattr(estimator, "observe", ()))
         self._a22 = (float(A[2, 2]), float(A[3, 3]))
@@ -263,6 +264,53 @@ class PhaseForce:
         g0, g1, g2, g3, g4, g5, g6, g7 = self._g
         return (-(g0 * ex + g1 * ey + g2 * evx + g3 * evy) - self._ff[0],
                 -(g4 * ex + g5 * ey + g6 * evx + g7 * evy) - self._ff[1])
+
+    def segment(self, k0: int, n: int, tau: float | None = None, rate: float | None = None):
+        """The plan the 1 kHz law applies at ticks ``k0 .. k0 + n - 1``: gains, reference and feed-forward rows.
+
+        By default from the estimator's last update on, exactly what :meth:`force`
+        applies at those ticks until the next update: ``K`` and ``f`` held, the
+        phase moving on at the rate, ``tau_k = tau_u + r (k - k_u) dt`` (``k_u``
+        the update's tick).  With ``tau`` and ``rate`` given: the plan from phase
+        ``tau`` at tick ``k0`` at that rate, ``K, f`` read from the tables there.
+
+        Parameters
+        ----------
+        k0 : int
+            First tick (1 kHz steps since the run started).
+        n : int
+            Number of ticks.
+        tau : float, optional
+            Phase at tick ``k0``, s of nominal time (with ``rate``).
+        rate : float, optional
+            ``dtau/dt`` (dimensionless, 1 = the demonstrated pace; with ``tau``).
+
+        Returns
+        -------
+        K : ndarray (n, 2, 4)
+            Feedback gains, rows ``[x, y, vx, vy]`` -> force, N/m and N s/m.
+        mean : ndarray (n, 4)
+            Reference ``[p(tau_k), p'(tau_k) r]``: m and m/s (``p`` read at the nearest 1 ms phase sample).
+        f : ndarray (n, 2)
+            Feed-forward, N (the force is ``-K (xi - mean) - f``).
+        """
+        if (tau is None) != (rate is None):
+            raise InputError("segment takes tau and rate together (or neither)")
+        if tau is None:
+            k_u, tau_u, r = self._k0, self._tau0, self._rate
+            K = np.broadcast_to(np.asarray(self._g, dtype=float).reshape(2, 4), (n, 2, 4)).copy()
+            f = np.broadcast_to(np.asarray(self._ff, dtype=float), (n, 2)).copy()
+        else:
+            k_u, tau_u, r = k0, float(tau), float(rate)
+            Kr, fr = self.tables.lookup(tau_u, r)
+            K = np.broadcast_to(Kr.reshape(2, 4), (n, 2, 4)).copy()
+            f = np.broadcast_to(fr, (n, 2)).copy()
+        k = np.arange(k0, k0 + n)
+        phase = tau_u + r * (k - k_u) * self.dt
+        i = np.clip((phase / self.dt + 0.5).astype(int), 0, self._T - 1)
+        ref = self._ref_arrays
+        mean = np.column_stack([ref[0][i], ref[1][i], ref[2][i] * r, ref[3][i] * r])
+        return K, mean, f
 
     def applied(self, n: int, pos: np.ndarray, dpos: np.ndarray) -> dict:
         """``phase, phase_rate (n,)``, ``ref_mean (n, 4)`` and ``gains (n, 2, 4)`` as applied over steps < n.

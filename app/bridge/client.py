@@ -235,8 +235,6 @@ class TablePlanner:
         self._ff = np.asarray(getattr(ctrl, "ff_", np.zeros((0, 2))), dtype=float)
         self._force = ctrl.loop_force()
         self._last_k = -1
-        if self.pf is not None:
-            self._ref = tuple(np.asarray(a, dtype=float) for a in (self.pf._px, self.pf._py, self.pf._dx, self.pf._dy))
 
     def observe(self, k: int, x: float, y: float, vx: float, vy: float):
         """State of tick k received (in order); returns the plugin's force for it (direct mode's command)."""
@@ -256,14 +254,8 @@ class TablePlanner:
             inside = k < self._ff.shape[0]
             out[inside, 12:14] = self._ff[k[inside]]
             return out
-        rate = pf._rate
-        tau = pf._tau0 + rate * (k - pf._k0) * pf.dt
-        i = np.clip((tau / pf.dt + 0.5).astype(int), 0, pf._T - 1)
-        px, py, dx, dy = self._ref
-        out[:, :8] = pf._g
-        out[:, 8] = px[i]
-        out[:, 9] = py[i]
-        out[:, 10] = dx[i] * rate
-        out[:, 11] = dy[i] * rate
-        out[:, 12:14] = pf._ff
+        K, mean, ff = pf.segment(k0, n)
+        out[:, :8] = K.reshape(n, 8)
+        out[:, 8:12] = mean
+        out[:, 12:14] = ff
         return out

@@ -84,3 +84,35 @@ def test_a_new_run_restarts_the_estimator_and_the_last_run_stays_loggable():
     log = ctrl.applied(500)
     assert log["phase"].shape == (500,) and log["gains"].shape == (500, 2, 4)
     assert ctrl.applied(5)["phase"].shape == (5,)
+
+
+def test_segment_is_what_the_loop_applies_until_the_next_update():
+    """``PhaseForce.segment`` (the bridge's table rows): -K (xi - mean) - f equals the 1 kHz law at every tick
+    up to the next estimator update, for states off the reference; with (tau, rate) given it reads the tables."""
+    ref = _moving_reference()
+    ctrl = controllers.get("b", phase="path", feedforward=True).plan(A, B, refs.DT, ref)
+    pf = ctrl.phase_force_
+    force = ctrl.loop_force()
+    rng = np.random.default_rng(3)
+    k = 0
+    for _ in range(45):                                                   # drive the estimator along the arc (k = 45: mid-update)
+        xi = ref.mean[min(int(k * 1.3), ref.T - 1)] + rng.normal(0, 1e-3, 4)
+        force(k, *xi)
+        k += 1
+    k_next = (k // phase_plan.UPDATE_EVERY + 1) * phase_plan.UPDATE_EVERY
+    n = k_next - k
+    K, mean, f = pf.segment(k, n)
+    assert K.shape == (n, 2, 4) and mean.shape == (n, 4) and f.shape == (n, 2)
+    for j in range(n):
+        xi = ref.mean[min(int((k + j) * 1.3), ref.T - 1)] + rng.normal(0, 1e-3, 4)
+        want = force(k + j, *xi)
+        got = -K[j] @ (xi - mean[j]) - f[j]
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    Kt, ft = pf.tables.lookup(0.7, 1.1)
+    K2, mean2, f2 = pf.segment(100, 5, tau=0.7, rate=1.1)
+    np.testing.assert_array_equal(K2[3].ravel(), Kt)
+    np.testing.assert_array_equal(f2[3], ft)
+    i = int((0.7 + 1.1 * 3 * refs.DT) / refs.DT + 0.5)
+    np.testing.assert_allclose(mean2[3], [*ref.mean[i, :2], *(ref.dpos[i] * 1.1)], rtol=1e-15)
+    with pytest.raises(InputError, match="tau and rate together"):
+        pf.segment(0, 3, tau=0.5)
