@@ -15,23 +15,42 @@ The trial log is the device's states as received (rows of lost state packets are
 missing: ``t`` says which ticks arrived); the device's own log is complete.  The
 device's limit counts are not sent over the wire: the metrics' saturation counts
 are zero here (the emulator's log holds them).
+
+Recording (``record=``, a :class:`assistlab.trials.recording.writer.Recorder`):
+the layout of an in-process trial (DESIGN.md sec. 3) on the device's ticks,
+``sim_time = tick dt``; a tick whose state never arrived is a row of NaN
+(``/signals/bridge/received`` says 0 there), so the recording's rows are the
+ticks ``0 .. N-1`` while the trial file keeps only the received ones.  The
+bridge's own signals (:data:`assistlab.trials.schema.BRIDGE_ARRAYS`), per
+tick as the host saw them when that tick's state arrived: ``/signals/bridge/rtt``
+(the newest round trip, s), ``/signals/bridge/packets`` (device packets lost and
+late so far), ``/signals/bridge/table_margin`` (ticks of plan the device held
+beyond the tick, table mode), ``/signals/bridge/watchdog`` (the watchdog, table-empty and
+ramping status bits, 0/1) and ``/signals/bridge/status`` (all status bits).
+Rows are written in chunks while the trial runs, ``FREEZE`` ticks behind the
+newest state (a state later than that is counted late and not logged); a device
+that falls silent ends the trial ``interrupted``, with what was recorded kept.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from assistlab import controllers
 from assistlab.app.bridge import protocol as P
 from assistlab.app.bridge.client import DeviceClient, TablePlanner
+from assistlab.app.bridge.safety import WATCHDOG_TIMEOUT
 from assistlab.app.device import LimitCounts
 from assistlab.app.track import Track
 from assistlab.app.world import DT, discrete_model
 from assistlab.models.errors import InputError
+from assistlab.models.fileio import atomic_savez, atomic_write_text
 from assistlab.models.reference import Reference
 from assistlab.trials.loop import GOAL_RADIUS, GOAL_SPEED
 from assistlab.trials.metrics import trial_metrics
@@ -39,6 +58,12 @@ from assistlab.trials.metrics import trial_metrics
 TABLE_RATE = 100.0      #: Hz, table re-sends
 SILENCE = 1.0           #: s without a state packet: the device is gone, the trial is interrupted
 FRAME_PERIOD = 1.0 / 60.0   #: s between ``on_frame`` calls (a window's frames)
+FREEZE = 200            #: ticks behind the newest state from which rows are final (recorded)
+
+# columns of the host's per-tick buffer (NaN: the tick's state never arrived)
+_X, _VX, _FH, _FR, _STATUS, _MARGIN, _RTT, _LOST, _LATE, _SEQ, _LATERAL = 0, 2, 4, 6, 8, 9, 10, 11, 12, 13, 14
+_WIDTH = 15
+_FLAGS = (P.STATUS_WATCHDOG, P.STATUS_TABLE_EMPTY, P.STATUS_RAMPING)
 
 
 @dataclass
@@ -66,11 +91,78 @@ class DeviceTrialResult:
     link: dict = field(default_factory=dict)
     complete: bool = True
 
+    def save(self, out_dir) -> Path:
+        """Write ``trial.npz``, ``metrics.json`` and ``link.json`` into ``out_dir`` (atomically)."""
+        out = Path(out_dir)
+        atomic_savez(out / "trial.npz", **self.log, info=np.array(json.dumps(self.info)))
+        atomic_write_text(out / "metrics.json", json.dumps(self.metrics, indent=2) + "\n")
+        atomic_write_text(out / "link.json", json.dumps(self.link, indent=2) + "\n")
+        return out
+
+
+class _Ticks:
+    """The device's states by tick as the host received them: a growing (ticks, _WIDTH) buffer, NaN where none."""
+
+    def __init__(self, track: Track):
+        self.track = track
+        self.buf = np.full((4096, _WIDTH), np.nan)
+        self.n = 0            # ticks 0 .. n-1 seen (the highest received + 1)
+        self.frozen = 0       # rows below are final (recorded)
+        self.received = 0
+
+    def put(self, s: P.State, rtt: float, lost: int, late: int) -> None:
+        k = s.tick
+        if k < self.frozen:
+            return            # later than FREEZE ticks: counted late by the client, not logged
+        if k >= self.buf.shape[0]:
+            grown = np.full((max(2 * self.buf.shape[0], k + 1), _WIDTH), np.nan)
+            grown[:self.n] = self.buf[:self.n]
+            self.buf = grown
+        row = self.buf[k]
+        if not math.isnan(row[_SEQ]):
+            if ((s.seq - int(row[_SEQ])) & 0xFFFFFFFF) >= 1 << 31:
+                return        # an older packet of a tick already held (tick 0 repeats until the trial starts)
+        else:
+            self.received += 1
+        row[:_LATERAL] = (*s.pos, *s.vel, *s.f_human, *s.f_robot, s.status,
+                          s.table_end - s.tick if s.table_end >= 0 else np.nan, rtt, lost, late, s.seq)
+        self.n = max(self.n, k + 1)
+
+    def freeze(self, k1: int) -> None:
+        """Rows below ``k1`` become final; their lateral error is projected (once)."""
+        k0 = self.frozen
+        if k1 <= k0:
+            return
+        rows = self.buf[k0:k1]
+        ok = ~np.isnan(rows[:, _SEQ])
+        if ok.any():
+            rows[ok, _LATERAL] = self.track.project(rows[ok, _X:_X + 2])[1]
+        self.frozen = k1
+
+    def ticks(self) -> np.ndarray:
+        return np.flatnonzero(~np.isnan(self.buf[:self.n, _SEQ]))
+
+    def dense(self, n: int, table: bool) -> dict:
+        """Per-tick arrays of ticks < n (frozen), NaN where no state arrived: a recorder's log."""
+        b = self.buf[:n]
+        status = b[:, _STATUS]
+        bits = np.nan_to_num(status).astype(np.uint32)
+        flags = np.column_stack([(bits & f) != 0 for f in _FLAGS]).astype(float)
+        flags[np.isnan(status)] = np.nan
+        log = {"t": np.arange(n) * DT, "pos": b[:, _X:_X + 2], "vel": b[:, _VX:_VX + 2],
+               "force_human": b[:, _FH:_FH + 2], "force_robot": b[:, _FR:_FR + 2], "lateral": b[:, _LATERAL],
+               "status": status, "bridge_rtt": b[:, _RTT], "bridge_packets": b[:, _LOST:_LATE + 1],
+               "bridge_watchdog": flags, "received": (~np.isnan(b[:, _SEQ])).astype(float)}
+        if table:
+            log["table_margin"] = b[:, _MARGIN]
+        return log
+
 
 def run_device_trial(controller="none", *, address, reference: Reference | None = None, mode: str = "table",
                      controller_params: dict | None = None, rate: float = TABLE_RATE, track: Track | None = None,
                      max_seconds: float = 120.0, clock=time.monotonic, on_state=None,
-                     connect_wait: float = 3.0, on_frame=None) -> DeviceTrialResult:
+                     connect_wait: float = 3.0, on_frame=None, record=None, info: dict | None = None,
+                     timeout: float = WATCHDOG_TIMEOUT) -> DeviceTrialResult:
     """Run one trial with the device at ``address`` (``(host, port)``).
 
     Parameters
@@ -90,8 +182,16 @@ def run_device_trial(controller="none", *, address, reference: Reference | None 
     connect_wait : float
         s to wait for the device's answer to the hello.
     on_frame : callable, optional
-        ``on_frame(latest_state or None, rows) -> bool``, every ``FRAME_PERIOD`` s (a window draws
-        and reads its keys); returning False ends the trial (``info["ended"] = "aborted"``).
+        ``on_frame(latest_state or None, received) -> bool`` (``received``: ticks received so far),
+        every ``FRAME_PERIOD`` s (a window draws and reads its keys); returning False ends the
+        trial (``info["ended"] = "aborted"``).
+    record : assistlab.trials.loop.Recorder, optional
+        Receives the per-tick log in chunks (module docstring); opened once the device accepted
+        the session.
+    info : dict, optional
+        Extra trial properties (participant, condition, ...) stored with the log and recording.
+    timeout : float
+        Watchdog timeout the hello asks for, s (the device enforces the lower of its own and this).
 
     Raises
     ------
@@ -106,43 +206,69 @@ def run_device_trial(controller="none", *, address, reference: Reference | None 
     ctrl = controllers.get(controller, **(controller_params or {})) if isinstance(controller, str) else controller
     if ctrl.needs_reference and reference is None:
         raise InputError(f"controller '{ctrl.name}' needs a reference (--reference REF.npz)")
+    if reference is not None and abs(reference.dt - dt) > 1e-12:
+        raise InputError(f"{reference.source}: dt={reference.dt} s, but the device runs at dt={dt} s")
     ctrl.plan(A, B, dt, reference)
     planner = TablePlanner(ctrl, dt)
-    client = DeviceClient(address, mode=mode, dt=dt)
+    client = DeviceClient(address, mode=mode, dt=dt, timeout=timeout)
+    ticks = _Ticks(track)
+    table = mode == "table"
+    info = dict(info or {}, controller=ctrl.name, theta=getattr(ctrl, "theta_", 0.0), human="device", mode=mode,
+                dt=dt, device=f"udp://{address[0]}:{address[1]}", table_rate=rate, session=f"{client.token:08x}")
     try:
-        ack = client.connect(wait=connect_wait)
-        rows, link, complete = _session(client, planner, mode, 1.0 / rate, max_seconds, clock, on_state, on_frame)
+        if record is not None:
+            # before the handshake: opening a recording takes up to a second, and a device whose
+            # host is silent that long after the handshake closes the session
+            record.begin(info, track, reference, ctrl)
+        try:
+            ack = client.connect(wait=connect_wait)
+        except BaseException:
+            if record is not None:   # nothing ran: no recording
+                record.end(ticks.dense(0, table), None, complete=False)
+                Path(record.path).unlink(missing_ok=True)
+            raise
+        info["device_limits"] = {"force_max": ack.force_max, "timeout": ack.timeout, "ramp": ack.ramp}
+        try:
+            link = _session(client, planner, ticks, mode, 1.0 / rate, max_seconds, clock, on_state, on_frame, record)
+        except BaseException:    # Ctrl-C included: the recording keeps what arrived, marked interrupted
+            client.stop(reason=2)
+            if record is not None:
+                ticks.freeze(ticks.n)
+                record.end(ticks.dense(ticks.n, table), None, complete=False)
+            raise
         client.stop()
     finally:
         client.close()
-    ticks = np.array(sorted(rows), dtype=int)
-    table = np.array([rows[k] for k in ticks]).reshape(-1, 10)
-    log = {"t": ticks * dt, "pos": table[:, 0:2], "vel": table[:, 2:4], "force_human": table[:, 4:6],
-           "force_robot": table[:, 6:8], "status": table[:, 8].astype(np.uint32)}
-    if mode == "table":
-        log["table_margin"] = table[:, 9].astype(np.int64)   # ticks of plan the device held beyond this one
-    n = int(ticks[-1]) + 1 if len(ticks) else 0
-    applied = ctrl.applied(n) if n else {}
-    for key, value in applied.items():
-        log[key] = np.asarray(value)[ticks]
     ended = link["ended"]
-    last = table[-1] if len(ticks) else None
+    complete = ended == "trial end"
+    n = ticks.n
+    ticks.freeze(n)
+    got = ticks.ticks()
+    b = ticks.buf[got]
+    log = {"t": got * dt, "pos": b[:, _X:_X + 2], "vel": b[:, _VX:_VX + 2], "force_human": b[:, _FH:_FH + 2],
+           "force_robot": b[:, _FR:_FR + 2], "status": b[:, _STATUS].astype(np.uint32)}
+    if table:
+        log["table_margin"] = np.nan_to_num(b[:, _MARGIN], nan=-1).astype(np.int64)   # ticks of plan held beyond
+    applied = {key: np.asarray(value) for key, value in (ctrl.applied(n) if n else {}).items()}
+    for key, value in applied.items():
+        # a plugin's record ends at the last tick it observed (a reordered last state was not): held
+        log[key] = value[np.minimum(got, len(value) - 1)]
+    last = b[-1] if len(got) else None
     reached = last is not None and bool(math.hypot(last[0] - track.goal[0], last[1] - track.goal[1]) < GOAL_RADIUS
                                         and math.hypot(last[2], last[3]) < GOAL_SPEED)
-    metrics = trial_metrics(log, track, dt, reached, LimitCounts()) if len(ticks) >= 2 else {}
-    info = {"controller": ctrl.name, "theta": getattr(ctrl, "theta_", 0.0), "mode": mode, "dt": dt,
-            "device": f"udp://{address[0]}:{address[1]}", "table_rate": rate,
-            "device_limits": {"force_max": ack.force_max, "timeout": ack.timeout, "ramp": ack.ramp}}
+    metrics = (trial_metrics(log, track, dt, reached, LimitCounts(), lateral=b[:, _LATERAL])
+               if len(got) >= 2 else {})
     info["ended"] = ended
+    if record is not None:
+        record.end(dict(ticks.dense(n, table), **applied), metrics if complete else None, complete=complete)
     return DeviceTrialResult(log=log, metrics=metrics, info=info, link=link, complete=complete)
 
 
-def _session(client: DeviceClient, planner: TablePlanner, mode: str, period: float, max_seconds: float,
-             clock, on_state, on_frame):
-    rows: dict[int, tuple] = {}
-    seqs: dict[int, int] = {}
+def _session(client: DeviceClient, planner: TablePlanner, ticks: _Ticks, mode: str, period: float,
+             max_seconds: float, clock, on_state, on_frame, record) -> dict:
     table = mode == "table"
     H = P.TABLE_ROWS
+    stats = client.stats
     if table:
         client.send_table(0, planner.rows(0, H))
     t0 = t_sent = t_heard = clock()
@@ -151,6 +277,7 @@ def _session(client: DeviceClient, planner: TablePlanner, mode: str, period: flo
     flagged = {"watchdog": 0, "table_empty": 0, "ramping": 0}
     ended = None
     t_frame = -FRAME_PERIOD
+    chunk = record.chunk_steps if record is not None else 0
     while ended is None:
         now = clock()
         if now - t0 > max_seconds:
@@ -166,10 +293,7 @@ def _session(client: DeviceClient, planner: TablePlanner, mode: str, period: flo
             if s.status & P.STATUS_TRIAL_END:
                 ended = "trial end"
                 break
-            prev = seqs.get(s.tick)
-            if prev is None or ((s.seq - prev) & 0xFFFFFFFF) < 1 << 31:   # the newest packet of a tick wins
-                seqs[s.tick] = s.seq        # (tick 0 repeats until the trial starts)
-                rows[s.tick] = (*s.pos, *s.vel, *s.f_human, *s.f_robot, s.status, s.table_end - s.tick)
+            ticks.put(s, stats.rtt[-1] if stats.rtt else np.nan, stats.lost, stats.late)
             if latest is not None and s.tick <= latest.tick:
                 continue       # late (reordered): logged, but the control moved on
             f = planner.observe(s.tick, *s.pos, *s.vel)
@@ -192,7 +316,7 @@ def _session(client: DeviceClient, planner: TablePlanner, mode: str, period: flo
             break
         if on_frame is not None and now - t_frame >= FRAME_PERIOD:
             t_frame = now
-            if on_frame(latest, rows) is False:
+            if on_frame(latest, ticks.received) is False:
                 ended = "aborted"
                 break
         if latest is None:
@@ -203,13 +327,17 @@ def _session(client: DeviceClient, planner: TablePlanner, mode: str, period: flo
                 t_sent = now
         elif force is not None:
             client.send_force(latest.tick, force)
-    st = client.stats
-    rtt = np.array(st.rtt) if st.rtt else np.array([np.nan])
-    link = {"states": st.states, "lost": st.lost, "late": st.late, "duplicates": st.duplicates,
-            "drops": dict(st.drops), "sent": st.sent,
+        if chunk and latest.tick - FREEZE >= ticks.frozen + chunk:
+            # right after a send: the device has a table's margin (128 ms) to ride out the write
+            k0, k1 = ticks.frozen, latest.tick - FREEZE
+            ticks.freeze(k1)
+            record.chunk(ticks.dense(k1, table), k0, k1)
+    rtt = np.array(stats.rtt) if stats.rtt else np.array([np.nan])
+    link = {"states": stats.states, "lost": stats.lost, "late": stats.late, "duplicates": stats.duplicates,
+            "drops": dict(stats.drops), "sent": stats.sent,
             "rtt_p50": float(np.nanpercentile(rtt, 50)), "rtt_p99": float(np.nanpercentile(rtt, 99)),
-            "rtt_samples": len(st.rtt), "table_margin_min": margin, "status_ticks": flagged, "ended": ended}
+            "rtt_samples": len(stats.rtt), "table_margin_min": margin, "status_ticks": flagged, "ended": ended}
     if ended == "silent":
         print(f"device trial interrupted: the device stopped answering for {SILENCE:g} s "
-              f"(kept {len(rows)} ticks)", flush=True)
-    return rows, link, ended == "trial end"
+              f"(kept {ticks.received} ticks{'; recording marked interrupted' if record is not None else ''})", flush=True)
+    return link

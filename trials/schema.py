@@ -79,6 +79,18 @@ REQUIRED = ("t", "pos", "vel", "force_human", "force_robot")
 #: ``cov`` (m^2, m^2/s^2) and force covariance ``force_cov`` (N^2), per step
 DERIVED = ("lateral", "state_var", "force_var")
 
+#: per-tick arrays of trials through the device bridge (:mod:`assistlab.trials.device_trial`), as the
+#: host saw each tick's state arrive; ``status`` and ``table_margin`` are in their trial files too,
+#: the rest only in recordings (read them from ``Recording.signals``, not ``trial_log()``)
+BRIDGE_ARRAYS = {a.key: a for a in (
+    TrialArray("status", (), "1", "the device's status bits (protocol STATUS_*)"),
+    TrialArray("table_margin", (), "ticks", "ticks of plan the device held beyond this tick (table mode)"),
+    TrialArray("bridge_rtt", (), "s", "the newest round trip (host packet -> first state acknowledging it)"),
+    TrialArray("bridge_packets", (2,), "packets", "device packets lost and late so far"),
+    TrialArray("bridge_watchdog", (3,), "1", "status bits watchdog, table empty, ramping (0/1)"),
+    TrialArray("received", (), "1", "1 where the tick's state arrived; 0 (other signals NaN) where it was lost"),
+)}
+
 #: entries of K (2, 4), flattened row-major (index 4 r + c), in gain/pos and gain/vel
 GAIN_POS = (0, 5, 1, 4)   # K[0,0], K[1,1], K[0,1], K[1,0]
 GAIN_VEL = (2, 7, 3, 6)   # K[0,2], K[1,3], K[0,3], K[1,2]
@@ -130,6 +142,12 @@ SIGNALS = {s.entity: s for s in (
     Signal("/signals/phase_rate", "phase_rate", None, ("estimated",), "1"),
     Signal("/signals/phase/true", "true_phase", None, ("true",), "s"),
     Signal("/signals/intent/pos", "intent_pos", None, ("x", "y"), "m"),
+    Signal("/signals/bridge/rtt", "bridge_rtt", None, ("rtt",), "s"),
+    Signal("/signals/bridge/packets", "bridge_packets", None, ("lost", "late"), "packets"),
+    Signal("/signals/bridge/table_margin", "table_margin", None, ("margin",), "ticks"),
+    Signal("/signals/bridge/watchdog", "bridge_watchdog", None, ("watchdog", "table empty", "ramping"), "1"),
+    Signal("/signals/bridge/status", "status", None, ("status",), "1"),
+    Signal("/signals/bridge/received", "received", None, ("received",), "1"),
 )}
 
 #: signals every recorded trial has; their common length is the trial's rows in the file

@@ -9,10 +9,13 @@ from __future__ import annotations
 
 import threading
 
+import numpy as np
 import pytest
 
 from assistlab.app.bridge.emulator import Emulator
 from assistlab.trials.device_trial import SILENCE, run_device_trial
+from assistlab.trials.recording.reader import read_recording
+from assistlab.trials.recording.writer import Recorder
 
 pytestmark = pytest.mark.slow
 
@@ -26,7 +29,7 @@ def emulator(port=0):
     return Emulator(lambda i: (Still(), 10**6), (0.0, 0.0), (1.0, 1.0), port=port)
 
 
-def test_a_restarted_device_interrupts_the_trial(capsys):
+def test_a_restarted_device_interrupts_the_trial(capsys, tmp_path):
     first = emulator()
     port = first.address[1]
     restarted = {}
@@ -40,11 +43,18 @@ def test_a_restarted_device_interrupts_the_trial(capsys):
 
     thread = threading.Thread(target=device_side, daemon=True)
     thread.start()
-    result = run_device_trial("none", address=("127.0.0.1", port), max_seconds=10.0)
+    path = tmp_path / "trial.rrd"
+    result = run_device_trial("none", address=("127.0.0.1", port), max_seconds=10.0,
+                              record=Recorder(path, chunk_steps=200))
     thread.join(10)
     assert not result.complete and result.info["ended"] == "silent"
     assert len(result.log["t"]) > 300                        # what arrived in the first second is kept
     assert restarted["emu"].drops["foreign"] > 0             # the new device never acted on the old session
     lines = [ln for ln in capsys.readouterr().out.splitlines() if "interrupted" in ln]
     assert lines == [f"device trial interrupted: the device stopped answering for {SILENCE:g} s "
-                     f"(kept {len(result.log['t'])} ticks)"]
+                     f"(kept {len(result.log['t'])} ticks; recording marked interrupted)"]
+    back = read_recording(path)          # closed properly, every tick that arrived, marked interrupted
+    assert back.status == "interrupted" and back.footer and not back.complete
+    ticks = (result.log["t"] / 1e-3).round().astype(int)
+    assert back.rows == ticks[-1] + 1
+    np.testing.assert_array_equal(back.trial_log()["pos"][ticks], result.log["pos"])

@@ -10,19 +10,17 @@ presses its e-stop (latched), ``kill -USR2 PID`` releases it.
 
 ``assistlab device trial --device udp://HOST:PORT --controller C`` runs one
 trial through the device (:mod:`assistlab.trials.device_trial`), in table mode
-(default) or direct mode, and writes ``trial.npz``, ``metrics.json`` and
-``link.json`` (round trip, lost and late packets, table margin, watchdog ticks).
+(default) or direct mode, and writes ``trial.npz``, ``metrics.json``,
+``link.json`` (round trip, lost and late packets, table margin, watchdog ticks)
+and ``trial.rrd`` (unless ``--no-record``).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import signal
 from pathlib import Path
-
-import numpy as np
 
 from assistlab import controllers
 from assistlab.app.bridge.client import parse_address
@@ -32,7 +30,6 @@ from assistlab.app.device import ROBOT_FORCE_MAX
 from assistlab.app.track import Track
 from assistlab.app.world import DT
 from assistlab.models.errors import InputError
-from assistlab.models.fileio import atomic_savez, atomic_write_text
 from assistlab.models.reference import Reference
 from assistlab.trials.cli.argtypes import key_value, positive_int, positive_seconds, seed_type
 from assistlab.trials.device_trial import TABLE_RATE, run_device_trial
@@ -80,6 +77,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     t.add_argument("--mode", choices=("table", "direct"), default="table")
     t.add_argument("--rate", type=_positive("Hz"), default=TABLE_RATE, help=f"table re-sends, Hz (default {TABLE_RATE:g})")
     t.add_argument("--wait", type=positive_seconds, default=3.0, help="s to wait for the device's answer (default 3)")
+    t.add_argument("--timeout", type=positive_seconds, default=WATCHDOG_TIMEOUT,
+                   help=f"watchdog timeout to ask the device for, s (default {WATCHDOG_TIMEOUT:g})")
+    t.add_argument("--no-record", action="store_true", help="skip the Rerun recording (trial.rrd)")
     t.add_argument("--out", type=Path, default=Path("device-trial-out"))
 
 
@@ -132,13 +132,17 @@ def _trial(args) -> int:
         params["phase"] = args.phase
     if assisted and args.feedforward:
         params["feedforward"] = True
-    result = run_device_trial(name, address=address, reference=reference, mode=args.mode,
-                              controller_params=params, rate=args.rate, connect_wait=args.wait)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
-    atomic_savez(out / "trial.npz", **result.log, info=np.array(json.dumps(result.info)))
-    atomic_write_text(out / "metrics.json", json.dumps(result.metrics, indent=2) + "\n")
-    atomic_write_text(out / "link.json", json.dumps(result.link, indent=2) + "\n")
+    record = None
+    if not args.no_record:
+        # as in 'assistlab trial': rerun is imported only to record (the emulator starts without it)
+        from assistlab.trials.recording.writer import Recorder
+        record = Recorder(out / "trial.rrd")
+    result = run_device_trial(name, address=address, reference=reference, mode=args.mode,
+                              controller_params=params, rate=args.rate, connect_wait=args.wait,
+                              record=record, timeout=args.timeout)
+    result.save(out)
     if result.metrics:
         print(metrics_table(result.metrics, title=f"device trial: controller={result.info['controller']} "
                             f"mode={args.mode} ({result.info['ended']})"))
@@ -146,5 +150,6 @@ def _trial(args) -> int:
     print(f"link: {link['states']} states, {link['lost']} lost, {link['late']} late, rtt p50 "
           f"{link['rtt_p50'] * 1e3:.2f} ms p99 {link['rtt_p99'] * 1e3:.2f} ms, table margin min "
           f"{link['table_margin_min']} ticks")
-    print(f"wrote {out / 'trial.npz'}, {out / 'metrics.json'}, {out / 'link.json'}")
+    print(f"wrote {out / 'trial.npz'}, {out / 'metrics.json'}, {out / 'link.json'}"
+          + ("" if record is None else f", {out / 'trial.rrd'}"))
     return 0 if result.complete else 1

@@ -7,21 +7,21 @@ margin, watchdog), and the keys choose the controller.  Each run is one
 session and one trial (:func:`assistlab.trials.device_trial.run_device_trial`,
 table mode unless ``mode="direct"``): keys 0-4 end the run and start the next
 with controller none or a-d, R restarts it, Esc quits.  A run that the device
-ends is saved as ``OUT/run-NNN/`` (``trial.npz``, ``metrics.json``, ``link.json``)
-when an output folder is given.
+ends is saved as ``OUT/run-NNN/`` (``trial.npz``, ``metrics.json``, ``link.json``, ``trial.rrd``)
+when an output folder is given (a run ended otherwise leaves only its
+``trial.rrd``, marked interrupted, which the next run overwrites).
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from assistlab.app.bridge import protocol as P
 from assistlab.app.window import SceneState, Window
-from assistlab.models.fileio import atomic_savez, atomic_write_text
 from assistlab.trials.device_trial import run_device_trial
+from assistlab.trials.recording.writer import Recorder
 
 KEYS = {"0": "none", "1": "lqr", "2": "risk-neutral", "3": "risk-averse", "4": "risk-seeking"}
 CONNECT_WAIT = 10.0   #: s: after a session the emulator builds its next person (a second or more)
@@ -58,7 +58,7 @@ class DevicePlay:
         self._trail: list[tuple[float, float]] = []
         self._client_stats = None
 
-    def _on_frame(self, state, rows) -> bool:
+    def _on_frame(self, state, received: int) -> bool:
         pg = self.window.pg
         for ev in self.window.events():
             if ev.type == pg.QUIT or (ev.type == pg.KEYDOWN and ev.key == pg.K_ESCAPE):
@@ -81,7 +81,7 @@ class DevicePlay:
                                 (P.STATUS_WORKSPACE_LIMIT, "workspace")) if status & bit]
         margin = "-" if state is None or state.table_end < 0 else f"{state.table_end - state.tick} ticks"
         hud = [("controller", self.name), ("device", f"udp://{self.address[0]}:{self.address[1]} ({self.mode})"),
-               ("time", f"{k * 1e-3:.2f} s"), ("ticks received", str(len(rows))),
+               ("time", f"{k * 1e-3:.2f} s"), ("ticks received", str(received)),
                ("table margin", margin if self.mode == "table" else "-"),
                ("status", ", ".join(why) if why else ("waiting for the device" if state is None else "ok"))]
         trail = np.array(self._trail[-2000:]) if len(self._trail) > 1 else None
@@ -93,23 +93,21 @@ class DevicePlay:
         index = 1
         while not self._quit:
             self._trail = []
+            folder = None if self.out is None else self.out / f"run-{index:03d}"
+            record = None
+            if folder is not None:
+                folder.mkdir(parents=True, exist_ok=True)
+                record = Recorder(folder / "trial.rrd")
             result = run_device_trial(self.name, address=self.address, reference=self.reference, mode=self.mode,
                                       controller_params=self.params(self.name), connect_wait=CONNECT_WAIT,
-                                      on_frame=self._on_frame, track=self.window.track)
+                                      on_frame=self._on_frame, track=self.window.track, record=record)
             if result.complete:
                 self.finished += 1
-                if self.out is not None:
-                    self.saved.append(self._save(result, index))
+                if folder is not None:
+                    self.saved.append(result.save(folder))
                 index += 1
             if result.info["ended"] == "silent":
                 return
             if self._next:
                 self.name, self._next = self._next, None
 
-    def _save(self, result, index: int) -> Path:
-        folder = self.out / f"run-{index:03d}"
-        folder.mkdir(parents=True, exist_ok=True)
-        atomic_savez(folder / "trial.npz", **result.log, info=np.array(json.dumps(result.info)))
-        atomic_write_text(folder / "metrics.json", json.dumps(result.metrics, indent=2) + "\n")
-        atomic_write_text(folder / "link.json", json.dumps(result.link, indent=2) + "\n")
-        return folder

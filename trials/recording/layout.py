@@ -78,7 +78,11 @@ ROBOT_COLOR = (255, 122, 72)
 SERIES_COLORS = {"x": (31, 119, 180), "y": (214, 39, 40), "xy": (150, 150, 150), "yx": (90, 90, 90),
                  "lateral": (44, 160, 44), "human x": HUMAN_COLOR, "human y": (170, 240, 248),
                  "robot x": ROBOT_COLOR, "robot y": (255, 190, 160), "estimated": (31, 119, 180),
-                 "true": (120, 120, 120)}
+                 "true": (120, 120, 120),
+                 # the device bridge's signals (/signals/bridge/...)
+                 "rtt": (148, 103, 189), "lost": (214, 39, 40), "late": (255, 127, 14), "margin": (44, 160, 44),
+                 "watchdog": (214, 39, 40), "table empty": (255, 127, 14), "ramping": (140, 86, 75),
+                 "status": (120, 120, 120), "received": (31, 119, 180)}
 
 #: trial properties taken from run_trial's info (``trial`` is an alias of ``trial_index``)
 PROPERTY_KEYS = ("participant", "condition", "controller", "theta", "seed", "trial_index", "human",

@@ -11,6 +11,7 @@ import pytest
 from assistlab.app.bridge.emulator import Emulator
 from assistlab.app.track import Track
 from assistlab.trials.cli.main import main
+from assistlab.trials.recording.reader import read_recording
 
 
 class Push:
@@ -44,6 +45,8 @@ def test_play_through_a_device_saves_the_runs_the_device_ended(tmp_path, capsys)
     assert abs(vy_last - 5.0 / 90.0 * (1.0 - np.exp(-90.0 * t_last / 40.0))) < 2e-4
     link = json.loads((tmp_path / "out" / "run-001" / "link.json").read_text())
     assert link["states"] > 0
+    back = read_recording(tmp_path / "out" / "run-001" / "trial.rrd")
+    assert back.complete and back.rows == int(round(t_last / 1e-3)) + 1
     assert shot.stat().st_size > 0
 
 
