@@ -40,7 +40,7 @@ import rerun as rr
 from assistlab.app.track import Track
 from assistlab.models.errors import InputError
 from assistlab.trials import schema
-from assistlab.trials.recording import streams
+from assistlab.trials.recording import columns, streams
 from assistlab.trials.recording.layout import (
     APP_ID,
     ARROW_SCALE,
@@ -228,8 +228,7 @@ class Recorder:
         streams.release_closed_streams()
 
     def _index(self, ticks: np.ndarray) -> list:
-        return [rr.TimeColumn("sim_time", duration=(ticks * self._dt_ns).astype("timedelta64[ns]")),
-                rr.TimeColumn("tick", sequence=ticks)]
+        return columns.index(ticks, self._dt_ns)
 
     def _write(self, rec, log: dict, k1: int) -> None:
         """Rows up to ``k1`` of every signal the trial has, then of the world at display rate."""
@@ -250,7 +249,7 @@ class Recorder:
                 rec.send_chunks(_style_chunks(signal.entity))
             if k0 not in indexes:
                 indexes[k0] = self._index(np.arange(k0, k1, dtype=np.int64))
-            rec.send_columns(signal.entity, indexes[k0], rr.Scalars.columns(scalars=signal.take(rows)))
+            rec.send_columns(signal.entity, indexes[k0], [columns.scalars(signal.take(rows))])
             self._sent[signal.entity] = k1
         k0 = self.rows_sent
         if k1 <= k0:
@@ -260,10 +259,11 @@ class Recorder:
         if shown.size:
             index = self._index(shown)
             pos = log["pos"][shown]
-            rec.send_columns("/world/mass", index, rr.Points2D.columns(positions=pos))
+            rec.send_columns("/world/mass", index, [columns.vectors2d(columns.POSITIONS, pos)])
+            origins = columns.vectors2d(columns.ORIGINS, pos)
             for name, key in (("human", "force_human"), ("robot", "force_robot")):
                 rec.send_columns(f"/world/force/{name}", index,
-                                 rr.Arrows2D.columns(origins=pos, vectors=ARROW_SCALE * log[key][shown]))
+                                 [origins, columns.vectors2d(columns.VECTORS, ARROW_SCALE * log[key][shown])])
         self.rows_sent = k1
 
 
