@@ -162,7 +162,7 @@ def run_device_trial(controller="none", *, address, reference: Reference | None 
                      controller_params: dict | None = None, rate: float = TABLE_RATE, track: Track | None = None,
                      max_seconds: float = 120.0, clock=time.monotonic, on_state=None,
                      connect_wait: float = 3.0, on_frame=None, record=None, info: dict | None = None,
-                     timeout: float = WATCHDOG_TIMEOUT) -> DeviceTrialResult:
+                     timeout: float = WATCHDOG_TIMEOUT, time_limit: float | None = None) -> DeviceTrialResult:
     """Run one trial with the device at ``address`` (``(host, port)``).
 
     Parameters
@@ -192,6 +192,10 @@ def run_device_trial(controller="none", *, address, reference: Reference | None 
         Extra trial properties (participant, condition, ...) stored with the log and recording.
     timeout : float
         Watchdog timeout the hello asks for, s (the device enforces the lower of its own and this).
+    time_limit : float, optional
+        s: the trial ends (complete) at the state of tick ``round(time_limit / dt)``, as
+        ``run_trial`` ends at its last row.  The trial also ends at the goal (within
+        ``GOAL_RADIUS``, below ``GOAL_SPEED``) and when the device says so (``STATUS_TRIAL_END``).
 
     Raises
     ------
@@ -200,6 +204,8 @@ def run_device_trial(controller="none", *, address, reference: Reference | None 
     """
     if not rate > 0:
         raise InputError(f"table rate must be positive, got {rate}")
+    if time_limit is not None and not (math.isfinite(time_limit) and time_limit > 0):
+        raise InputError(f"time limit must be a positive number of seconds, got {time_limit!r}")
     track = track or Track()
     dt = DT
     A, B = discrete_model(dt=dt)
@@ -229,7 +235,9 @@ def run_device_trial(controller="none", *, address, reference: Reference | None 
             raise
         info["device_limits"] = {"force_max": ack.force_max, "timeout": ack.timeout, "ramp": ack.ramp}
         try:
-            link = _session(client, planner, ticks, mode, 1.0 / rate, max_seconds, clock, on_state, on_frame, record)
+            last_tick = None if time_limit is None else int(round(time_limit / dt))
+            link = _session(client, planner, ticks, mode, 1.0 / rate, max_seconds, clock, on_state, on_frame, record,
+                            track.goal, last_tick)
         except BaseException:    # Ctrl-C included: the recording keeps what arrived, marked interrupted
             client.stop(reason=2)
             if record is not None:
@@ -240,7 +248,7 @@ def run_device_trial(controller="none", *, address, reference: Reference | None 
     finally:
         client.close()
     ended = link["ended"]
-    complete = ended == "trial end"
+    complete = ended in ("trial end", "goal", "time limit")
     n = ticks.n
     ticks.freeze(n)
     got = ticks.ticks()
@@ -265,7 +273,7 @@ def run_device_trial(controller="none", *, address, reference: Reference | None 
 
 
 def _session(client: DeviceClient, planner: TablePlanner, ticks: _Ticks, mode: str, period: float,
-             max_seconds: float, clock, on_state, on_frame, record) -> dict:
+             max_seconds: float, clock, on_state, on_frame, record, goal, last_tick) -> dict:
     table = mode == "table"
     H = P.TABLE_ROWS
     stats = client.stats
@@ -278,6 +286,7 @@ def _session(client: DeviceClient, planner: TablePlanner, ticks: _Ticks, mode: s
     ended = None
     t_frame = -FRAME_PERIOD
     chunk = record.chunk_steps if record is not None else 0
+    gx, gy = float(goal[0]), float(goal[1])
     while ended is None:
         now = clock()
         if now - t0 > max_seconds:
@@ -309,6 +318,13 @@ def _session(client: DeviceClient, planner: TablePlanner, ticks: _Ticks, mode: s
             if table and s.table_end >= 0 and s.tick > 0:
                 m = s.table_end - s.tick
                 margin = m if margin is None else min(margin, m)
+            (x, y), (vx, vy) = s.pos, s.vel
+            if s.tick > 0 and math.hypot(x - gx, y - gy) < GOAL_RADIUS and math.hypot(vx, vy) < GOAL_SPEED:
+                ended = "goal"         # as run_trial: this tick is the last row
+                break
+            if last_tick is not None and s.tick >= last_tick:
+                ended = "time limit"
+                break
         if ended is not None:
             break
         if now - t_heard > SILENCE:

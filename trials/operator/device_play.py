@@ -19,12 +19,83 @@ from pathlib import Path
 import numpy as np
 
 from assistlab.app.bridge import protocol as P
+from assistlab.app.bridge.client import parse_address
 from assistlab.app.window import SceneState, Window
+from assistlab.models.errors import InputError
 from assistlab.trials.device_trial import run_device_trial
+from assistlab.trials.recording.layout import app_id_for
 from assistlab.trials.recording.writer import Recorder
+from assistlab.trials.study.runner import controller_params, load_reference, trial_info, trial_row
 
 KEYS = {"0": "none", "1": "lqr", "2": "risk-neutral", "3": "risk-averse", "4": "risk-seeking"}
 CONNECT_WAIT = 10.0   #: s: after a session the emulator builds its next person (a second or more)
+
+
+def device_scene(window: Window, state, received: int, trail: list, controller: str, address, mode: str,
+                 hints: str) -> SceneState:
+    """The frame of a trial on a device: the state it sent last (None: none yet), the HUD of the bridge."""
+    if state is None:
+        pos, fh, fr, k, status = tuple(window.track.start), (0.0, 0.0), (0.0, 0.0), 0, 0
+    else:
+        pos, fh, fr, k, status = state.pos, state.f_human, state.f_robot, state.tick, state.status
+    why = [n for bit, n in ((P.STATUS_WATCHDOG, "watchdog"), (P.STATUS_TABLE_EMPTY, "table empty"),
+                            (P.STATUS_ESTOP, "e-stop"), (P.STATUS_FORCE_LIMIT, "force limit"),
+                            (P.STATUS_WORKSPACE_LIMIT, "workspace")) if status & bit]
+    margin = "-" if state is None or state.table_end < 0 else f"{state.table_end - state.tick} ticks"
+    hud = [("controller", controller), ("device", f"udp://{address[0]}:{address[1]} ({mode})"),
+           ("time", f"{k * 1e-3:.2f} s"), ("ticks received", str(received)),
+           ("table margin", margin if mode == "table" else "-"),
+           ("status", ", ".join(why) if why else ("waiting for the device" if state is None else "ok"))]
+    shown = np.array(trail[-2000:]) if len(trail) > 1 else None
+    return SceneState(pos=tuple(pos), force_human=tuple(fh), force_robot=tuple(fr), k=k, trail=shown, hud=hud,
+                      hints=hints)
+
+
+def device_study_trial(study, spec, device: str, folder: Path, reference_path: str | None, record: bool,
+                       window: Window | None = None) -> dict:
+    """One study trial of a participant at a device (``device = "udp://HOST:PORT"``); returns its row.
+
+    The same controller, plugin parameters, trial properties, trial files and recording as
+    the study's other trials (:mod:`assistlab.trials.study.runner`), run through the bridge
+    (:func:`assistlab.trials.device_trial.run_device_trial`, table mode), ending at the goal or
+    the study's time limit (``evaluation.time_limit``, default the device's own end).  With a
+    ``window``, it shows the device's state; Esc ends the trial (KeyboardInterrupt: the
+    finished trials are kept).  A device that stops answering raises InputError (one line;
+    the trial's recording is kept, marked interrupted, and the trial reruns on resume).
+    """
+    address = parse_address(device)
+    info = trial_info(study, spec)
+    rec = None
+    if record:
+        rec = Recorder(folder / "trial.rrd", app_id=app_id_for(study.name), recording_id=f"{study.name}/{spec.path}",
+                       properties=info)
+    trail: list = []
+    esc = []
+
+    def frame(state, received):
+        pg = window.pg
+        if any(ev.type == pg.QUIT or (ev.type == pg.KEYDOWN and ev.key == pg.K_ESCAPE) for ev in window.events()):
+            esc.append(True)
+            return False
+        if state is not None and (not trail or trail[-1] != state.pos):
+            trail.append(state.pos)
+        window.draw(device_scene(window, state, received, trail, spec.controller, address, "table", "Esc stops"))
+        return True
+
+    result = run_device_trial(spec.controller, address=address,
+                              reference=load_reference(reference_path) if reference_path else None,
+                              controller_params=controller_params(study, spec), record=rec, info=info,
+                              time_limit=study.time_limit, connect_wait=CONNECT_WAIT,
+                              on_frame=frame if window is not None else None)
+    if esc:
+        raise KeyboardInterrupt
+    if not result.complete:
+        raise InputError(f"{spec.participant}: {spec.path} through {device} did not finish ({result.info['ended']}); "
+                         "the finished trials are kept: run the same command again to resume")
+    result.save(folder)
+    row = trial_row(spec, result)
+    row["rating"] = None
+    return row
 
 
 class DevicePlay:
@@ -70,23 +141,10 @@ class DevicePlay:
         self.frames += 1
         if self.max_frames is not None and self.frames >= self.max_frames:
             self._quit = True
-        if state is None:
-            pos, fh, fr, k, status = tuple(self.window.track.start), (0.0, 0.0), (0.0, 0.0), 0, 0
-        else:
-            pos, fh, fr, k, status = state.pos, state.f_human, state.f_robot, state.tick, state.status
-            if not self._trail or self._trail[-1] != pos:
-                self._trail.append(pos)
-        why = [n for bit, n in ((P.STATUS_WATCHDOG, "watchdog"), (P.STATUS_TABLE_EMPTY, "table empty"),
-                                (P.STATUS_ESTOP, "e-stop"), (P.STATUS_FORCE_LIMIT, "force limit"),
-                                (P.STATUS_WORKSPACE_LIMIT, "workspace")) if status & bit]
-        margin = "-" if state is None or state.table_end < 0 else f"{state.table_end - state.tick} ticks"
-        hud = [("controller", self.name), ("device", f"udp://{self.address[0]}:{self.address[1]} ({self.mode})"),
-               ("time", f"{k * 1e-3:.2f} s"), ("ticks received", str(received)),
-               ("table margin", margin if self.mode == "table" else "-"),
-               ("status", ", ".join(why) if why else ("waiting for the device" if state is None else "ok"))]
-        trail = np.array(self._trail[-2000:]) if len(self._trail) > 1 else None
-        self.window.draw(SceneState(pos=tuple(pos), force_human=tuple(fh), force_robot=tuple(fr), k=k, trail=trail,
-                                    hud=hud, hints="0-4 controller, R restart, Esc quit"))
+        if state is not None and (not self._trail or self._trail[-1] != state.pos):
+            self._trail.append(state.pos)
+        self.window.draw(device_scene(self.window, state, received, self._trail, self.name, self.address, self.mode,
+                                      "0-4 controller, R restart, Esc quit"))
         return not (self._quit or self._next)
 
     def play(self) -> None:

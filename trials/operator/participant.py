@@ -85,6 +85,13 @@ class OperatorSession:
         from assistlab.trials.operator.session import operator_recorder, operator_trial
         from assistlab.trials.recording.layout import app_id_for
 
+        device = self.study.participants[spec.participant_index].device
+        if device is not None:   # the person is at a haptic device: the trial runs through the bridge
+            from assistlab.trials.operator.device_play import device_study_trial  # imports rerun, as the two above
+            self.count += 1
+            window = None if self.options.get("headless") else self._open().window
+            return device_study_trial(self.study, spec, device, fresh_folder(self.out, spec), reference_path,
+                                      self.record, window)
         loop = self._open()
         folder = fresh_folder(self.out, spec)
         info = trial_info(self.study, spec)

@@ -18,6 +18,7 @@ uninterrupted run.
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import importlib
 import json
@@ -34,6 +35,7 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from assistlab import controllers
 from assistlab.app.track import Track
@@ -161,25 +163,98 @@ def trial_row(spec: TrialSpec, result) -> dict:
 _REFERENCES: dict = {}
 
 
+def _reference_key(path) -> tuple:
+    """A reference file's version: (resolved path, mtime ns, size)."""
+    path = Path(path)
+    st = path.stat()
+    return (str(path.resolve()), st.st_mtime_ns, st.st_size)
+
+
 def load_reference(path) -> Reference:
     """``Reference.load``, once per file version in a process: a study's evaluation trials share a few
     references, and validating one (an eigendecomposition per step) cost ~0.1 s a trial, ~10 %
     of a study (assistlab bench --only study)."""
-    path = Path(path)
-    st = path.stat()
-    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    key = _reference_key(path)
     if key not in _REFERENCES:
         if len(_REFERENCES) >= 16:
             _REFERENCES.pop(next(iter(_REFERENCES)))
-        _REFERENCES[key] = Reference.load(path)
+        _REFERENCES[key] = Reference.load(Path(path))
     return _REFERENCES[key]
 
 
+def one_blas_thread(fn):
+    """Run ``fn`` with BLAS on one thread (threadpoolctl; the setting is restored after).
+
+    A trial's linear algebra is on 4x4 matrices (the plans' Riccati passes, the
+    optimal-control person's best responses), where OpenBLAS's threads only
+    cost: a 4x4 DARE took 11 ms with 2 threads against 1.7 ms with one, and in a
+    study every core already runs a worker, whose BLAS threads then contend (an
+    optimal-control person's trial: 2.2 CPU-s against 0.9 at load 6,
+    2026-12-16).  Every function a worker runs is wrapped, so that local
+    processes, forked or spawned, and Dask workers all get it.
+    """
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with threadpool_limits(limits=1, user_api="blas"):
+            return fn(*args, **kwargs)
+    return wrapper
+
+
+#: planned controllers in this process: (reference key, controller, its parameters as JSON) -> Controller
+_PLANS: dict = {}
+#: plans kept: a participant's four assisted controllers, for the two participants a worker may alternate between
+PLAN_CACHE = 8
+
+
+def planned_controller(name: str, params: dict, reference: Reference, reference_key):
+    """The controller ``name`` with ``params`` planned on ``reference``, once per process and reference.
+
+    A plan depends only on the controller, its parameters, the plant and the
+    reference (the participant's task model), not on the trial: each of a
+    participant's 36 assisted trials planned it again (~0.1 CPU-s, a tenth of
+    a trial).  Only plans indexed by time are kept: their loop force reads the
+    schedule and holds no state across trials (a phase-aware plan carries its
+    phase estimator, which is planned afresh).  ``run_trial`` plans a
+    controller instance it is given again; the cached instance answers that
+    with itself when the plant and reference are the ones it was planned on
+    (:class:`_PlannedOnce`).
+    """
+    if name == "none":
+        return name
+    key = (reference_key, name, json.dumps(params, sort_keys=True, default=str))
+    ctrl = _PLANS.get(key)
+    if ctrl is None:
+        A, B = discrete_model(dt=reference.dt)
+        ctrl = controllers.get(name, **params).plan(A, B, reference.dt, reference)
+        if getattr(ctrl, "phase_force_", None) is not None:
+            return ctrl
+        ctrl.plan = _PlannedOnce(ctrl, A, B, reference)
+        if len(_PLANS) >= PLAN_CACHE:
+            _PLANS.pop(next(iter(_PLANS)))
+        _PLANS[key] = ctrl
+    return ctrl
+
+
+class _PlannedOnce:
+    """``plan`` of a cached controller: itself for the plant and reference it was planned on, else a new plan."""
+
+    def __init__(self, ctrl, A, B, reference):
+        self._plan = type(ctrl).plan.__get__(ctrl)
+        self._ctrl, self._A, self._B, self._reference = ctrl, A, B, reference
+
+    def __call__(self, A, B, dt, reference):
+        same = (reference is self._reference and abs(dt - reference.dt) < 1e-15
+                and np.array_equal(A, self._A) and np.array_equal(B, self._B))
+        return self._ctrl if same else self._plan(A, B, dt, reference)
+
+
+@one_blas_thread
 def execute_trial(study: Study, spec: TrialSpec, out: str, reference_path: str | None, record: bool) -> dict:
     """Run one scripted trial and write its folder; returns its ``trials.csv`` row.
 
     A top-level function of plain arguments, so that worker processes and Dask
     workers can run it; the folder is written before the row is returned.
+    Assisted trials share their participant's plans (:func:`planned_controller`).
     """
     folder = fresh_folder(out, spec)
     reference = load_reference(reference_path) if reference_path else None
@@ -194,7 +269,10 @@ def execute_trial(study: Study, spec: TrialSpec, out: str, reference_path: str |
     if spec.human == ADAPTIVE and spec.phase != "acquisition":
         learner = _learner_before(study, spec, out)
         person = learner.person(np.random.SeedSequence(spec.seed), profile_params(spec.human, **_human_params(study, spec)))
-    result = run_trial(spec.controller, human=person, reference=reference, seed=spec.seed,
+    ctrl = spec.controller
+    if reference is not None and spec.phase != "acquisition":
+        ctrl = planned_controller(spec.controller, controller_params(study, spec), reference, _reference_key(reference_path))
+    result = run_trial(ctrl, human=person, reference=reference, seed=spec.seed,
                        record=recorder, controller_params=controller_params(study, spec),
                        human_params=_human_params(study, spec), time_limit=study.time_limit, info=info)
     result.save(folder)
@@ -203,6 +281,7 @@ def execute_trial(study: Study, spec: TrialSpec, out: str, reference_path: str |
     return trial_row(spec, result)
 
 
+@one_blas_thread
 def execute_chain(study: Study, specs: list[TrialSpec], out: str, reference_path: str | None, record: bool) -> list[dict]:
     """:func:`execute_trial` on ``specs`` one after another (an adaptive participant's trials, in order)."""
     return [execute_trial(study, spec, out, reference_path, record) for spec in specs]
@@ -237,6 +316,7 @@ def _fit(study: Study, trial_dirs: list[Path], seed: int) -> TaskModel:
     return fit_task_model(demos, states=study.states, seed=seed)
 
 
+@one_blas_thread
 def acquire(study: Study, index: int, out: str, finished: set[str], record: bool, on_row=None,
             runner=None) -> list[dict]:
     """Acquisition of participant ``index``: two runs and the final model (paper Sec. IV).
@@ -340,6 +420,7 @@ def prepare_output(study: Study, out: Path, restart: bool) -> None:
         }, indent=2) + "\n")
 
 
+@one_blas_thread
 def check_conditions(study: Study, index: int, out: Path) -> None:
     """Plan every condition on participant ``index``'s final model, before any evaluation trial.
 
@@ -529,7 +610,8 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
     if any(not p.scripted for p in study.participants):
         if operator is None:
             raise InputError(f"study {study.name}: operator participants need a window (run it with `assistlab study`)")
-        getattr(operator, "check", lambda: None)()
+        if any(not p.scripted and p.device is None for p in study.participants):   # (at a device: no window needed)
+            getattr(operator, "check", lambda: None)()
     pool = _Pool(workers, scheduler)     # connect first: a bad address writes nothing
     try:
         prepare_output(study, out, restart)

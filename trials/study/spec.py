@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from assistlab import controllers
+from assistlab.app.bridge.client import parse_address
 from assistlab.models.errors import InputError
 from assistlab.trials.humans import NOVEL_DEVIATION, PROFILES, profile_params
 from assistlab.trials.loop import MAX_TIME_LIMIT
@@ -34,7 +35,7 @@ MAX_GROUP = 1000
 
 _SECTIONS = {
     "study": {"name", "seed", "description"},
-    "participants": {"id", "group", "n", "human", "params", "disagreement"},
+    "participants": {"id", "group", "n", "human", "params", "disagreement", "device"},
     "acquisition": {"states"},
     "conditions": {"name", "controller", "theta", "params", "risk", "intent", "deviation"},
     "evaluation": {"repetitions", "order", "practice", "time_limit", "intent"},
@@ -56,6 +57,8 @@ class Participant:
     seed: int | None = None
     #: the names of the ``params`` that were drawn from a distribution
     drawn: tuple = ()
+    #: ``udp://HOST:PORT`` of the haptic device an operator's trials run on (None: the window)
+    device: str | None = None
 
     @property
     def scripted(self) -> bool:
@@ -257,6 +260,14 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "") -> Study:
     for i, p in enumerate(plist):
         where = f"participants[{i}]"
         _unknown_keys(src, where, p, _SECTIONS["participants"])
+        device = p.get("device")
+        if device is not None:
+            if p.get("human") != OPERATOR:
+                _fail(src, f"{where}.device", f"needs human = \"{OPERATOR}\": the person is at the device")
+            try:
+                parse_address(device)
+            except InputError as exc:
+                _fail(src, f"{where}.device", str(exc))
         if "group" in p:
             participants.extend(_population(src, where, p, seed, i, participants))
             continue
@@ -284,7 +295,8 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "") -> Study:
         if pid in {q.id for q in participants}:
             _fail(src, f"{where}.id", f"duplicate participant id '{pid}'")
         participants.append(Participant(pid, human, dict(params),
-                                        None if disagreement is None else tuple(dict(s) for s in disagreement)))
+                                        None if disagreement is None else tuple(dict(s) for s in disagreement),
+                                        device=device))
 
     acq = _table(src, "acquisition", doc.get("acquisition", {}))
     _unknown_keys(src, "acquisition", acq, _SECTIONS["acquisition"])
