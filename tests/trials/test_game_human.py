@@ -10,7 +10,7 @@ from assistlab.app.track import Track
 from assistlab.app.world import DAMPING, DT, MASS, discrete_model
 from assistlab.models.errors import InputError
 from assistlab.models.reference import Reference
-from assistlab.trials.humans.game import OptimalHuman, Player, best_response, lq_game
+from assistlab.trials.humans.game import OptimalHuman, Player, best_response, lq_game, newton_dare
 from assistlab.trials.humans.scripted import intended_trajectory, profile_params
 from assistlab.trials.loop import run_trial
 
@@ -63,6 +63,29 @@ def assisted():
         r = run_trial(ctrl, human=person, reference=ref if ctrl == "lqr" else None, time_limit=limit, seed=1)
         out[ctrl] = (person, r)
     return out, ref
+
+
+def test_warm_started_best_response_equals_dlqr():
+    """Newton's method (Hewer 1971) from the last gains gives python-control's dlqr on A - B L_robot; an
+    unstable start is refused (None) and best_response then falls back to the Schur solver."""
+    A, B = discrete_model(dt=DT)
+    Q, R = Player().costs(DT)
+    rng = np.random.default_rng(7)
+    L_alone, _ = best_response(A, B, Q, R)
+    for spread in (0.0, 5.0, 50.0):
+        L_robot = np.array([[300.0, 0, 20, 0], [0, 300, 0, 20]]) + rng.normal(0, spread, (2, 4))
+        Acl = A - B @ L_robot
+        K, P, _ = control.dlqr(Acl, B, Q, R)
+        L, Pn = newton_dare(Acl, B, Q, R, L_alone)
+        np.testing.assert_allclose(L, K, rtol=1e-8, atol=1e-8 * np.abs(K).max())
+        np.testing.assert_allclose(Pn, P, rtol=1e-8, atol=1e-8 * np.abs(P).max())
+        L2, _ = best_response(A, B, Q, R, B, L_robot, L_init=L_alone)
+        np.testing.assert_allclose(L2, K, rtol=1e-8, atol=1e-8 * np.abs(K).max())
+    unstable = -10.0 * L_alone                                   # pushes the error away: A - B L has |eig| > 1
+    assert np.max(np.abs(np.linalg.eigvals(A - B @ unstable))) > 1.0
+    assert newton_dare(A, B, Q, R, unstable) is None
+    K, _, _ = control.dlqr(A, B, Q, R)
+    np.testing.assert_allclose(best_response(A, B, Q, R, L_init=unstable)[0], K, rtol=1e-8, atol=1e-8 * np.abs(K).max())
 
 
 @pytest.mark.slow
