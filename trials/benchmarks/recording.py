@@ -1,17 +1,21 @@
 """Cost of the Rerun recording, as a ratio of the trial's own run time, in one process.
 
 The same trial (same controller, reference and seed) runs with and without a
-:class:`assistlab.trials.recording.writer.Recorder`, alternately (25 of each); the best of each is compared,
-so a loaded machine slows both alike, and the median over the pairs is shown
-beside it.  The recording is written in the trial's own process (a
-``send_columns`` call per entity and chunk); Rerun's own threads encode and
-write the file beside it, so the CPU time of the process is shown too.  The
-first recording of a process also pays for importing ``rerun`` and storing the
-blueprint (shown once).
+:class:`assistlab.trials.recording.writer.Recorder`, back to back (25 pairs,
+alternating which goes first); the overhead is the median over the pairs of
+``(recorded - plain) / plain``, so a load that changes during the run hits both
+sides of a pair alike.  The recording is written in the trial's own process (a
+``send_columns`` call per entity and chunk) while Rerun's own threads encode,
+compress and write the file beside it: on an idle machine they run on a free
+core and the wall ratio hides them, in a study every core is busy and the CPU
+ratio (all the process's threads) is what a trial pays.  Both are shown, with
+the machine's load average (1 min) before and after.  The first recording of a
+process also pays for importing ``rerun`` and storing the blueprint (shown once).
 """
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import tempfile
@@ -79,20 +83,20 @@ def _timed(controller, reference, record) -> tuple[float, float, int]:
 
 
 def overhead(controller: str, reference, repeats: int, folder: Path) -> dict:
-    """Wall and CPU times of the trial with and without recording, run in alternation.
+    """Wall and CPU times of the trial with and without recording, in back-to-back pairs.
 
-    ``wall_ratio`` compares the best of each (the target's measure: a loaded
-    machine only ever adds time); ``paired_ratio`` is the median over the
-    back-to-back pairs, which shows how much the best-of figure can be trusted;
-    ``cpu_ratio`` counts the CPU time of all the process's threads (Rerun's
-    encoder and file writer included); ``inside`` is the median wall time the
-    trial spent in the Recorder's own calls (s).
+    Returns medians over the pairs: ``plain`` and ``recorded`` wall times (s),
+    ``wall_ratio`` and ``cpu_ratio`` (``cpu``: all the process's threads, Rerun's
+    encoder and file writer included) of ``(recorded - plain) / plain``; ``inside``,
+    the wall time the trial spent in the Recorder's own calls (s); ``load``, the
+    1-minute load average before and after; ``bytes``, the file size.
     """
     times = {"plain": [], "recorded": []}
     inside = []
     steps = size = 0
     _timed(controller, reference, None)  # warm up (imports, first file)
     _timed(controller, reference, Recorder(folder / "warm.rrd"))
+    load0 = os.getloadavg()[0]
     for i in range(repeats):
         # alternate which runs first, so that neither always follows the other
         for kind in (("plain", "recorded") if i % 2 == 0 else ("recorded", "plain")):
@@ -103,10 +107,10 @@ def overhead(controller: str, reference, repeats: int, folder: Path) -> dict:
                 size = record.path.stat().st_size
                 inside.append(record.inside)
     plain, recorded = np.array(times["plain"]), np.array(times["recorded"])
-    (pw, pc), (rw, rc) = plain.min(axis=0), recorded.min(axis=0)
-    return {"steps": steps, "plain": pw, "recorded": rw, "wall_ratio": (rw - pw) / pw,
-            "cpu_ratio": (rc - pc) / pc, "bytes": size, "inside": float(np.median(inside)),
-            "paired_ratio": float(np.median((recorded[:, 0] - plain[:, 0]) / plain[:, 0]))}
+    ratio = np.median((recorded - plain) / plain, axis=0)
+    return {"steps": steps, "plain": float(np.median(plain[:, 0])), "recorded": float(np.median(recorded[:, 0])),
+            "wall_ratio": float(ratio[0]), "cpu_ratio": float(ratio[1]), "bytes": size,
+            "inside": float(np.median(inside)), "load": (load0, os.getloadavg()[0])}
 
 
 #: a fresh interpreter's first recording, against the same trial without one
@@ -144,13 +148,14 @@ def run(quick: bool = False) -> list[Row]:
             m = overhead(controller, reference, repeats, Path(tmp))
             ok = m["wall_ratio"] <= TARGET
             rows += [
-                Row(f"{label}: trial without recording ({m['steps']} steps)", m["plain"] * 1e3, "ms"),
-                Row(f"{label}: trial with recording", m["recorded"] * 1e3, "ms"),
-                Row(f"{label}: recording overhead (wall)", m["wall_ratio"] * 100, "%",
-                    f"<= {TARGET * 100:g}", ok),
-                Row(f"{label}: recording overhead (wall, median of {repeats} pairs)", m["paired_ratio"] * 100, "%"),
+                Row(f"{label}: load average (1 min) before the {repeats} pairs ({os.cpu_count()} cores; "
+                    f"after them: {m['load'][1]:.2f})", m["load"][0], ""),
+                Row(f"{label}: trial without recording ({m['steps']} steps), median", m["plain"] * 1e3, "ms"),
+                Row(f"{label}: trial with recording, median", m["recorded"] * 1e3, "ms"),
+                Row(f"{label}: recording overhead (wall, median of {repeats} back-to-back pairs)", m["wall_ratio"] * 100,
+                    "%", f"<= {TARGET * 100:g}", ok),
+                Row(f"{label}: recording overhead (CPU of all threads, median of the pairs)", m["cpu_ratio"] * 100, "%"),
                 Row(f"{label}: time in the Recorder's calls (begin, chunks, end), median", m["inside"] * 1e3, "ms"),
-                Row(f"{label}: recording overhead (CPU, all threads of the process)", m["cpu_ratio"] * 100, "%"),
                 Row(f"{label}: file size", m["bytes"] / 1e6, "MB"),
             ]
         rows.append(Row("first recording of a process (import rerun, blueprint), extra", first_recording(1 if quick else 3) * 1e3,

@@ -8,7 +8,8 @@ that array directly: the values as one contiguous buffer (zero-copy into
 pyarrow), and the list offsets of each row, cached per shape.  The Arrow types
 and component descriptors are Rerun's own, taken once from its archetypes, and
 ``tests/trials/recording/test_columns.py`` checks each column against the
-archetype's, value for value.
+archetype's, value for value.  :func:`values` does the same for the recording
+properties (``rr.AnyValues``).
 
 :func:`index` builds the two timelines of every row of a recording: ``sim_time``
 (a duration, integer ns, ``k dt`` exactly) and ``tick`` (the step ``k``).
@@ -70,6 +71,14 @@ def vectors2d(descriptor, values: np.ndarray) -> rr.ComponentColumn:
     v = np.ascontiguousarray(values, dtype=np.float32)
     array = pa.FixedSizeListArray.from_arrays(pa.array(v.reshape(-1)), type=_VEC2)
     return rr.ComponentColumn(descriptor, _Batch(array), offsets=_offsets(v.shape[0], 1))
+
+
+def values(items: dict) -> list:
+    """One batch a key for ``rr.chunk.Chunk.from_property``: what ``rr.AnyValues(**batches)`` gives
+    for one-element batches (a str as ``string``, a number as its NumPy dtype's Arrow type), without
+    its ~0.08 ms of Python a value."""
+    return [rr.DescribedComponentBatch(_Batch(pa.array([v] if isinstance(v, str) else np.atleast_1d(v))),
+                                       rr.ComponentDescriptor(k)) for k, v in items.items()]
 
 
 def index(ticks: np.ndarray, dt_ns: int) -> list:

@@ -56,10 +56,12 @@ class RecordingError(RuntimeError):
 
 #: rows between the loop's calls of the recorder's ``chunk`` in headless trials: each chunk is
 #: written (a ``send_columns`` call per entity) as the trial runs, so a killed trial keeps
-#: every chunk before the last (5 s of a trial at 1 kHz, about 0.25 s of wall time).  Rerun's
-#: cost per chunk is fixed (Arrow schema, encoding): a 10.7 s trial's 13 signals cost ~150 ms of
-#: CPU in chunks of 1000 rows, ~86 ms of 2000, ~65 ms of 4000 or more (2026-12-16, loaded box)
-CHUNK_STEPS = 5000
+#: every chunk before the last (8 s of a trial at 1 kHz, under 0.5 s of wall time).  Each
+#: chunk of each entity costs Rerun ~0.4 ms beyond its rows (Arrow schema, IPC message, LZ4
+#: frame): a 10.7 s assisted trial's recording took ~103 ms of CPU in chunks of 2500 rows,
+#: ~87 ms of 5000 (3 chunks), ~80 ms of 6000 (2), ~77 ms of 11000 (1) (2026-12-16, load 4 on 2
+#: cores).  8000 rows keep the study's 11-16 s trials at 2 chunks.
+CHUNK_STEPS = 8000
 #: display rate of the world entities, Hz
 DISPLAY_RATE = 60.0
 #: length of a force arrow per newton, m/N (as in the window: a typical 4 N is 8 mm, twice the

@@ -291,13 +291,9 @@ def plan_schedules(reference, controller) -> dict:
 # -- static chunks, cached (layout.cached): a study records many trials of one track and a few references --
 
 def _property(name: str, values: dict):
-    """The recording property ``name`` holding ``values`` (str, int or float each).
-
-    Each value goes to ``rr.AnyValues`` as a one-element batch: a bare scalar
-    is parsed by first failing to read it as a sequence, ~0.1 ms a value.
-    """
-    batches = {k: [v] if isinstance(v, str) else np.atleast_1d(v) for k, v in values.items()}
-    return rr.chunk.Chunk.from_property(name, rr.AnyValues(**batches))
+    """The recording property ``name`` holding ``values`` (str, int or float each), one-element
+    batches as ``rr.AnyValues`` would make them (:func:`assistlab.trials.recording.columns.values`)."""
+    return rr.chunk.Chunk.from_property(name, columns.values(values))
 
 
 def _static(path: str, archetype, instances: int, **fields):

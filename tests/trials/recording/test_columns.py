@@ -78,3 +78,16 @@ def test_written_columns_read_back_exactly(tmp_path):
     (batch, _), = chunks["/world/mass"]
     back = np.array(batch.column("Points2D:positions").to_pylist()).reshape(-1, 2)
     assert np.array_equal(back, pos.astype(np.float32))
+
+
+def test_property_values_equal_any_values():
+    items = {"participant": "S01", "seed": np.int64(3), "theta": np.float64(-0.05), "rows": 12, "duration": 10.7,
+             "status": "running"}
+    mine = rr.chunk.Chunk.from_property("trial", columns.values(items)).to_record_batch()
+    batches = {k: [v] if isinstance(v, str) else np.atleast_1d(v) for k, v in items.items()}
+    theirs = rr.chunk.Chunk.from_property("trial", rr.AnyValues(**batches)).to_record_batch()
+    names = [n for n in theirs.schema.names if n != "rerun.controls.RowId"]
+    assert sorted(n for n in mine.schema.names if n != "rerun.controls.RowId") == sorted(names)
+    for name in names:
+        assert mine.schema.field(name).equals(theirs.schema.field(name), check_metadata=True), name
+        assert mine.column(name).equals(theirs.column(name)), name

@@ -71,7 +71,7 @@ KILLED = textwrap.dedent("""
 def test_killed_process_leaves_a_readable_incomplete_recording(tmp_path, chunk):
     """SIGKILL in the middle of a trial: the file has no footer and still says running, and holds
     exactly the rows of the chunks written before the kill, bit for bit."""
-    stop = 7 * 1000 + 300
+    stop = CHUNK_STEPS + 1317     # after the first headless chunk, inside the next one of either size
     path = tmp_path / "trial.rrd"
     script = KILLED.format(tests=str(TESTS), stop=stop, path=str(path), chunk=chunk)
     proc = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, timeout=120)
