@@ -2,15 +2,16 @@
 
 A full run is 1,128 trials (24 participants x (2 acquisition + 15 conditions x 3
 repetitions)) and 48 model fits: too long to run in a benchmark.  This runs a
-sample of it, as a user would (``assistlab study`` in a fresh interpreter, with
-recordings, ``--workers 2``): one adaptive and one optimal-control participant,
-every condition, one repetition (34 trials, 4 fits; ``--quick``: 2-s trials and 8
-states).  The CPU time of it and all its processes, per trial, times 1,128 trials
-over 2 cores is the wall time of the full run on an idle 2-core machine (an
-upper bound: the sample's share of acquisition, with its model fits, is larger
-than the full run's, 4 of 34 trials against 48 of 1,128).  The wall time of the
-sample and the load average are shown beside it: on a loaded machine the wall
-time says little.
+twelfth of it, as a user would (``assistlab study`` in a fresh interpreter, with
+recordings, ``--workers 2``): one adaptive and one optimal-control participant of
+the 12 + 12, every condition and repetition (94 trials, 4 fits; ``--quick``: one
+repetition, 2-s trials and 8 states).  Twelve times the CPU time of it and all
+its processes, over 2 cores, is the wall time of the full run on an idle 2-core
+machine (a little over: the sample's start-up, some 3 CPU-s, is counted twelve
+times).  The wall time of the sample and the load average are shown beside it:
+on a loaded machine the wall time says little, and the CPU time of a process
+sharing a core with others grows too (caches, frequency), so an estimate made
+under load is high.
 """
 
 from __future__ import annotations
@@ -55,13 +56,15 @@ def run(quick: bool = False) -> list[Row]:
     doc = tomllib.loads(library.path("risk-sensitivity").read_text())
     full_participants = sum(p["n"] for p in doc["participants"])
     full_trials = full_participants * (2 + len(doc["conditions"]) * doc["evaluation"]["repetitions"])
+    groups = len(doc["participants"])
     for entry in doc["participants"]:
         entry["n"] = 1
-    doc["evaluation"]["repetitions"] = 1
     if quick:
+        doc["evaluation"]["repetitions"] = 1
         doc["evaluation"]["time_limit"] = 2.0
         doc["acquisition"]["states"] = 8
-    sample = len(doc["participants"]) * (2 + len(doc["conditions"]))
+    sample = groups * (2 + len(doc["conditions"]) * doc["evaluation"]["repetitions"])
+    scale = full_participants / groups           # the full run is this many samples (12)
     with tempfile.TemporaryDirectory(prefix="assistlab-bench-builtin-") as tmp:
         study = Path(tmp) / "sample.toml"
         study.write_text(_toml(doc))
@@ -81,11 +84,14 @@ def run(quick: bool = False) -> list[Row]:
             raise RuntimeError(f"{out}: {rows} trials, expected {sample}")
     cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
     load = (load0 + os.getloadavg()[0]) / 2
-    estimate = cpu / sample * full_trials / CORES
+    # --quick: too unlike the full run (one repetition, short trials) to scale by participants
+    full_cpu = cpu / sample * full_trials if quick else cpu * scale
+    estimate = full_cpu / CORES
     return [
         Row(f"sample ({sample} trials, recordings, --workers {CORES}): wall time (load average {load:.1f})", wall, "s"),
         Row("sample: CPU time of all its processes", cpu, "s"),
         Row("CPU time per trial (fits and start-up included)", cpu / sample, "s"),
+        Row("full run: CPU time, " + ("per trial x its trials" if quick else f"{scale:g} x the sample"), full_cpu, "s"),
         Row(f"full run ({full_trials} trials) on {CORES} idle cores, estimated", estimate, "s",
             f"<= {TARGET:.0f} s", None if quick else estimate <= TARGET),
     ]

@@ -426,14 +426,15 @@ def check_conditions(study: Study, index: int, out: Path) -> None:
 
     A theta past breakdown can only be found once the model exists: say which
     condition and participant, so that the study file can be fixed (the
-    acquisition is kept, see :func:`prepare_output`).
+    acquisition is kept, see :func:`prepare_output`).  Conditions that differ
+    only in intent share a plan, planned once (:func:`planned_controller`).
     """
     pid = study.participants[index].id
-    reference = load_reference(participant_dir(out, pid) / "reference.npz")
-    A, B = discrete_model(dt=reference.dt)
+    path = participant_dir(out, pid) / "reference.npz"
+    reference = load_reference(path)
     for i, c in enumerate(study.conditions):
         try:
-            controllers.get(c.controller, **c.controller_params()).plan(A, B, reference.dt, reference)
+            planned_controller(c.controller, c.controller_params(), reference, _reference_key(path))
         except InputError as exc:
             raise InputError(f"{study.source}: conditions[{i}] ({c.name}) on participant {pid}'s model: {exc}; "
                              "fix the study file and run the same command (the acquisition is kept)") from None
@@ -645,14 +646,26 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
     try:
         with _StopRequest() as stop:
             todo = [i for i in scripted if not _acquired(out, study, i, finished)]
+            checked = set()
             if pool.parallel:
+                index_of = {study.participants[i].id: i for i in todo}
+
+                def acquired(rows):
+                    # check a participant's conditions here while the workers acquire the others: the
+                    # checks (a risk bound each, some 3 CPU-s) ran one after another with the workers idle
+                    take_rows(rows)
+                    for pid in dict.fromkeys(r["participant"] for r in rows):
+                        check_conditions(study, index_of[pid], out)
+                        checked.add(index_of[pid])
+
                 _drain(pool, [pool.submit(acquire, study, i, str(out), finished, record) for i in todo],
-                       take_rows, stop)
+                       acquired, stop)
             else:
                 for i in todo:
                     acquire(study, i, str(out), finished, record, on_row=lambda row: (take(row), stop.checkpoint()))
             for i in scripted:
-                check_conditions(study, i, out)
+                if i not in checked:
+                    check_conditions(study, i, out)
             if pool.forks:
                 # evaluation workers forked now inherit what the checks computed (the references,
                 # the risk bounds of assistlab.controllers.plugins): each would compute them again
@@ -661,14 +674,16 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
             refs = {i: str(participant_dir(out, study.participants[i].id) / "reference.npz") for i in scripted}
             pending = [s for s in ev if s.path not in finished and s.participant_index in refs]
             if pool.parallel:
-                # an adaptive participant's trials are one job, in order; everyone else's trials run side by side
+                # an adaptive participant's trials are one job, in order; everyone else's trials run side by
+                # side.  The long jobs go first (longest processing time first): single trials then fill the
+                # workers up to the end, where a chain submitted last left one worker alone for its length
                 chains = {}
                 for s in pending:
                     if s.human == ADAPTIVE:
                         chains.setdefault(s.participant_index, []).append(s)
-                jobs = [pool.submit(execute_trial, study, s, str(out), refs[s.participant_index], record)
-                        for s in pending if s.human != ADAPTIVE]
-                jobs += [pool.submit(execute_chain, study, specs, str(out), refs[i], record) for i, specs in chains.items()]
+                jobs = [pool.submit(execute_chain, study, specs, str(out), refs[i], record) for i, specs in chains.items()]
+                jobs += [pool.submit(execute_trial, study, s, str(out), refs[s.participant_index], record)
+                         for s in pending if s.human != ADAPTIVE]
                 _drain(pool, jobs, lambda r: take_rows(r) if isinstance(r, list) else take(r), stop)
             else:
                 for s in pending:
