@@ -5,9 +5,9 @@
 (:class:`assistlab.app.bridge.client.DeviceClient`) and, until the device says
 the trial ended:
 
-* **table mode**: sends the rows of the plan for the next ``TABLE_ROWS`` ticks
-  from the newest tick it has seen, at the start and then every ``1 / rate`` s
-  (default 100 Hz); each state received feeds the plugin's 1 kHz law in order
+* **table mode**: sends the rows of the plan for the next ``PLAN_ROWS`` ticks
+  from the newest tick it has seen (``PLAN_SEGMENTS`` Table packets), at the
+  start and then every ``1 / rate`` s (default ``TABLE_RATE``); each state received feeds the plugin's 1 kHz law in order
   (a phase-aware plugin's estimator updates from them);
 * **direct mode**: answers each newest state with the plugin's force for it.
 
@@ -275,10 +275,10 @@ def run_device_trial(controller="none", *, address, reference: Reference | None 
 def _session(client: DeviceClient, planner: TablePlanner, ticks: _Ticks, mode: str, period: float,
              max_seconds: float, clock, on_state, on_frame, record, goal, last_tick) -> dict:
     table = mode == "table"
-    H = P.TABLE_ROWS
+    H = P.PLAN_ROWS
     stats = client.stats
     if table:
-        client.send_table(0, planner.rows(0, H))
+        client.send_plan(0, planner.rows(0, H))
     t0 = t_sent = t_heard = clock()
     latest = None
     margin = None
@@ -339,12 +339,12 @@ def _session(client: DeviceClient, planner: TablePlanner, ticks: _Ticks, mode: s
             continue
         if table:
             if now - t_sent >= period:
-                client.send_table(latest.tick, planner.rows(latest.tick, H))
+                client.send_plan(latest.tick, planner.rows(latest.tick, H))
                 t_sent = now
         elif force is not None:
             client.send_force(latest.tick, force)
         if chunk and latest.tick - FREEZE >= ticks.frozen + chunk:
-            # right after a send: the device has a table's margin (128 ms) to ride out the write
+            # right after a send: the device has the plan's margin (132 ms) to ride out the write
             k0, k1 = ticks.frozen, latest.tick - FREEZE
             ticks.freeze(k1)
             record.chunk(ticks.dense(k1, table), k0, k1)

@@ -197,7 +197,14 @@ class DeviceClient:
         return out
 
     def send_table(self, start_tick: int, rows: np.ndarray) -> None:
+        """One Table packet: rows (1..TABLE_ROWS, 14) from ``start_tick`` on."""
         self._send(P.encode_table(self.token, self._next(), start_tick, rows))
+
+    def send_plan(self, start_tick: int, rows: np.ndarray) -> None:
+        """A plan of any length as consecutive Table packets of ``TABLE_ROWS`` rows, back to back (each
+        fits one Ethernet frame; the device joins them)."""
+        for j in range(0, rows.shape[0], P.TABLE_ROWS):
+            self.send_table(start_tick + j, rows[j:j + P.TABLE_ROWS])
 
     def send_force(self, tick: int, force) -> None:
         self._send(P.encode_force(self.token, self._next(), tick, force))

@@ -50,6 +50,7 @@ GOAL_RADIUS = 0.005       #: m, as assistlab.trials.loop
 GOAL_SPEED = 0.01         #: m/s
 SESSION_TIMEOUT = 1.0     #: s of host silence that ends the session
 MAX_BEHIND = 0.05         #: s behind the wall clock before resynchronising
+MAX_READ = 32             #: packets read per tick at most (a plan is PLAN_SEGMENTS = 11)
 
 DROP_REASONS = ("malformed", "version", "foreign", "token", "stale", "unexpected")
 
@@ -75,11 +76,22 @@ class Emulator:
         Where each session's log goes.
     clock : callable
         Seconds, monotonic.
+    make_device : callable, optional
+        ``make_device(world, force_max) -> device``: the device of a session (default
+        :class:`~assistlab.app.device.SimulatedDevice`).  One with ``applied_human`` (the window's
+        :class:`~assistlab.app.coupling.CoupledDevice`, whose mouse coupling acts inside the
+        step) has its human force read after the step, so each state carries the force that acted.
+    on_frame : callable, optional
+        ``on_frame(emulator) -> bool``, every ``frame_period`` s between ticks (a window draws
+        and reads its input there); returning False stops :meth:`run`.
+    frame_period : float
+        s.
     """
 
     def __init__(self, make_person, start, goal, *, host: str = "127.0.0.1", port: int = 0,
                  force_max: float = ROBOT_FORCE_MAX, timeout: float = WATCHDOG_TIMEOUT, ramp: float = RAMP_TIME,
-                 log_dir=None, session_timeout: float = SESSION_TIMEOUT, clock=time.monotonic, dt: float = DT):
+                 log_dir=None, session_timeout: float = SESSION_TIMEOUT, clock=time.monotonic, dt: float = DT,
+                 make_device=None, on_frame=None, frame_period: float = 1.0 / 60.0):
         self.make_person = make_person
         self.start_pos = (float(start[0]), float(start[1]))
         self.goal = (float(goal[0]), float(goal[1]))
@@ -90,6 +102,10 @@ class Emulator:
         self.session_timeout = float(session_timeout)
         self.log_dir = Path(log_dir) if log_dir is not None else None
         self.clock = clock
+        self.make_device = make_device or (lambda world, fmax: SimulatedDevice(world, robot_force_max=fmax))
+        self.on_frame = on_frame
+        self.frame_period = float(frame_period)
+        self.device = None
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self.sock.bind((host, int(port)))
@@ -122,7 +138,9 @@ class Emulator:
         self.drops[reason] += 1
 
     def _receive(self) -> None:
-        while True:
+        # at most MAX_READ packets per tick: a flood (a host re-sending too fast, a rogue sender) delays
+        # packets, never the 1 kHz loop and its watchdog
+        for _ in range(MAX_READ):
             try:
                 data, addr = self.sock.recvfrom(65536)
             except (BlockingIOError, InterruptedError):
@@ -192,7 +210,7 @@ class Emulator:
         self.table = ForceTable()
         self.direct = None
         self.world = World(dt=self.dt, start=self.start_pos)
-        self.device = SimulatedDevice(self.world, robot_force_max=fmax)
+        self.device = self.make_device(self.world, fmax)
         self.person, self.n_max = self._person
         self._person = None
         self.tick = 0
@@ -259,16 +277,23 @@ class Emulator:
         cmd = self.table.force(k, x, y, vx, vy) if self.mode == P.MODE_TABLE else self.direct
         rx, ry, status = self.safety.apply(now, cmd, x, y)
         rx, ry = dev.command_robot(rx, ry)
+        gx, gy = self.goal
+        goal = (x - gx) ** 2 + (y - gy) ** 2 < GOAL_RADIUS ** 2 and vx * vx + vy * vy < GOAL_SPEED ** 2
+        last = goal or k + 1 >= self.n_max
+        coupled = hasattr(dev, "applied_human")
+        if coupled:   # the coupling's force acts inside the step: send the force that acted from k to k+1
+            if last:
+                hx, hy = dev.human_force_now()    # the last row: commanded, never applied (as the loop logs it)
+            else:
+                dev.step()
+                hx, hy = dev.applied_human
         self._send_state(k, (x, y, vx, vy), (hx, hy), (rx, ry), status)
         self.rows.append((now, k * self.dt, x, y, vx, vy, hx, hy, rx, ry, status, self.table.end))
-        gx, gy = self.goal
-        if (x - gx) ** 2 + (y - gy) ** 2 < GOAL_RADIUS ** 2 and vx * vx + vy * vy < GOAL_SPEED ** 2:
-            self._end("goal", now)
+        if last:
+            self._end("goal" if goal else "time limit", now)
             return
-        if k + 1 >= self.n_max:
-            self._end("time limit", now)
-            return
-        dev.step()
+        if not coupled:
+            dev.step()
         self.tick = k + 1
 
     def _send_state(self, k, xi, fh, fr, status) -> None:
@@ -312,7 +337,7 @@ class Emulator:
     def run(self, sessions: int | None = None, max_seconds: float | None = None) -> None:
         """Run the 1 kHz loop until ``sessions`` sessions have closed, or for ``max_seconds``."""
         clock, dt = self.clock, self.dt
-        t_begin = t_next = clock()
+        t_begin = t_next = t_frame = clock()
         closed = 0
         try:
             while True:
@@ -336,6 +361,11 @@ class Emulator:
                         return
                     self._person = self.make_person(self.sessions)   # before the next handshake
                 t_next += dt
+                if self.on_frame is not None and now - t_frame >= self.frame_period and clock() < t_next:
+                    # only when the ticks are on time: a frame that runs late delays no tick twice
+                    t_frame = now
+                    if self.on_frame(self) is False:
+                        return
                 if self._stop or (max_seconds is not None and now - t_begin > max_seconds):
                     return
         finally:

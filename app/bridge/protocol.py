@@ -11,7 +11,7 @@ in bytes; ``tests/app/test_bridge_protocol.py`` checks them against the code)::
     /* every packet: 16 bytes */
     struct Header {
         uint32_t magic;      /*  0  0x424C5341, the bytes "ASLB" */
-        uint16_t version;    /*  4  PROTOCOL_VERSION = 1 */
+        uint16_t version;    /*  4  PROTOCOL_VERSION = 2 */
         uint16_t kind;       /*  6  1 state, 2 hello, 3 hello_ack, 4 table, 5 force, 6 stop */
         uint32_t token;      /*  8  session token, chosen by the host in its hello */
         uint32_t seq;        /* 12  per-sender sequence number, +1 per packet */
@@ -41,7 +41,7 @@ in bytes; ``tests/app/test_bridge_protocol.py`` checks them against the code)::
         uint32_t mode;       /* 28  MODE_TABLE = 1, MODE_DIRECT = 2 */
         double   force_max;  /* 32  robot force limit the host expects (norm), N */
         double   timeout;    /* 40  watchdog timeout the host asks for, s */
-        uint32_t table_rows; /* 48  TABLE_ROWS the host sends per table packet */
+        uint32_t table_rows; /* 48  TABLE_ROWS = 12, the rows of one table packet */
         uint32_t reserved;   /* 52  0 */
     };
 
@@ -63,13 +63,13 @@ in bytes; ``tests/app/test_bridge_protocol.py`` checks them against the code)::
         double u_ff[2];      /*  96  feed-forward u_ff[k], N */
     };
 
-    /* host -> device, table mode, re-sent at 50-100 Hz: 32 + 128 * 112 = 14368 bytes */
+    /* host -> device, table mode, one segment of the plan (fits one 1500-byte frame): 32 + 12 * 112 = 1376 bytes */
     struct Table {
         struct Header h;     /*  0  kind 4 */
         uint64_t start_tick; /* 16  device tick of rows[0] */
         uint32_t rows;       /* 24  valid rows, 1..TABLE_ROWS */
         uint32_t reserved;   /* 28  0 */
-        struct TableRow row[128]; /* 32  rows past `rows` are ignored (send zeros) */
+        struct TableRow row[12]; /* 32  rows past `rows` are ignored (send zeros) */
     };
 
     /* host -> device, direct mode, once per tick: 40 bytes */
@@ -92,9 +92,16 @@ plugins subtract it, :meth:`assistlab.controllers.base.Controller._force_ff`)::
 
     u_r[k] = -K[k] (xi[k] - mean[k]) - u_ff[k],     xi = (x, y, vx, vy),
 
-so Python's timing never sits inside the 1 kHz loop.  A newer table replaces
-the rows from its ``start_tick`` on (the receding-horizon plan moves with the
-estimated phase).
+so Python's timing never sits inside the 1 kHz loop.  The host sends its
+plan of ``PLAN_ROWS`` = 132 ticks as ``PLAN_SEGMENTS`` = 11 Table packets of
+12 consecutive rows, back to back (the first starting at the newest tick it
+has seen), and re-sends the plan at ``TABLE_RATE`` (100 Hz by default).  The
+device merges segments: a segment replaces the rows from its ``start_tick`` on
+(the receding-horizon plan moves with the estimated phase) and keeps the rows
+held between the current tick and its start; a segment that would leave the
+current tick without a row (it starts after the rows held end: the segment
+before it was lost; or it ends before the current tick: the host lags) is
+dropped and counted, the rows held stay.
 
 Sessions and safety (the device side's reference behaviour,
 :mod:`assistlab.app.bridge.safety`; the emulator implements it):
@@ -119,9 +126,16 @@ Sessions and safety (the device side's reference behaviour,
   (``STATUS_WORKSPACE_LIMIT``: a passive spring-damper wall pushes back), e-stop
   (``STATUS_ESTOP``: latched, force zero at once).
 
-Sizes: a Table is 14 368 bytes, above a 1500-byte Ethernet MTU; IP fragments it
-(10 fragments), which a dedicated lab link carries, but a lost fragment loses
-the packet: the table's margin (128 ms at 1 kHz) rides out several losses.
+Sizes: every packet fits one 1500-byte Ethernet frame (the largest, a Table,
+is 1376 bytes).  Version 1 sent the plan as one 14 368-byte Table of 128 rows,
+which IP splits into 10 fragments on such a link; one lost fragment loses the
+table, and the table is also what feeds the watchdog, so 1 % frame loss lost
+10 % of the tables and tripped the 20 ms watchdog 56 times in a 10.7 s trial
+(5 % loss: 40 % of the tables, 157 trips); float64 halved to float32 (5
+fragments) still tripped 110-121 times.  Split into 12-row packets, each loss
+costs one segment.  Measured on loopback through
+:class:`assistlab.app.bridge.faults.FaultProxy` with ``mtu=1500``, one core
+kept busy: ``docs/reference/device-bridge.md``.
 """
 
 from __future__ import annotations
@@ -132,10 +146,12 @@ from dataclasses import dataclass
 import numpy as np
 
 MAGIC = 0x424C5341           #: b"ASLB" little-endian
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 UNITS_SI = 1
 MODE_TABLE, MODE_DIRECT = 1, 2
-TABLE_ROWS = 128             #: rows per Table packet
+TABLE_ROWS = 12              #: rows per Table packet (1376 bytes: one Ethernet frame)
+PLAN_SEGMENTS = 11           #: Table packets per plan sent
+PLAN_ROWS = TABLE_ROWS * PLAN_SEGMENTS   #: ticks of plan sent each time (132)
 ROW_FLOATS = 14              #: K (8), mean (4), u_ff (2)
 
 KIND_STATE, KIND_HELLO, KIND_HELLO_ACK, KIND_TABLE, KIND_FORCE, KIND_STOP = 1, 2, 3, 4, 5, 6

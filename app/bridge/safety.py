@@ -52,11 +52,14 @@ class ForceTable:
         Device tick of the first row held.
     end : int
         First tick without a row (``-1`` before any table).
+    holes : int
+        Segments dropped because they would have left ``tick`` without a row (:meth:`store`).
     """
 
     def __init__(self):
         self.start = 0
         self.end = -1
+        self.holes = 0         #: segments dropped because they would have opened a hole
         self._rows = np.zeros((0, P.ROW_FLOATS))
         self._cols = None
 
@@ -65,25 +68,34 @@ class ForceTable:
 
         The newest plan wins from its ``start``; rows of the previous table
         between the current ``tick`` and ``start`` are kept (a segment planned
-        ahead of time must not open a hole).
+        ahead of time must not open a hole).  A segment that starts after the
+        rows held end while they still cover ``tick`` (the segment before it was
+        lost), or that ends before ``tick`` (a lagging host), is dropped and
+        counted in :attr:`holes`: the rows held stay.
         """
         rows = np.asarray(rows, dtype=float)
+        if start + rows.shape[0] <= tick and self.covers(tick):
+            self.holes += 1    # all its rows are past (the host lags): the rows held stay
+            return True
         if start > tick and self.start <= tick < self.end:
-            keep = self._rows[tick - self.start:min(start, self.end) - self.start]
-            if tick + len(keep) == start:
-                rows = np.concatenate([keep, rows])
-                start = tick
+            if start > self.end:
+                self.holes += 1
+                return True
+            keep = self._rows[tick - self.start:start - self.start]
+            rows = np.concatenate([keep, rows])
+            start = tick
         self.start, self.end = int(start), int(start) + rows.shape[0]
         self._rows = rows
-        # flat Python lists: the 1 kHz loop indexes floats, not NumPy scalars
-        self._cols = tuple(rows.T.tolist())
+        self._cols = None      # rebuilt at the next force(): the segments of one plan arrive together
         return self.covers(tick)
 
     def covers(self, tick: int) -> bool:
         return self.start <= tick < self.end
 
     def clear(self) -> None:
+        holes = self.holes
         self.__init__()
+        self.holes = holes
 
     def force(self, tick: int, x: float, y: float, vx: float, vy: float):
         """``(fx, fy)`` N at ``tick`` for the state ``(x, y, vx, vy)``, or None without a row.
@@ -94,6 +106,9 @@ class ForceTable:
         i = tick - self.start
         if not 0 <= i < self.end - self.start:
             return None
+        if self._cols is None:
+            # flat Python lists: the 1 kHz loop indexes floats, not NumPy scalars
+            self._cols = tuple(self._rows.T.tolist())
         g0, g1, g2, g3, g4, g5, g6, g7, mx, my, mvx, mvy, f0, f1 = self._cols
         ex = x - mx[i]
         ey = y - my[i]

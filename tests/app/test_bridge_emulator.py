@@ -35,9 +35,9 @@ def emulator():
     emu.close()
 
 
-def push_table(start=0):
+def push_table(n=P.TABLE_ROWS):
     """Rows that push with 50 N wherever the handle is (K = 0, u_ff = -50 N in x)."""
-    rows = np.zeros((P.TABLE_ROWS, P.ROW_FLOATS))
+    rows = np.zeros((n, P.ROW_FLOATS))
     rows[:, 12] = -50.0
     return rows
 
@@ -65,7 +65,8 @@ def test_foreign_malformed_wrong_token_and_stale_packets_are_counted_and_never_a
         (client.sock, P.encode_table(client.token ^ 1, seq + 1, 0, push_table())),  # wrong token
         (client.sock, b"\x00" * 40),                                            # garbage
         (client.sock, P.encode_force(client.token, seq + 2, 0, (50.0, 0.0))[:-1]),  # truncated
-        (client.sock, P.HEADER.pack(P.MAGIC, 2, P.KIND_TABLE, client.token, seq + 3) + b"\0" * (P.TABLE_SIZE - 16)),
+        (client.sock, P.HEADER.pack(P.MAGIC, P.PROTOCOL_VERSION + 1, P.KIND_TABLE, client.token, seq + 3)
+         + b"\0" * (P.TABLE_SIZE - 16)),
         (client.sock, P.encode_table(client.token, client.seq, 0, push_table())),  # an old seq (replayed)
     ]
     for sock, data in bad:
@@ -100,11 +101,11 @@ def test_the_handshake_refuses_another_dt_and_a_second_host(emulator):
 
 
 def hold(client, seconds, rows):
-    """Drain while re-sending ``rows`` every 10 ms from the newest tick (as the host does)."""
+    """Drain while re-sending the plan ``rows`` every 10 ms from the newest tick (as the host does)."""
     states, tick = [], 0
     end = time.monotonic() + seconds
     while time.monotonic() < end:
-        client.send_table(tick, rows)
+        client.send_plan(tick, rows)
         got = drain(client, 0.01)
         states += got
         tick = max([tick] + [s.tick for s in got])
@@ -114,16 +115,16 @@ def hold(client, seconds, rows):
 def test_the_estop_zeroes_the_force_at_once_and_only_a_new_table_restarts_it(emulator):
     client = DeviceClient(emulator.address)
     client.connect()
-    pushing = [s for s in hold(client, 0.1, push_table()) if s.tick > 0]   # 50 N along +x wherever the handle is
+    pushing = [s for s in hold(client, 0.1, push_table(P.PLAN_ROWS)) if s.tick > 0]   # 50 N along +x wherever the handle is
     assert pushing and pushing[-1].f_robot == (50.0, 0.0)
     emulator.press_estop()
-    stopped = hold(client, 0.1, push_table())
+    stopped = hold(client, 0.1, push_table(P.PLAN_ROWS))
     first = next(i for i, s in enumerate(stopped) if s.status & P.STATUS_ESTOP)
     assert all(s.f_robot == (0.0, 0.0) and s.status & P.STATUS_ESTOP for s in stopped[first:])   # zero at once, latched
     emulator.clear_estop()
     released = drain(client, 0.005)                  # released, but no new table yet: still zero
     assert released and all(s.f_robot == (0.0, 0.0) for s in released if not s.status & P.STATUS_ESTOP)
-    assert hold(client, 0.1, push_table())[-1].f_robot == (50.0, 0.0)   # the next table re-arms it
+    assert hold(client, 0.1, push_table(P.PLAN_ROWS))[-1].f_robot == (50.0, 0.0)   # the next table re-arms it
     assert emulator.safety.counts.estop_ticks > 0 and emulator.safety.counts.arms == 2
     client.stop()
     drain(client, 0.05)

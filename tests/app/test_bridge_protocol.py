@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from assistlab.app.bridge import protocol as P
+from assistlab.app.bridge.faults import FaultProxy
 
 C_TYPES = {"uint16_t": ctypes.c_uint16, "uint32_t": ctypes.c_uint32, "uint64_t": ctypes.c_uint64,
            "int64_t": ctypes.c_int64, "double": ctypes.c_double}
@@ -90,7 +91,7 @@ def test_state_reads_back_through_the_c_layout():
 def test_hello_ack_force_stop_read_back():
     h = view("Hello", P.encode_hello(5, 1, 1e-3, 60.0, 0.02, mode=P.MODE_DIRECT))
     check_header(h.h, P.KIND_HELLO, 5, 1)
-    assert (h.dt, h.units, h.mode, h.force_max, h.timeout, h.table_rows) == (1e-3, 1, 2, 60.0, 0.02, 128)
+    assert (h.dt, h.units, h.mode, h.force_max, h.timeout, h.table_rows) == (1e-3, 1, 2, 60.0, 0.02, 12)
     a = view("HelloAck", P.encode_hello_ack(5, 2, P.HELLO_DT, 1e-3, 40.0, 0.01, 0.05))
     check_header(a.h, P.KIND_HELLO_ACK, 5, 2)
     assert (a.result, a.dt, a.force_max, a.timeout, a.ramp) == (P.HELLO_DT, 1e-3, 40.0, 0.01, 0.05)
@@ -120,7 +121,7 @@ def test_table_rows_are_K_row_major_then_mean_then_feedforward():
     (lambda b: b[:-1], "malformed"),                               # short
     (lambda b: b + b"\0", "malformed"),                            # long
     (lambda b: b"XXXX" + b[4:], "malformed"),                      # magic
-    (lambda b: b[:4] + (2).to_bytes(2, "little") + b[6:], "version"),
+    (lambda b: b[:4] + (P.PROTOCOL_VERSION + 1).to_bytes(2, "little") + b[6:], "version"),
     (lambda b: b[:6] + (77).to_bytes(2, "little") + b[8:], "malformed"),   # kind
     (lambda b: b[:24] + np.float64(np.nan).tobytes() + b[32:], "malformed"),  # NaN force
     (lambda b: b"", "malformed"),
@@ -142,3 +143,18 @@ def test_a_table_with_nan_or_too_many_rows_is_malformed():
     data[24:28] = (P.TABLE_ROWS + 1).to_bytes(4, "little")
     with pytest.raises(P.Malformed):
         P.decode(bytes(data))
+
+
+def test_every_packet_fits_one_ethernet_frame():
+    """At MTU 1500 a UDP datagram of at most 1500 - 20 (IPv4) - 8 (UDP) = 1472 bytes is not fragmented."""
+    assert P.TABLE_SIZE == 32 + 12 * 112 == max(P.SIZES.values()) <= 1472
+    assert P.PLAN_ROWS == P.PLAN_SEGMENTS * P.TABLE_ROWS >= 128     # the plan still covers 128 ms
+
+
+def test_the_fault_proxy_counts_ipv4_fragments_of_a_1500_byte_link():
+    proxy = FaultProxy(("127.0.0.1", 9), mtu=1500)
+    try:
+        # fragments carry 1480 bytes of the datagram (UDP header included): 14368 + 8 = 9 x 1480 + 1056
+        assert [proxy.fragments(n) for n in (P.TABLE_SIZE, 1472, 1473, 14368)] == [1, 1, 2, 10]
+    finally:
+        proxy.close()

@@ -142,6 +142,21 @@ def test_a_segment_that_starts_ahead_keeps_the_rows_before_it():
     assert table.force(150, 0, 0, 0, 0) is None
 
 
+def test_a_segment_after_a_lost_one_is_dropped_and_the_rows_held_stay():
+    table = ForceTable()
+    rows = np.arange(10 * 14, dtype=float).reshape(10, 14)
+    assert table.store(100, rows, 100)               # rows 100..109
+    assert table.store(110, rows + 1000, 101)        # the next segment joins: 101..119
+    assert (table.start, table.end) == (101, 120)
+    assert table.store(130, -np.ones((5, 14)), 103)  # 120..129 was lost: 130.. would leave a hole at 120
+    assert (table.start, table.end, table.holes) == (101, 120, 1)
+    assert table.store(90, -np.ones((12, 14)), 104)   # 90..101: all past (a lagging host): dropped too
+    assert (table.start, table.end, table.holes) == (101, 120, 2)
+    xi = (0.01, -0.02, 0.1, 0.0)
+    K, mean, ff = rows[5, :8].reshape(2, 4), rows[5, 8:12], rows[5, 12:]
+    np.testing.assert_allclose(table.force(105, *xi), -K @ (np.array(xi) - mean) - ff, rtol=1e-13)   # eq. (7), row 105
+
+
 def test_phase_aware_rows_give_the_plugins_force_between_estimator_updates():
     ref = refs.random_reference(600, seed=4)
     A, B = refs.plant()

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import signal
 from pathlib import Path
 
@@ -68,6 +69,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"robot force limit (norm), N (default {ROBOT_FORCE_MAX:g})")
     e.add_argument("--log", type=Path, help="folder for the session logs (session-NNN.npz)")
     e.add_argument("--sessions", type=positive_int, help="exit after this many sessions (default: run until Ctrl-C)")
+    w = e.add_argument_group("the person at the window (--operator)")
+    w.add_argument("--operator", action="store_true",
+                   help="the window's input is the person at the device, the window shows the scene (not --human)")
+    w.add_argument("--input", choices=("mouse", "gamepad", "keyboard"), default="mouse", help="how the person pushes (default: mouse)")
+    w.add_argument("--headless", action="store_true", help="no screen (SDL's dummy driver): needs --autopilot")
+    w.add_argument("--autopilot", metavar="PROFILE", help="a scripted profile drags the mouse (headless runs, tests)")
+    w.add_argument("--frames", type=positive_int, help="stop after this many window frames")
     t = sub.add_parser("trial", help="run one headless trial through a device")
     t.add_argument("--device", required=True, help="udp://HOST:PORT")
     t.add_argument("--controller", default="none", help="none, lqr|a, risk-neutral|b, risk-averse|c, risk-seeking|d")
@@ -95,26 +103,63 @@ def _emulate(args) -> int:
     if not 0 <= args.port < 65536:
         raise InputError(f"--port must be 0-65535, got {args.port}")
     track = Track()
+    window = None
+    if args.operator:
+        window = _operator_window(args, track)
+        make_person = window.make_person(window.n_max)
+    else:
+        if args.autopilot or args.headless or args.frames:
+            raise InputError("--autopilot, --headless and --frames are for --operator (the window's person)")
 
-    def make_person(_session):
-        person, _, n_max = trial_person(args.human, track, args.seed, DT, params, args.time_limit)
-        return person, n_max
+        def make_person(_session):
+            person, _, n_max = trial_person(args.human, track, args.seed, DT, params, args.time_limit)
+            return person, n_max
 
     try:
         emu = Emulator(make_person, track.start, track.goal, host=args.host, port=args.port,
-                       force_max=args.force_max, timeout=args.timeout, log_dir=args.log)
+                       force_max=args.force_max, timeout=args.timeout, log_dir=args.log,
+                       make_device=window.make_device if window else None, on_frame=window)
     except OSError as exc:
         raise InputError(f"cannot bind udp://{args.host}:{args.port}: {exc.strerror}") from None
     host, port = emu.address
     if hasattr(signal, "SIGUSR1"):   # the e-stop button: SIGUSR1 presses it, SIGUSR2 releases it
         signal.signal(signal.SIGUSR1, lambda *_: emu.press_estop())
         signal.signal(signal.SIGUSR2, lambda *_: emu.clear_estop())
-    print(f"listening on udp://{host}:{port} (person {args.human}, seed {args.seed})", flush=True)
+    who = f"the window's {args.input}" if args.operator else f"person {args.human}, seed {args.seed}"
+    print(f"listening on udp://{host}:{port} ({who})", flush=True)
     try:
         emu.run(sessions=args.sessions)
     finally:
         emu.close()
+        if window is not None:
+            window.window.close()
     return 0
+
+
+def _operator_window(args, track):
+    """The emulator's window (:mod:`assistlab.trials.operator.device_window`), opened here."""
+    if args.human != "leader" or args.human_param:
+        raise InputError("--operator: the person is at the window, not a scripted --human")
+    if args.headless and not args.autopilot:
+        raise InputError("--headless needs --autopilot PROFILE: nobody can move the object without a screen")
+    if args.autopilot and args.input != "mouse":
+        raise InputError("--autopilot drags the mouse: use it with --input mouse")
+    if args.headless:
+        os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+        os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+    # pygame starts here, after the video driver is chosen (as in 'assistlab play')
+    from assistlab.app.input_devices import make_input
+    from assistlab.app.window import Window
+    from assistlab.trials.operator.autopilot import MouseAutopilot
+    from assistlab.trials.operator.device_window import EmulatorWindow
+    from assistlab.trials.operator.session import OPERATOR_TIME_LIMIT
+
+    n = int(round((args.time_limit or OPERATOR_TIME_LIMIT) / DT)) + 1
+    autopilot = MouseAutopilot(args.autopilot, track, n) if args.autopilot else None
+    window = Window(track, render_mode="rgb_array" if args.headless else "human", title="assistlab device emulate")
+    out = EmulatorWindow(window, make_input(args.input), autopilot=autopilot, max_frames=args.frames)
+    out.n_max = n     # a session's most ticks
+    return out
 
 
 def _trial(args) -> int:
