@@ -59,3 +59,11 @@ def same_results(a, b):
         with np.load(a / x["path"] / "trial.npz") as fa, np.load(b / x["path"] / "trial.npz") as fb:
             for key in fa.files:
                 np.testing.assert_array_equal(fa[key], fb[key])
+
+
+def operator_study(name, seed, conditions):
+    """The file of a study with one participant ``P`` at the window (``human = "operator"``),
+    an 8-state task model and one repetition; ``conditions`` are ``(name, controller)`` pairs."""
+    blocks = "".join(f'\n[[conditions]]\nname = "{cond}"\ncontroller = "{controller}"\n' for cond, controller in conditions)
+    return (f'[study]\nname = "{name}"\nseed = {seed}\n\n[[participants]]\nid = "P"\nhuman = "operator"\n\n'
+            f'[acquisition]\nstates = 8\n{blocks}\n[evaluation]\nrepetitions = 1\n')

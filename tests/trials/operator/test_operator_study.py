@@ -4,29 +4,12 @@ import csv
 import os
 
 import pytest
+import small_study
 
 from assistlab.trials.cli.main import main
 from assistlab.trials.recording.reader import read_recording
 
-STUDY = """
-[study]
-name = "op"
-seed = 2
-
-[[participants]]
-id = "P"
-human = "operator"
-
-[acquisition]
-states = 8
-
-[[conditions]]
-name = "c"
-controller = "risk-averse"
-
-[evaluation]
-repetitions = 1
-"""
+STUDY = small_study.operator_study("op", 2, [("c", "risk-averse")])
 
 
 # every test here runs an operator study (about 6 s alone) or a subprocess that starts one

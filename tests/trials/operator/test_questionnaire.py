@@ -3,6 +3,7 @@
 import csv
 
 import pytest
+import small_study
 
 from assistlab.trials.cli.main import main
 from assistlab.trials.operator import questionnaire as q
@@ -54,29 +55,7 @@ def test_keys_move_the_mark_and_return_answers(tmp_path):
         loop.window.close()
 
 
-STUDY = """
-[study]
-name = "tlx"
-seed = 4
-
-[[participants]]
-id = "P"
-human = "operator"
-
-[acquisition]
-states = 8
-
-[[conditions]]
-name = "none"
-controller = "none"
-
-[[conditions]]
-name = "b"
-controller = "risk-neutral"
-
-[evaluation]
-repetitions = 1
-"""
+STUDY = small_study.operator_study("tlx", 4, [("none", "none"), ("b", "risk-neutral")])
 
 
 @pytest.mark.slow
