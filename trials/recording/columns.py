@@ -55,18 +55,40 @@ def _offsets(rows: int, width: int) -> np.ndarray:
 
 
 def scalars(values: np.ndarray) -> rr.ComponentColumn:
-    """``Scalars`` column of ``values`` (n, w): row k holds the w float64 instances ``values[k]``.
+    """The ``Scalars`` column of ``values``: row k holds the w float64 instances ``values[k]``.
 
     Equal to ``rr.Scalars.columns(scalars=values)``.
+
+    Parameters
+    ----------
+    values : array_like, shape (n, w)
+        One row per step, in the signal's unit; any real dtype (converted to float64, copied
+        only when not already contiguous float64).
+
+    Returns
+    -------
+    rerun.ComponentColumn
+        n rows of w instances, for ``send_columns``.
     """
     v = np.ascontiguousarray(values, dtype=np.float64)
     return rr.ComponentColumn(SCALARS, _Batch(pa.array(v.reshape(-1))), offsets=_offsets(v.shape[0], v.shape[1]))
 
 
 def vectors2d(descriptor, values: np.ndarray) -> rr.ComponentColumn:
-    """A column of one 2D vector a row (Points2D positions, Arrows2D origins or vectors) from ``values`` (n, 2), m.
+    """A column of one 2D vector a row: Points2D positions, Arrows2D origins or vectors.
 
     Rerun stores these as float32, like ``rr.Points2D.columns(positions=values)``.
+
+    Parameters
+    ----------
+    descriptor : rerun.ComponentDescriptor
+        :data:`POSITIONS`, :data:`ORIGINS` or :data:`VECTORS`.
+    values : array_like, shape (n, 2)
+        One vector per row, m.
+
+    Returns
+    -------
+    rerun.ComponentColumn
     """
     v = np.ascontiguousarray(values, dtype=np.float32)
     array = pa.FixedSizeListArray.from_arrays(pa.array(v.reshape(-1)), type=_VEC2)
@@ -82,6 +104,18 @@ def values(items: dict) -> list:
 
 
 def index(ticks: np.ndarray, dt_ns: int) -> list:
-    """The timelines of rows ``ticks`` (int64): ``sim_time = ticks * dt_ns`` ns and ``tick``."""
+    """The timelines of the rows ``ticks``: ``sim_time = ticks * dt_ns`` (a duration, ns) and ``tick``.
+
+    Parameters
+    ----------
+    ticks : ndarray of int64, shape (n,)
+        Control steps k.
+    dt_ns : int
+        The step, ns (integer: float seconds would truncate).
+
+    Returns
+    -------
+    list of rerun.TimeColumn
+    """
     return [rr.TimeColumn("sim_time", duration=(ticks * dt_ns).astype("timedelta64[ns]")),
             rr.TimeColumn("tick", sequence=ticks)]
