@@ -31,8 +31,14 @@ Below the slowest planned rate the gains are those of the slowest rate, and the
 feed-forward goes linearly to zero at r = 0 (a person standing still needs no
 feed-forward: the time-scaled reference does not move).
 
-The velocity covariance of the reference is used as learned at the
-demonstrated pace for every rate (the Mahalanobis weights are not rescaled).
+Covariances at rate r: the velocity reference is ``p'(tau) r``, so with the
+reference's covariance ``C(tau)`` of ``[p, p']`` (per s of phase: the rate-1
+values; :meth:`assistlab.models.reference.Reference.for_phase`, GMR on phase
+when the task model has it) the time-scaled plan uses ``S C(tau) S``, ``S =
+diag(1, 1, r, r)``: velocity variances times r^2, position-velocity terms times
+r.  The velocity weights of (b)-(d) are therefore ``1 / r^2`` times the
+rate-1 ones (stiffer against velocity error when the person is slow); at r = 1
+nothing changes.  The force covariance is used as learned.
 """
 
 from __future__ import annotations
@@ -41,6 +47,7 @@ import hashlib
 
 import numpy as np
 
+from assistlab.controllers.riccati import RiccatiBreakdown
 from assistlab.models.errors import InputError
 from assistlab.models.phase import ForwardPhase, PathPhase
 from assistlab.models.reference import Reference
@@ -85,7 +92,9 @@ class _Scaled:
 
         pos = lerp(reference.mean[:, :2])
         self.mean = np.column_stack([pos, rate * lerp(dpos)])
-        self.cov = lerp(reference.cov)
+        # velocity = (d pos / d tau) r: its covariance scales by r^2, the position-velocity terms by r
+        s = np.array([1.0, 1.0, rate, rate])
+        self.cov = lerp(reference.cov) * np.outer(s, s)
         self.force_cov = lerp(reference.force_cov)
         self.T = n
         self.dt = reference.dt
@@ -98,6 +107,31 @@ def _solve_scaled(ctrl, A, B, scaled: _Scaled, theta: float):
     sol = ctrl._solve(A, B, *problem, theta)
     f = sol.f if ctrl.feedforward else np.zeros((scaled.T - 1, 2))
     return sol.K, f, sol.K_hold
+
+
+def rate_theta(ctrl, A, B, scaled: _Scaled) -> float:
+    """The theta planned at one rate: the plugin's, or the same fraction of this rate's own bound if it breaks down.
+
+    A slow rate shrinks the velocity covariance (by r^2), so its weights, its
+    cost-to-go and therefore its breakdown bound differ from the demonstrated
+    pace's: a risk-seeking theta admissible at rate 1 may break down at r = 0.5.
+    There the risk keeps its meaning as a fraction of breakdown: ``theta_r =
+    (theta / theta*_1) theta*_r`` with ``theta*`` the bisected bounds (``1/2``
+    of the rate's bound when the plugin's theta was given explicitly).
+    """
+    theta = ctrl.theta_
+    if theta >= 0.0:
+        return theta
+    problem = ctrl._problem(A, B, scaled)
+    try:
+        ctrl._solve(A, B, *problem, theta)
+        return theta
+    except RiccatiBreakdown:
+        pass
+    bound = ctrl._cached_bound(A, B, problem)
+    ref_bound = getattr(ctrl, "risk_bound_", float("nan"))
+    fraction = theta / ref_bound if np.isfinite(ref_bound) and ref_bound < 0 else 0.5
+    return min(fraction, 1.0 - 1e-6) * bound
 
 
 def replan(ctrl, A, B, reference: Reference, tau0: float, rate: float, horizon: float | None = None):
@@ -132,7 +166,8 @@ def _digest(ctrl, A, B, reference: Reference, dpos) -> bytes:
 class PhaseTables:
     """Gains ``K (R, T, 8)`` and feed-forward ``f (R, T, 2)`` by planned rate and phase sample.
 
-    Row 0 is rate 0 (the slowest rate's gains, no feed-forward), then :data:`RATES`.
+    Row 0 is rate 0 (the slowest rate's gains, no feed-forward), then :data:`RATES`;
+    ``thetas (R,)`` the theta planned at each (:func:`rate_theta`).
     """
 
     def __init__(self, ctrl, A, B, reference: Reference):
@@ -144,7 +179,7 @@ class PhaseTables:
             if len(_TABLE_CACHE) >= _TABLE_CACHE_SIZE:
                 _TABLE_CACHE.pop(next(iter(_TABLE_CACHE)))
             _TABLE_CACHE[key] = hit
-        self.rates, self.K, self.f = hit
+        self.rates, self.K, self.f, self.thetas = hit
         self._rates = self.rates.tolist()
         self.T = reference.T
         self._inv_dt = 1.0 / reference.dt
@@ -156,10 +191,12 @@ class PhaseTables:
         K = np.empty((len(RATES) + 1, T, 8))
         f = np.zeros((len(RATES) + 1, T, 2))
         end = (T - 1) * reference.dt
+        thetas = np.empty(len(RATES) + 1)
         for j, r in enumerate(RATES, start=1):
             n = int(np.ceil(end / (r * reference.dt))) + 1
             scaled = _Scaled(reference, dpos, r, 0.0, n)
-            Kr, fr, hold = _solve_scaled(ctrl, A, B, scaled, ctrl.theta_)
+            thetas[j] = rate_theta(ctrl, A, B, scaled)
+            Kr, fr, hold = _solve_scaled(ctrl, A, B, scaled, thetas[j])
             Kr = np.concatenate([Kr, hold[None]]).reshape(n, 8)
             fr = np.concatenate([fr, np.zeros((1, 2))])
             ph = scaled.phase
@@ -168,7 +205,8 @@ class PhaseTables:
             for c in range(2):
                 f[j, :, c] = np.interp(grid, ph, fr[:, c])
         K[0] = K[1]
-        return np.array((0.0,) + RATES), K, f
+        thetas[0] = thetas[1]
+        return np.array((0.0,) + RATES), K, f, thetas
 
     def lookup(self, tau: float, rate: float):
         """``(K (8,), f (2,))`` at phase ``tau`` (nearest 1 ms sample) and ``rate`` (linear between planned rates)."""

@@ -404,11 +404,13 @@ class RiccatiController(Controller):
         self._set_schedule(sol.K, reference.mean, theta, sol.f if self.feedforward else None, hold=sol.K_hold)
         self.phase_force_ = None
         if self.phase != "time":
-            # the plan by phase and rate (cached per model) and the estimator; a run restarts it at step 0
-            tables = phase_plan.PhaseTables(self, A, B, reference)
-            self.phase_force_ = phase_plan.PhaseForce(tables, phase_plan.make_estimator(self.phase, reference),
-                                                      reference, A, B)
-            self._phase_ref = (reference.mean[:, :2], phase_plan.phase_derivative(reference))
+            # the plan by phase and rate (cached per model) and the estimator, on the reference conditioned
+            # on phase when it has one (Reference.for_phase); a run restarts it at step 0
+            pref = reference.for_phase()
+            tables = phase_plan.PhaseTables(self, A, B, pref)
+            self.phase_force_ = phase_plan.PhaseForce(tables, phase_plan.make_estimator(self.phase, pref),
+                                                      pref, A, B)
+            self._phase_ref = (pref.mean[:, :2], phase_plan.phase_derivative(pref))
             self._fast_force = self.phase_force_.force
         return self
 

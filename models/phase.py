@@ -103,10 +103,16 @@ class PhaseModel:
 
     @classmethod
     def from_task_model(cls, model) -> PhaseModel:
-        """From a fitted :class:`assistlab.models.task_model.TaskModel` (standardised features -> SI)."""
+        """From a fitted :class:`assistlab.models.task_model.TaskModel` (standardised features -> SI).
+
+        The states' Gaussians over ``[tau, o]`` (phase-aligned demonstrations) when the model has them,
+        else over ``[t, o]``: the first column is then the phase of the reference by phase.
+        """
         std, mu = model.scaler_std_, model.scaler_mean_
         frame = 1.0 / model.fit_rate if model.fit_rate else float(np.median(model.durations_ / model.lengths_))
-        return cls(means=model.means_ * std + mu, covars=model.covars_ * np.outer(std, std),
+        phase = getattr(model, "phase_means_", None) is not None
+        means, covars = (model.phase_means_, model.phase_covars_) if phase else (model.means_, model.covars_)
+        return cls(means=means * std + mu, covars=covars * np.outer(std, std),
                    transmat=np.array(model.transmat_), frame=float(frame), duration=float(model.duration))
 
     def arrays(self) -> dict:

@@ -20,12 +20,21 @@ the phase ``tau`` (nominal time), and
                                 velocity reference at rate r is ``dpos * r``
 ``phase_model``    PhaseModel   the task model's HMM (:mod:`assistlab.models.phase`),
                                 for ``phase = "hmm"``; in files ``phase_*`` keys
+``by_phase``       Reference    the same moments conditioned on phase instead of
+                                time (GMR on phase-aligned demonstrations,
+                                :mod:`assistlab.models.task_model`): velocities
+                                per s of phase (the rate-1 values), ``dpos`` its
+                                velocity mean; in files ``by_phase_*`` keys
 =================  ===========  ==============================================
+
+:meth:`Reference.for_phase` is what phase-aware plugins plan on: ``by_phase``
+when present (with this reference's ``phase_model``), else this reference
+itself (a file written before ``by_phase``: the time-conditioned moments).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +45,7 @@ from assistlab.models.numeric import real_array
 from assistlab.models.phase import PhaseModel
 
 _KEYS = ("t", "dt", "mean", "cov", "force_mean", "force_cov")
+_BY_PHASE = ("mean", "cov", "force_mean", "force_cov")
 
 
 @dataclass(frozen=True)
@@ -55,6 +65,7 @@ class Reference:
     source: str = "reference"
     dpos: np.ndarray | None = None
     phase_model: PhaseModel | None = None
+    by_phase: Reference | None = None
 
     def __post_init__(self):
         for key in ("t", "mean", "cov", "force_mean", "force_cov"):
@@ -90,6 +101,9 @@ class Reference:
                 raise InputError(f"{src}: {key} has shape {getattr(self, key).shape}, expected {shape}")
         if self.dpos is not None and self.dpos.shape != (T, 2):
             raise InputError(f"{src}: dpos has shape {self.dpos.shape}, expected {(T, 2)}")
+        if self.by_phase is not None:
+            if not isinstance(self.by_phase, Reference) or self.by_phase.T != T or self.by_phase.dt != self.dt:
+                raise InputError(f"{src}: by_phase must be a Reference on the same {T} steps of dt={self.dt:g} s")
         for key in ("t", "mean", "cov", "force_mean", "force_cov") + (("dpos",) if self.dpos is not None else ()):
             if not np.all(np.isfinite(getattr(self, key))):
                 raise InputError(f"{src}: {key} contains NaN or inf")
@@ -114,6 +128,8 @@ class Reference:
         extra = {} if self.dpos is None else {"dpos": self.dpos}
         if self.phase_model is not None:
             extra.update(self.phase_model.arrays())
+        if self.by_phase is not None:
+            extra.update({"by_phase_" + k: getattr(self.by_phase, k) for k in _BY_PHASE})
         atomic_savez(path, t=self.t, dt=np.float64(self.dt), mean=self.mean, cov=self.cov,
                      force_mean=self.force_mean, force_cov=self.force_cov, **extra)
 
@@ -127,9 +143,32 @@ class Reference:
             raise InputError(f"{path}: the phase_* fields are incomplete or malformed") from None
         except InputError as exc:
             raise InputError(f"{path}: {exc}") from None
+        by_phase = None
+        present = [k for k in _BY_PHASE if "by_phase_" + k in data]
+        if present:
+            if len(present) < len(_BY_PHASE):
+                missing = ", ".join("by_phase_" + k for k in _BY_PHASE if k not in present)
+                raise InputError(f"{path}: {missing} missing (the by_phase_* fields come together)")
+            mean = _float_array(data["by_phase_mean"], str(path), "by_phase_mean")
+            if mean.ndim != 2 or mean.shape[1] != 4:
+                raise InputError(f"{path}: by_phase_mean has shape {mean.shape}, expected (T, 4)")
+            by_phase = cls(t=data["t"], dt=data["dt"], mean=mean, cov=data["by_phase_cov"],
+                           force_mean=data["by_phase_force_mean"], force_cov=data["by_phase_force_cov"],
+                           source=f"{Path(path)} (by_phase)", dpos=mean[:, 2:])
         return cls(t=data["t"], dt=data["dt"], mean=data["mean"], cov=data["cov"],
                    force_mean=data["force_mean"], force_cov=data["force_cov"], source=str(Path(path)),
-                   dpos=data.get("dpos"), phase_model=phase_model)
+                   dpos=data.get("dpos"), phase_model=phase_model, by_phase=by_phase)
+
+    def for_phase(self) -> Reference:
+        """The reference phase-aware plugins plan on (module docstring): ``by_phase`` with this
+        reference's ``phase_model``, or this reference when it has no ``by_phase``."""
+        if self.by_phase is None:
+            return self
+        view = self.__dict__.get("_for_phase")         # built once (validation costs ~ms on a 12 s reference)
+        if view is None:
+            view = replace(self.by_phase, phase_model=self.phase_model, source=self.source + " (by phase)")
+            object.__setattr__(self, "_for_phase", view)
+        return view
 
     def at(self, k: int) -> int:
         """Index used at control step ``k``: steps past the horizon hold the last sample."""

@@ -27,6 +27,23 @@ fewer than ``2 * states`` frames keeps ``min(N, 2 * states)`` instead;
 Outside the demonstrated time span, ``[0, longest duration]``, the regression
 holds the value at the nearest end (time is clipped) instead of extrapolating
 the last state's linear trend.
+
+Phase.  GMR on time puts the demonstrations' timing differences into spatial
+variance (where one is ahead of the other the two positions are averaged at
+the same time).  For phase-aware plugins the model also conditions on phase:
+each demonstration is time-normalised by :func:`align_to_path` (its frames'
+nearest points of the mean path, searched around their own time rescaled to
+the mean duration, running maximum, centred moving average: a smooth monotone
+warp ``tau_d(t)``, as the run-time estimators find the phase,
+:mod:`assistlab.models.phase`), velocities become ``d pos / d tau = v /
+tau_d'(t)`` (slope clipped to ``[1/4, 4]``), and each state's Gaussian over
+``[tau, x, y, dx/dtau, dy/dtau, u_x, u_y]`` is the posterior-weighted moment
+of the warped frames (the HMM's own state posteriors, its covariance prior:
+one M-step with ``tau`` in place of ``t``).  The alignment is repeated against
+the phase-conditioned mean path (:data:`ALIGN_ITERATIONS`).  :meth:`TaskModel.predict_phase`
+is GMR on ``tau`` with these Gaussians; :meth:`TaskModel.reference` puts it in
+``Reference.by_phase`` (velocity mean: the analytic ``d mean_pos / d tau``).
+The time-conditioned moments (``phase = "time"``, the paper's) do not change.
 """
 
 from __future__ import annotations
@@ -36,13 +53,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from hmmlearn.hmm import GaussianHMM
 
 from assistlab.models.demonstrations import Demonstration
 from assistlab.models.errors import InputError
 from assistlab.models.fileio import atomic_savez, load_npz
 from assistlab.models.gmr import condition_on_input
 from assistlab.models.hmm import LeftRightHMM
-from assistlab.models.phase import PhaseModel, phase_derivative
+from assistlab.models.phase import PhaseModel, gmr_input_derivative, phase_derivative
 from assistlab.models.reference import Reference
 
 #: feature order of the HMM emissions
@@ -54,6 +72,13 @@ _ARRAYS = ("means", "covars", "transmat", "startprob", "priors", "scaler_mean", 
            "lengths", "durations")
 _SCALARS = ("states", "fit_rate", "min_covar", "log_likelihood", "n_iter", "converged", "seed",
             "fit_seconds")
+#: optional (files written before the phase alignment lack them: such a model regresses on time only)
+_PHASE_ARRAYS = ("phase_means", "phase_covars")
+#: the slope of a demonstration's time warp d tau / d t is clipped to [1 / MAX_WARP, MAX_WARP]
+MAX_WARP = 4.0
+#: phase alignment: grid of the mean path, s; search half-width around the frame's own nominal time, s;
+#: smoothing (centred moving average) of the warp, s; alignments (each against the last phase-GMR mean path)
+ALIGN_DT, ALIGN_WINDOW, ALIGN_SMOOTH, ALIGN_ITERATIONS = 1e-3, 1.5, 0.25, 3
 
 
 @dataclass(frozen=True)
@@ -183,8 +208,37 @@ class TaskModel:
         self.last_gain_ = hmm.last_gain_
         self.implementation_ = hmm.implementation_
         self.sources_ = [d.source for d in demos]
+        self._fit_phase(frames, hmm)
         self.fit_seconds_ = time.perf_counter() - start
         return self
+
+    def _fit_phase(self, frames, hmm) -> None:
+        """The states' Gaussians over ``[tau, x, y, dx/dtau, dy/dtau, u_x, u_y]`` (module docstring, "Phase")."""
+        K = self.states
+        std, mu = self.scaler_std_, self.scaler_mean_
+        gh = _gaussian_hmm(hmm.means_, hmm.covars_, hmm.transmat_, hmm.startprob_)
+        with np.errstate(divide="ignore"):
+            G = np.concatenate([gh.score_samples((X - mu) / std)[1] for X in frames])     # (N, K) posteriors
+        n = G.sum(axis=0)
+        D = len(FEATURES)
+        prior = np.diag(np.broadcast_to(np.asarray(self.min_covar, dtype=float), (D,))) * (G.shape[0] / K)
+        grid = np.arange(int(round(self.duration / ALIGN_DT)) + 1) * ALIGN_DT
+        template = self.predict(grid)[0][:, :2]
+        for _ in range(ALIGN_ITERATIONS):
+            rows = []
+            for X in frames:
+                tau = align_to_path(X[:, 0], X[:, 1:3], template, ALIGN_DT, self.duration)
+                slope = np.clip(np.gradient(tau, X[:, 0]), 1.0 / MAX_WARP, MAX_WARP)
+                rows.append(np.column_stack([tau, X[:, 1:3], X[:, 3:5] / slope[:, None], X[:, 5:]]))
+            Z = (np.concatenate(rows) - mu) / std
+            # the HMM's own posteriors as weights: each state keeps its place in the left-to-right chain (a free
+            # mixture EM here moved states across the task and emptied some, which the phase estimator's chain
+            # then could not pass: phase errors of 2-3 s)
+            means = (G.T @ Z) / n[:, None]
+            dev = Z[None, :, :] - means[:, None, :]            # (K, N, D)
+            covars = (prior + np.einsum("nk,kni,knj->kij", G, dev, dev)) / n[:, None, None]
+            self.phase_means_, self.phase_covars_ = means, 0.5 * (covars + np.swapaxes(covars, 1, 2))
+            template = self.predict_phase(grid)[0][:, :2]     # align again to the sharper mean path
 
     def summary(self) -> FitSummary:
         return FitSummary(states=int(self.states), demonstrations=len(self.durations_),
@@ -220,6 +274,42 @@ class TaskModel:
         std, mu = self.scaler_std_[1:], self.scaler_mean_[1:]
         return z_mean * std + mu, z_cov * np.outer(std, std)
 
+    @property
+    def has_phase(self) -> bool:
+        """Whether the phase-aligned Gaussians were fitted (files from before them lack them)."""
+        return getattr(self, "phase_means_", None) is not None
+
+    def predict_phase(self, tau):
+        """GMR on phase: mean and covariance of ``[x, y, dx/dtau, dy/dtau, u_x, u_y]`` at phases ``tau``.
+
+        Parameters
+        ----------
+        tau : array_like (T,)
+            Phase (s of nominal time, module docstring "Phase"); clipped to ``[0, duration]``.
+
+        Returns
+        -------
+        mean : ndarray (T, 6)
+            m, m per s of phase, N.
+        cov : ndarray (T, 6, 6)
+            Symmetric positive semi-definite, SI units squared.
+        """
+        if not self.has_phase:
+            raise InputError("this task model has no phase-aligned Gaussians (fitted before them): refit it")
+        tau = np.clip(np.atleast_1d(np.asarray(tau, dtype=float)), 0.0, self.duration)
+        s = (tau - self.scaler_mean_[0]) / self.scaler_std_[0]
+        z_mean, z_cov = condition_on_input(self.priors_, self.phase_means_, self.phase_covars_, s)
+        std, mu = self.scaler_std_[1:], self.scaler_mean_[1:]
+        return z_mean * std + mu, z_cov * np.outer(std, std)
+
+    def phase_derivative(self, tau) -> np.ndarray:
+        """``d mean_pos / d tau`` of :meth:`predict_phase` (analytic), shape (T, 2); zero where tau is clipped."""
+        tau = np.atleast_1d(np.asarray(tau, dtype=float))
+        s = (tau - self.scaler_mean_[0]) / self.scaler_std_[0]
+        dz = gmr_input_derivative(self.priors_, self.phase_means_, self.phase_covars_, s)
+        d = dz[:, :2] * self.scaler_std_[1:3] / self.scaler_std_[0]
+        return d * ((tau >= 0.0) & (tau <= self.duration))[:, None]
+
     def reference(self, T: int | None = None, dt: float = 1e-3) -> Reference:
         """The :class:`~assistlab.models.reference.Reference` at ``T`` control steps of ``dt`` s.
 
@@ -233,10 +323,17 @@ class TaskModel:
             raise InputError(f"reference needs at least 2 steps, got T={T}")
         t = np.arange(int(T)) * dt
         mean, cov = self.predict(t)
-        # for phase-aware plugins: the analytic phase derivative of the position mean, and the HMM
+        by_phase = None
+        if self.has_phase:
+            # for phase-aware plugins: GMR on phase, velocity mean = the analytic d pos / d tau (rate 1)
+            pm, pc = self.predict_phase(t)
+            dp = self.phase_derivative(t)
+            by_phase = Reference(t=t, dt=dt, mean=np.column_stack([pm[:, :2], dp]), cov=pc[:, :4, :4],
+                                 force_mean=pm[:, 4:], force_cov=pc[:, 4:, 4:], source="task model by phase", dpos=dp)
+        # the analytic phase derivative of the time-GMR mean, and the HMM (phase-aware plugins without by_phase)
         return Reference(t=t, dt=dt, mean=mean[:, :4], cov=cov[:, :4, :4], force_mean=mean[:, 4:],
                          force_cov=cov[:, 4:, 4:], source="task model", dpos=phase_derivative(self, t, dt),
-                         phase_model=PhaseModel.from_task_model(self))
+                         phase_model=PhaseModel.from_task_model(self), by_phase=by_phase)
 
     # -- files ------------------------------------------------------------------------------
     def save(self, path) -> None:
@@ -252,7 +349,8 @@ class TaskModel:
             log_likelihood=np.float64(self.log_likelihood_), n_iter=np.int64(self.n_iter_),
             converged=np.bool_(self.converged_), last_gain=np.float64(self.last_gain_),
             implementation=np.array(self.implementation_), seed=np.int64(self.seed),
-            fit_seconds=np.float64(self.fit_seconds_), sources=np.array(self.sources_, dtype=str))
+            fit_seconds=np.float64(self.fit_seconds_), sources=np.array(self.sources_, dtype=str),
+            **({"phase_means": self.phase_means_, "phase_covars": self.phase_covars_} if self.has_phase else {}))
 
     @classmethod
     def load(cls, path) -> TaskModel:
@@ -295,7 +393,74 @@ class TaskModel:
         model.lengths_ = arrays["lengths"].astype(np.int64)
         model.durations_ = arrays["durations"]
         model.sources_ = [str(s) for s in np.atleast_1d(data.get("sources", np.array([], dtype=str)))]
+        model.phase_means_ = model.phase_covars_ = None
+        present = [k for k in _PHASE_ARRAYS if k in data]
+        if present:
+            if len(present) < len(_PHASE_ARRAYS):
+                raise InputError(f"{path}: {', '.join(sorted(set(_PHASE_ARRAYS) - set(present)))} missing "
+                                 f"(the phase fields come together)")
+            try:
+                ph = {k: np.asarray(data[k], dtype=float) for k in _PHASE_ARRAYS}
+            except (TypeError, ValueError):
+                raise InputError(f"{path}: a phase_* field is malformed") from None
+            for key, shape in {"phase_means": (K, D), "phase_covars": (K, D, D)}.items():
+                if ph[key].shape != shape or not np.all(np.isfinite(ph[key])):
+                    raise InputError(f"{path}: {key} has shape {ph[key].shape} (expected {shape}) or is not finite")
+            try:
+                np.linalg.cholesky(ph["phase_covars"])
+            except np.linalg.LinAlgError:
+                raise InputError(f"{path}: phase_covars are not all positive definite") from None
+            model.phase_means_, model.phase_covars_ = ph["phase_means"], ph["phase_covars"]
         return model
+
+
+def align_to_path(t, pos, path, dt_path: float, duration: float) -> np.ndarray:
+    """A demonstration's phase at each of its frames: the nearest point of ``path``, monotone, smoothed.
+
+    Parameters
+    ----------
+    t : ndarray (N,)
+        Frame times, s (uniformly spaced, from 0).
+    pos : ndarray (N, 2)
+        Positions, m.
+    path : ndarray (M, 2)
+        The mean path on the nominal grid ``tau = j dt_path``, m.
+    dt_path : float
+        Its spacing, s.
+    duration : float
+        Nominal duration, s (``(M - 1) dt_path``).
+
+    Returns
+    -------
+    tau : ndarray (N,)
+        Non-decreasing phase, s of nominal time: per frame the nearest point of ``path`` within
+        :data:`ALIGN_WINDOW` s of the frame's own time rescaled to the nominal duration, then the
+        running maximum, then a centred moving average over :data:`ALIGN_SMOOTH` s (which keeps it
+        non-decreasing).
+    """
+    t = np.asarray(t, dtype=float)
+    scale = duration / t[-1] if t[-1] > 0 else 1.0
+    w = int(round(ALIGN_WINDOW / dt_path))
+    tau = np.empty(len(t))
+    for i, ti in enumerate(t):
+        c = int(round(ti * scale / dt_path))
+        lo, hi = max(c - w, 0), min(c + w, len(path) - 1)
+        seg = path[lo:hi + 1]
+        tau[i] = (lo + int(np.argmin((seg[:, 0] - pos[i, 0]) ** 2 + (seg[:, 1] - pos[i, 1]) ** 2))) * dt_path
+    tau = np.maximum.accumulate(tau)
+    h = int(round(0.5 * ALIGN_SMOOTH / (t[1] - t[0]))) if len(t) > 1 else 0
+    if h > 0:
+        padded = np.concatenate([np.full(h, tau[0]), tau, np.full(h, tau[-1])])
+        tau = np.convolve(padded, np.ones(2 * h + 1) / (2 * h + 1), mode="valid")
+    return tau
+
+
+def _gaussian_hmm(means, covars, transmat, startprob):
+    """hmmlearn's GaussianHMM with the given (standardised) parameters, for Viterbi and posteriors."""
+    gh = GaussianHMM(n_components=means.shape[0], covariance_type="full", init_params="", params="",
+                     implementation="log")
+    gh.startprob_, gh.transmat_, gh.means_, gh.covars_ = startprob, transmat, means, covars
+    return gh
 
 
 def fit_task_model(demos, states: int = 40, seed: int = 0, **options) -> TaskModel:

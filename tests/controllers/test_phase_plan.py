@@ -116,3 +116,35 @@ def test_segment_is_what_the_loop_applies_until_the_next_update():
     np.testing.assert_allclose(mean2[3], [*ref.mean[i, :2], *(ref.dpos[i] * 1.1)], rtol=1e-15)
     with pytest.raises(InputError, match="tau and rate together"):
         pf.segment(0, 3, tau=0.5)
+
+
+def test_rate_scaled_covariance_is_the_covariance_of_the_scaled_velocity():
+    """Monte Carlo: [p, p'] ~ N(mean, C) at a phase sample; the velocity at rate r is p' r. The empirical covariance
+    of [p, r p'] is what the time-scaled plan uses (velocity terms x r^2, position-velocity x r)."""
+    ref = _moving_reference()
+    rng = np.random.default_rng(7)
+    i, r = 1234, 0.6
+    scaled = phase_plan._Scaled(ref, ref.dpos, r, i * refs.DT, 1)
+    z = rng.multivariate_normal(ref.mean[i], ref.cov[i], size=400_000)
+    emp = np.cov(np.column_stack([z[:, :2], r * z[:, 2:]]), rowvar=False)
+    sd = np.sqrt(np.diag(scaled.cov[0]))
+    np.testing.assert_allclose(emp / np.outer(sd, sd), scaled.cov[0] / np.outer(sd, sd), atol=0.01)
+    assert np.allclose(scaled.cov[0, 2:, 2:], r**2 * ref.cov[i, 2:, 2:]) and np.allclose(scaled.cov[0, :2, 2:], r * ref.cov[i, :2, 2:])
+
+
+@pytest.mark.parametrize("name", ["b", "c"])
+def test_plan_at_twice_the_pace_is_the_time_indexed_plan_of_the_resampled_reference(name):
+    """Independent route: resample the reference by hand at rate 2 (every other 1 ms sample, velocities and their
+    covariance rescaled) and plan it with the time-indexed plugin; the phase plan's exact re-plan is the same, to 1e-9."""
+    ref = _moving_reference()
+    r = 2.0
+    ctrl = controllers.get(name, phase="path", feedforward=True).plan(A, B, refs.DT, ref)
+    K, f = phase_plan.replan(ctrl, A, B, ref, 0.0, r)
+    n = K.shape[0] + 1
+    i = np.minimum(2 * np.arange(n), ref.T - 1)
+    S = np.diag([1.0, 1.0, r, r])
+    fast = Reference(t=np.arange(n) * refs.DT, dt=refs.DT, mean=np.column_stack([ref.mean[i, :2], r * ref.dpos[i]]),
+                     cov=S @ ref.cov[i] @ S, force_mean=ref.force_mean[i], force_cov=ref.force_cov[i], source="by hand")
+    plain = controllers.get(name, feedforward=True, theta=ctrl.theta_).plan(A, B, refs.DT, fast)
+    np.testing.assert_allclose(K, plain.K_, rtol=0, atol=1e-9 * np.abs(plain.K_).max())
+    np.testing.assert_allclose(f, plain.ff_, rtol=0, atol=1e-9 * np.abs(plain.ff_).max())

@@ -152,8 +152,8 @@ def test_task_model_reference_carries_dpos_and_the_hmm(small_model, tmp_path):
     np.testing.assert_allclose(ref.dpos[100:-100:50], fd, rtol=1e-5, atol=1e-7)
     pm = ref.phase_model
     assert pm.n_states == 12 and pm.frame == pytest.approx(1 / 50) and pm.duration == pytest.approx(small_model.duration)
-    np.testing.assert_allclose(pm.means[:, 1:3], small_model.means_[:, 1:3] * small_model.scaler_std_[1:3]
-                               + small_model.scaler_mean_[1:3])
+    # the HMM over the phase-aligned demonstrations (task_model "Phase"): its Gaussians in SI units
+    np.testing.assert_allclose(pm.means, small_model.phase_means_ * small_model.scaler_std_ + small_model.scaler_mean_)
     ref.save(tmp_path / "ref.npz")
     back = Reference.load(tmp_path / "ref.npz")
     np.testing.assert_array_equal(back.dpos, ref.dpos)

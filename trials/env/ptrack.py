@@ -188,10 +188,11 @@ class PTrackEnv(gym.Env):
         if phase != "time":
             if self.reference is None:
                 raise InputError(f"phase '{phase}' needs a reference (the task model to estimate the phase with)")
-            phase_plan.make_estimator(phase, self.reference)      # refuses 'hmm' without the model's HMM, now
-            dpos = phase_plan.phase_derivative(self.reference)
-            self._by_phase = (self.reference.mean[:, 0].tolist(), self.reference.mean[:, 1].tolist(),
-                              dpos[:, 0].tolist(), dpos[:, 1].tolist(), [row[4:] for row in self._ref_rows])
+            pref = self.reference.for_phase()                     # GMR on phase when the model has it, as the plugins
+            phase_plan.make_estimator(phase, pref)                # refuses 'hmm' without the model's HMM, now
+            dpos = phase_plan.phase_derivative(pref)
+            self._by_phase = (pref.mean[:, 0].tolist(), pref.mean[:, 1].tolist(),
+                              dpos[:, 0].tolist(), dpos[:, 1].tolist(), [row[4:] for row in reference_rows(pref)])
         self._est = None
         self._episodes = 0
         self._recorder = None
@@ -263,7 +264,7 @@ class PTrackEnv(gym.Env):
         self._tau = (0, 0.0, 1.0)             # (k of the last estimate, tau then, rate)
         if self.phase != "time":
             # a fresh estimator per episode, as a phase-aware plugin makes per trial
-            self._est = phase_plan.make_estimator(self.phase, self.reference)
+            self._est = phase_plan.make_estimator(self.phase, self.reference.for_phase())
             self._estimate(0, x, y, vx, vy, 0.0, 0.0)
         self._begin_recording()
         self._wall_start = None
