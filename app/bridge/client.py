@@ -2,8 +2,8 @@
 
 :class:`DeviceClient` speaks :mod:`assistlab.app.bridge.protocol` to one
 device; :class:`TablePlanner` turns a planned controller plugin into table rows
-for any ticks.  A trial runner (:func:`assistlab.trials.bridge_trial.run_bridge_trial`)
-drives both.
+for any ticks.  A trial runner (:func:`assistlab.trials.device_trial.run_device_trial`)
+drives both; :meth:`DeviceClient.send_plan` splits a plan into one-frame Table packets.
 
 Table rows from a plan (the same numbers the in-process loop uses):
 

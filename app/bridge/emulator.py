@@ -13,6 +13,11 @@ computes what ``run_trial`` computes:
 3. send the State packet of tick k to the host and log the row;
 4. stop at the goal or the time limit, else render one step (eq. 3).
 
+With a coupled device (``--operator``: the window's mouse drags the object
+through the virtual coupling, computed inside the step) steps 3 and 4 swap:
+the step runs first, so the state of tick k carries the human force that
+acted from k to k+1.
+
 Emulator conventions a real device need not follow: its scripted trial (and
 the device tick) starts at the first valid command after the handshake (the
 world is held still before, state packets say tick 0), so that tick k is the

@@ -95,13 +95,15 @@ plugins subtract it, :meth:`assistlab.controllers.base.Controller._force_ff`)::
 so Python's timing never sits inside the 1 kHz loop.  The host sends its
 plan of ``PLAN_ROWS`` = 132 ticks as ``PLAN_SEGMENTS`` = 11 Table packets of
 12 consecutive rows, back to back (the first starting at the newest tick it
-has seen), and re-sends the plan at ``TABLE_RATE`` (100 Hz by default).  The
-device merges segments: a segment replaces the rows from its ``start_tick`` on
-(the receding-horizon plan moves with the estimated phase) and keeps the rows
-held between the current tick and its start; a segment that would leave the
-current tick without a row (it starts after the rows held end: the segment
-before it was lost; or it ends before the current tick: the host lags) is
-dropped and counted, the rows held stay.
+has seen), and re-sends the plan at 100 Hz
+(:data:`assistlab.trials.device_trial.TABLE_RATE`).  The device merges the
+segments into the rows it holds: a segment replaces the rows of its ticks (the
+receding-horizon plan moves with the estimated phase) and the rows held before
+and after it stay, so a plan whose other segments were lost leaves the previous
+plan's rows in their place; a segment that starts after the rows held end (the
+one before it was lost) or ends before the current tick (the host lags) is
+dropped and counted.  Without rows for the current tick a segment replaces the
+table.
 
 Sessions and safety (the device side's reference behaviour,
 :mod:`assistlab.app.bridge.safety`; the emulator implements it):
@@ -117,7 +119,7 @@ Sessions and safety (the device side's reference behaviour,
   (bad magic, size, kind, non-finite numbers), other versions, foreign peers and
   wrong tokens.  Every drop is counted by reason.
 * Watchdog: when no valid host packet has arrived for ``timeout`` (default
-  20 ms), or the table has no row for the current tick, the robot force ramps
+  40 ms), or the table has no row for the current tick, the robot force ramps
   linearly to zero within ``ramp`` = 50 ms and the status says why
   (``STATUS_WATCHDOG`` / ``STATUS_TABLE_EMPTY``, with ``STATUS_RAMPING`` until
   zero).  It resumes only on a new valid table covering the current tick (or, in

@@ -10,7 +10,7 @@ on a simulated clock):
   or says that it has no row for the tick;
 * :class:`Safety` turns the command into the force applied:
 
-  - *watchdog*: no valid host packet for ``timeout`` s (default 20 ms), or no
+  - *watchdog*: no valid host packet for ``timeout`` s (default 40 ms), or no
     table row for the tick: the force ramps linearly from the last applied
     force ``f0`` to zero, ``f(t) = f0 (1 - (t - t0) / ramp)`` for
     ``t0 <= t < t0 + ramp``, zero after; ``t0`` is the instant the timeout
@@ -39,7 +39,10 @@ from assistlab.app.bridge import protocol as P
 from assistlab.app.device import ROBOT_FORCE_MAX
 from assistlab.app.world import WORKSPACE
 
-WATCHDOG_TIMEOUT = 0.020   #: s, default host silence before the force ramps down
+#: s, default host silence before the force ramps down.  40 ms, not 20: on a loaded 2-core machine
+#: (one core kept busy, load 5-11) a host that re-sends every 10 ms stalls past 20 ms 4-35 times in an
+#: 11 s trial, past 40 ms 0-2 times; human effort was the same (docs/reference/device-bridge.md)
+WATCHDOG_TIMEOUT = 0.040
 RAMP_TIME = 0.050          #: s, the ramp from the last force to zero
 
 
@@ -64,26 +67,29 @@ class ForceTable:
         self._cols = None
 
     def store(self, start: int, rows: np.ndarray, tick: int) -> bool:
-        """Take a new segment (rows (n, 14)) from ``start`` on; returns whether it covers ``tick``.
+        """Take a new segment (rows (n, 14)) for ticks ``start .. start + n - 1``; returns whether the
+        table covers ``tick``.
 
-        The newest plan wins from its ``start``; rows of the previous table
-        between the current ``tick`` and ``start`` are kept (a segment planned
-        ahead of time must not open a hole).  A segment that starts after the
-        rows held end while they still cover ``tick`` (the segment before it was
-        lost), or that ends before ``tick`` (a lagging host), is dropped and
-        counted in :attr:`holes`: the rows held stay.
+        The newest rows win where they fall.  While the rows held cover ``tick``, the
+        segment is merged into them: the held rows between ``tick`` and ``start``
+        and those after the segment stay (a segment of a plan that arrives
+        without the ones before or after it, lost, opens no hole: the previous
+        plan's rows stand in).  A segment that starts after the rows held end (the
+        one before it was lost), or ends before ``tick`` (a lagging host), is
+        dropped and counted in :attr:`holes`.  Without rows for ``tick`` the
+        segment replaces the table.
         """
         rows = np.asarray(rows, dtype=float)
-        if start + rows.shape[0] <= tick and self.covers(tick):
-            self.holes += 1    # all its rows are past (the host lags): the rows held stay
-            return True
-        if start > tick and self.start <= tick < self.end:
-            if start > self.end:
-                self.holes += 1
+        n = rows.shape[0]
+        if self.covers(tick):
+            if start + n <= tick or start > self.end:
+                self.holes += 1    # nothing for the ticks to come, or a gap: the rows held stay
                 return True
-            keep = self._rows[tick - self.start:start - self.start]
-            rows = np.concatenate([keep, rows])
-            start = tick
+            a = min(start, tick)
+            head = self._rows[a - self.start:start - self.start] if start > a else self._rows[:0]
+            tail = self._rows[start + n - self.start:]
+            rows = np.concatenate([head, rows, tail])
+            start = a
         self.start, self.end = int(start), int(start) + rows.shape[0]
         self._rows = rows
         self._cols = None      # rebuilt at the next force(): the segments of one plan arrive together

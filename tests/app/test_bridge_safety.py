@@ -142,7 +142,7 @@ def test_a_segment_that_starts_ahead_keeps_the_rows_before_it():
     assert table.force(150, 0, 0, 0, 0) is None
 
 
-def test_a_segment_after_a_lost_one_is_dropped_and_the_rows_held_stay():
+def test_segments_merge_into_the_rows_held_and_never_open_a_hole():
     table = ForceTable()
     rows = np.arange(10 * 14, dtype=float).reshape(10, 14)
     assert table.store(100, rows, 100)               # rows 100..109
@@ -155,6 +155,14 @@ def test_a_segment_after_a_lost_one_is_dropped_and_the_rows_held_stay():
     xi = (0.01, -0.02, 0.1, 0.0)
     K, mean, ff = rows[5, :8].reshape(2, 4), rows[5, 8:12], rows[5, 12:]
     np.testing.assert_allclose(table.force(105, *xi), -K @ (np.array(xi) - mean) - ff, rtol=1e-13)   # eq. (7), row 105
+    seg = np.zeros((5, 14))
+    seg[:, 12:] = -1.0                                # K = 0, u_ff = -1 N: u_r = 1 N
+    assert table.store(103, seg, 104)                 # a newer plan's first segment, the rest lost:
+    assert (table.start, table.end) == (103, 120)     # 103..107 from it, 108..119 still the old plan's
+    assert table.force(105, 0.0, 0.0, 0.0, 0.0) == (1.0, 1.0)
+    old = rows[0] + 1000                              # row 110 of the old plan
+    np.testing.assert_allclose(table.force(110, *xi), -old[:8].reshape(2, 4) @ (np.array(xi) - old[8:12]) - old[12:],
+                               rtol=1e-13)
 
 
 def test_phase_aware_rows_give_the_plugins_force_between_estimator_updates():

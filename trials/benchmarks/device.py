@@ -13,11 +13,11 @@ direct mode is reported without a target.  Round trip: host packet sent ->
 first state acknowledging it (includes the wait for the device's next tick,
 up to 1 ms).  Jitter: gaps between the emulator's ticks on the wall clock (a late
 tick is run at once, so a stall shows as one long gap and then short ones); watchdog trips per trial are
-reported too, since on a loaded machine a stalled host trips the 20 ms watchdog.
+reported too, since on a loaded machine a stalled host trips the watchdog (40 ms by default).
 One more table-mode trial at 20 ms and 5 % loss uses ``phase = "hmm"`` (the plan
 moves with the estimated phase), against the same phase-aware trial in process;
-and one re-sends the table at 200 Hz instead of 100 Hz: at 100 Hz one lost table
-leaves the device 20 ms (plus jitter) without a packet, which trips the 20 ms watchdog.
+and one runs on a modelled 1500-byte-MTU link (``FaultProxy(mtu=1500)``: 5 % of
+the frames lost), where the protocol's one-frame table segments matter.
 """
 
 from __future__ import annotations
@@ -85,7 +85,7 @@ def run(quick: bool = False) -> list[Row]:
     conditions = CONDITIONS[::3] if quick else CONDITIONS
     runs = [(mode, label, faults, "time", TABLE_RATE) for mode in ("table", "direct") for label, faults in conditions]
     runs.append(("table", CONDITIONS[-1][0], CONDITIONS[-1][1], "hmm", TABLE_RATE))    # the plan moving with the phase
-    runs.append(("table", CONDITIONS[-1][0], CONDITIONS[-1][1], "time", 2 * TABLE_RATE))  # a lost table, then not silent
+    runs.append(("table", "MTU 1500 + 5 % loss", {"loss": 0.05, "mtu": 1500}, "time", TABLE_RATE))
     rows, rtts, gaps = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         emu = EmulatorProcess(Path(tmp), *(["--time-limit", str(limit)] if limit else []))
