@@ -196,15 +196,17 @@ class DeviceClient:
             out.append(pkt)
         return out
 
-    def send_table(self, start_tick: int, rows: np.ndarray) -> None:
-        """One Table packet: rows (1..TABLE_ROWS, 14) from ``start_tick`` on."""
-        self._send(P.encode_table(self.token, self._next(), start_tick, rows))
+    def send_table(self, start_tick: int, rows: np.ndarray, segment: int = 0) -> None:
+        """One Table packet: rows (1..TABLE_ROWS, 14) from ``start_tick`` on, segment ``segment`` of its plan."""
+        self._send(P.encode_table(self.token, self._next(), start_tick, rows, segment))
 
     def send_plan(self, start_tick: int, rows: np.ndarray) -> None:
-        """A plan of any length as consecutive Table packets of ``TABLE_ROWS`` rows, back to back (each
-        fits one Ethernet frame; the device joins them)."""
-        for j in range(0, rows.shape[0], P.TABLE_ROWS):
-            self.send_table(start_tick + j, rows[j:j + P.TABLE_ROWS])
+        """A plan of up to ``PLAN_ROWS`` rows as consecutive Table packets of ``TABLE_ROWS`` rows, back to
+        back (each fits one Ethernet frame; the device joins them, in any order)."""
+        if not 1 <= rows.shape[0] <= P.PLAN_ROWS:
+            raise ValueError(f"a plan has 1..{P.PLAN_ROWS} rows, got {rows.shape[0]}")
+        for i, j in enumerate(range(0, rows.shape[0], P.TABLE_ROWS)):
+            self.send_table(start_tick + j, rows[j:j + P.TABLE_ROWS], segment=i)
 
     def send_force(self, tick: int, force) -> None:
         self._send(P.encode_force(self.token, self._next(), tick, force))

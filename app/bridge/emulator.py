@@ -169,7 +169,7 @@ class Emulator:
                 self._drop("foreign")
             elif pkt.token != self.token:
                 self._drop("token")
-            elif pkt.seq <= self.host_seq:
+            elif pkt.seq <= self.host_seq and not self._of_newest_plan(pkt):
                 self._drop("stale")
             else:
                 self._command(pkt, now)
@@ -207,6 +207,7 @@ class Emulator:
 
     def _open(self, h: P.Hello, addr, now: float) -> None:
         self.peer, self.token, self.host_seq = addr, h.token, h.seq
+        self.plan, self.plan_seen = None, set()     # the newest plan's id (seq - segment) and its segments taken
         self.mode = h.mode
         fmax = min(self.force_max, h.force_max) if h.force_max > 0 else self.force_max
         timeout = min(self.timeout, h.timeout) if h.timeout > 0 else self.timeout
@@ -229,8 +230,21 @@ class Emulator:
         print(f"session {self.sessions}: opened by {addr[0]}:{addr[1]} ({'table' if h.mode == P.MODE_TABLE else 'direct'}"
               f" mode, force limit {fmax:g} N, timeout {timeout * 1e3:g} ms)", flush=True)
 
+    def _of_newest_plan(self, pkt) -> bool:
+        """A reordered Table segment of the newest plan, not yet taken."""
+        return (isinstance(pkt, P.Table) and pkt.seq - pkt.segment == self.plan
+                and pkt.segment not in self.plan_seen)
+
     def _command(self, pkt, now: float) -> None:
-        self.host_seq = pkt.seq
+        self.host_seq = max(self.host_seq, pkt.seq)
+        if isinstance(pkt, P.Table):
+            plan = pkt.seq - pkt.segment
+            if self.plan is None or plan > self.plan:
+                self.plan, self.plan_seen = plan, set()
+            elif plan < self.plan:     # a segment of an older plan, newer than the last packet: the newest plan wins
+                self._drop("stale")
+                return
+            self.plan_seen.add(pkt.segment)
         if isinstance(pkt, P.Stop):
             self.safety.packet(now)
             self.stopped = True

@@ -68,7 +68,7 @@ in bytes; ``tests/app/test_bridge_protocol.py`` checks them against the code)::
         struct Header h;     /*  0  kind 4 */
         uint64_t start_tick; /* 16  device tick of rows[0] */
         uint32_t rows;       /* 24  valid rows, 1..TABLE_ROWS */
-        uint32_t reserved;   /* 28  0 */
+        uint32_t segment;    /* 28  index of this packet in its plan, 0..PLAN_SEGMENTS-1; the plan's id is h.seq - segment */
         struct TableRow row[12]; /* 32  rows past `rows` are ignored (send zeros) */
     };
 
@@ -115,7 +115,10 @@ Sessions and safety (the device side's reference behaviour,
   active (the last one stopped, or its host has been silent for
   ``SESSION_TIMEOUT``).
 * Host packets must carry increasing ``seq``: duplicates and older packets
-  (reordered) are dropped, counted, never acted on; so are malformed packets
+  (reordered) are dropped, counted, never acted on, except the Table segments of
+  the newest plan (id ``seq - segment``), which are taken once each in any order
+  (the segments of a plan are sent back to back and a link may reorder them);
+  malformed packets are dropped too
   (bad magic, size, kind, non-finite numbers), other versions, foreign peers and
   wrong tokens.  Every drop is counted by reason.
 * Watchdog: when no valid host packet has arrived for ``timeout`` (default
@@ -237,6 +240,7 @@ class Table:
     seq: int
     start_tick: int
     rows: np.ndarray   #: (n, 14): K row-major (8), mean (4), u_ff (2)
+    segment: int = 0   #: index in its plan (the plan's id is seq - segment)
 
 
 @dataclass
@@ -271,7 +275,7 @@ def encode_hello_ack(token, seq, result, dt, force_max, timeout, ramp) -> bytes:
     return HELLO_ACK.pack(*_head(KIND_HELLO_ACK, token, seq), result, 0, dt, force_max, timeout, ramp)
 
 
-def encode_table(token, seq, start_tick, rows) -> bytes:
+def encode_table(token, seq, start_tick, rows, segment: int = 0) -> bytes:
     """A Table packet; ``rows`` (n, 14) with 1 <= n <= TABLE_ROWS (or (n, 2, 4), (n, 4), (n, 2) as a tuple)."""
     if isinstance(rows, tuple):
         K, mean, ff = rows
@@ -282,7 +286,7 @@ def encode_table(token, seq, start_tick, rows) -> bytes:
         raise ValueError(f"table rows must be (1..{TABLE_ROWS}, {ROW_FLOATS}), got {rows.shape}")
     body = np.zeros((TABLE_ROWS, ROW_FLOATS), dtype="<f8")
     body[:n] = rows
-    return TABLE_HEAD.pack(*_head(KIND_TABLE, token, seq), start_tick, n, 0) + body.tobytes()
+    return TABLE_HEAD.pack(*_head(KIND_TABLE, token, seq), start_tick, n, segment) + body.tobytes()
 
 
 def encode_force(token, seq, tick, force) -> bytes:
@@ -331,13 +335,15 @@ def decode(data: bytes):
         v = HELLO_ACK.unpack(data)[5:]
         return HelloAck(token, seq, v[0], v[2], v[3], v[4], v[5])
     if kind == KIND_TABLE:
-        _, _, _, _, _, start, n, _ = TABLE_HEAD.unpack_from(data)
+        _, _, _, _, _, start, n, segment = TABLE_HEAD.unpack_from(data)
         if not 1 <= n <= TABLE_ROWS:
             raise Malformed("malformed", f"table rows {n}")
+        if segment >= PLAN_SEGMENTS or segment > seq:
+            raise Malformed("malformed", f"table segment {segment}")
         rows = np.frombuffer(data, dtype="<f8", count=n * ROW_FLOATS, offset=TABLE_HEAD.size).reshape(n, ROW_FLOATS)
         if not np.all(np.isfinite(rows)):
             raise Malformed("malformed", "non-finite table")
-        return Table(token, seq, start, rows)
+        return Table(token, seq, start, rows, segment)
     if kind == KIND_FORCE:
         v = FORCE.unpack(data)[5:]
         _finite(v[1:], "force")

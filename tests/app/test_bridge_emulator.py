@@ -129,3 +129,25 @@ def test_the_estop_zeroes_the_force_at_once_and_only_a_new_table_restarts_it(emu
     client.stop()
     drain(client, 0.05)
     client.close()
+
+
+def test_the_segments_of_the_newest_plan_are_taken_in_any_order_once_each(emulator):
+    client = DeviceClient(emulator.address)
+    client.connect()
+    client.send_plan(0, np.zeros((P.PLAN_ROWS, P.ROW_FLOATS)))       # the first plan: no force
+    drain(client, 0.05)
+    first = client.seq + 1
+    packets = [P.encode_table(client.token, first + j, 12 * j, push_table(), segment=j) for j in range(P.PLAN_SEGMENTS)]
+    client.seq += P.PLAN_SEGMENTS
+    dev = emulator.address
+    for data in reversed(packets):                                  # a link that reordered the plan completely
+        client.sock.sendto(data, dev)
+    client.sock.sendto(packets[3], dev)                             # a duplicate
+    old = P.encode_table(client.token, first - 1, 0, push_table(), segment=P.PLAN_SEGMENTS - 1)
+    client.sock.sendto(old, dev)                                    # the previous plan's last segment, replayed
+    drain(client, 0.05)
+    assert emulator.drops["stale"] == 2
+    assert emulator.plan == first and emulator.plan_seen == set(range(P.PLAN_SEGMENTS))
+    client.stop()
+    drain(client, 0.05)
+    client.close()

@@ -158,3 +158,11 @@ def test_the_fault_proxy_counts_ipv4_fragments_of_a_1500_byte_link():
         assert [proxy.fragments(n) for n in (P.TABLE_SIZE, 1472, 1473, 14368)] == [1, 1, 2, 10]
     finally:
         proxy.close()
+
+
+def test_a_table_names_its_segment_of_the_plan():
+    data = P.encode_table(1, 100, 24, np.ones((3, 14)), segment=2)
+    assert view("Table", data).segment == 2 and P.decode(data).segment == 2   # the plan's id: 100 - 2
+    for bad in (P.PLAN_SEGMENTS, 101):            # past the plan, or before the first seq
+        with pytest.raises(P.Malformed):
+            P.decode(P.encode_table(1, 100, 24, np.ones((3, 14)), segment=bad))
