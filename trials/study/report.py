@@ -12,7 +12,8 @@
    estimate (mean paired difference) with its 95 % bootstrap interval, Cohen's d_z with
    its interval, p, the mixed model's contrast p, the participants needed for 80 %
    power, and a one-line verdict;
-3. per metric the mixed model ``metric ~ controller * intent + (1 | participant)`` and,
+3. per metric the mixed model ``metric ~ controller * intent + (1 | participant) +
+   (1 | participant:intent)`` on the participants' cell means and,
    per intent, Friedman's test across controllers (all pairs by Wilcoxon with Holm in
    ``statistics.csv``);
 4. the operator questionnaires, where there are any (``questionnaires.csv``).
@@ -144,8 +145,10 @@ def hypotheses_markdown(results: list[st.HypothesisResult]) -> str:
           "Each comparison A - B pairs the participants' means over repetitions. Test: Wilcoxon signed-rank "
           "(two-sided), p Holm-corrected within the hypothesis; estimate: mean paired difference with its 95 % "
           "percentile bootstrap interval over participants (seeded); d_z = mean / sd of the differences, with "
-          "its bootstrap interval; LMM p: the mixed model's Wald contrast of the two cells; n for 80 %: "
-          "participants a paired t test needs at the observed d_z (alpha 0.05). Errors in mm.", ""]
+          "its bootstrap interval; LMM p: the mixed model's Wald contrast of the two cells (next section), shown "
+          "as a check; n for 80 %: participants a paired t test needs at the observed d_z (alpha 0.05). "
+          "Errors in mm. **Each verdict rests on the Wilcoxon tests, Holm-corrected**, not on the mixed model: "
+          "they assume neither normal differences nor equal variances across comparisons.", ""]
     for r in tested:
         h = r.hypothesis
         md += [f"### {h.name}: {h.statement}", "",
@@ -160,7 +163,7 @@ def hypotheses_markdown(results: list[st.HypothesisResult]) -> str:
         lower = sum(c.diff < 0 and c.p_holm < st.ALPHA for c in r.comparisons)
         higher = sum(c.diff > 0 and c.p_holm < st.ALPHA for c in r.comparisons)
         md += ["", f"**Verdict ({h.name}): {r.verdict}** ({lower} of {len(r.comparisons)} comparisons significantly lower "
-                   f"as expected, {higher} significantly higher, at the {st.ALPHA:g} level after Holm"
+                   f"as expected, {higher} significantly higher, at the {st.ALPHA:g} level: Wilcoxon signed-rank, Holm"
                    + (f"; not in this study: {len(r.missing)}" if r.missing else "") + ").", ""]
     return "\n".join(md) + "\n"
 
@@ -168,10 +171,13 @@ def hypotheses_markdown(results: list[st.HypothesisResult]) -> str:
 def models_markdown(rows: list[dict], models: dict) -> tuple[str, str]:
     """(report.md section, statistics.csv) of the mixed models and the non-parametric checks, per metric."""
     md = ["", "## Mixed models and non-parametric checks", "",
-          "Per metric: `metric ~ C(controller) * C(intent) + (1 | participant)` (statsmodels MixedLM, REML; "
-          "treatment coding, the first level alphabetically the reference). Friedman across the controllers of "
+          "Per metric: `metric ~ C(controller) * C(intent) + (1 | participant) + (1 | participant:intent)` on the "
+          "participants' means per controller and intent (statsmodels MixedLM, REML; treatment coding, the first "
+          "level alphabetically the reference): its residual is the participant-by-controller variation within an "
+          "intent, the error of a paired comparison. Friedman across the controllers of "
           "each intent on the participants' means; all pairs by Wilcoxon with Holm in statistics.csv.", "",
-          "| metric | model | participant sd | residual sd | Friedman per intent (chi2, p) |", "|---|---|---|---|---|"]
+          "| metric | model | participant sd | participant:intent sd | residual sd | Friedman per intent (chi2, p) |",
+          "|---|---|---|---|---|---|"]
     csv = ["kind,metric,term,estimate,ci_low,ci_high,p,p_holm"]
     for key in REPORT_METRICS:
         df = st.evaluation_frame(rows, key)
@@ -196,10 +202,11 @@ def models_markdown(rows: list[dict], models: dict) -> tuple[str, str]:
         unit = REPORT_METRICS[key][1]
         sc = _SCALE.get(key, 1.0)
         if model is None:
-            fit = "n/a (the metric does not vary, or the fit is singular) | | "
+            fit = "n/a (the metric does not vary, or the fit is singular) | | | "
         else:
             fit = (f"`{model.formula}`{'' if model.converged else ' (not converged)'} "
-                   f"| {math.sqrt(max(model.group_var, 0)) * sc:.3g} | {math.sqrt(max(model.residual_var, 0)) * sc:.3g} ")
+                   f"| {math.sqrt(max(model.group_var, 0)) * sc:.3g} | {math.sqrt(max(model.intent_var, 0)) * sc:.3g} "
+                   f"| {math.sqrt(max(model.residual_var, 0)) * sc:.3g} ")
         friedman = "; ".join(checks) or "n/a (fewer than 3 controllers, or no variation)"
         md.append(f"| {REPORT_METRICS[key][0]} ({unit}) | {fit}| {friedman} |")
     if len(csv) == 1:

@@ -3,10 +3,17 @@
 A study crosses controllers with intents within participants (every participant
 meets every condition, several repetitions each).  For each metric:
 
-* a linear mixed model ``metric ~ C(controller) * C(intent) + (1 | participant)``
-  on the trials (statsmodels ``MixedLM``, REML; Laird & Ware 1982), whose fixed
-  effects give the condition means and any contrast between two cells, with a
-  Wald z test;
+* a linear mixed model ``metric ~ C(controller) * C(intent) + (1 | participant) +
+  (1 | participant:intent)`` on the participants' cell means over repetitions
+  (statsmodels ``MixedLM``, REML; Laird & Ware 1982), whose fixed effects give
+  the condition means and any contrast between two cells, with a Wald z test.
+  Its residual is then the participant-by-controller variation within an intent,
+  the error of a paired comparison of two controllers (the split-plot or
+  repeated-measures model, e.g. Maxwell & Delaney 2004, ch. 12 and 15): a model of
+  the trials with a random intercept alone left that variation, the
+  participant-by-intent variation and the repetitions' noise in one residual, and
+  its contrasts (p 0.4-0.6 on H1/H2 of a 12-participant sample) disagreed with
+  the paired tests (p < 0.05);
 * per intent, Friedman's test across controllers on the participants' cell
   means (Friedman 1937), then every pair by Wilcoxon's signed-rank test
   (Wilcoxon 1945), the pair p-values Holm-corrected (Holm 1979);
@@ -20,7 +27,10 @@ meets every condition, several repetitions each).  For each metric:
 
 The table is a list of ``trials.csv`` rows (:func:`assistlab.trials.study.results.read_rows`);
 only evaluation trials count.  Hypotheses are :class:`Hypothesis` objects: a
-family of comparisons, Holm-corrected within the family, with an expected sign.
+family of comparisons, Holm-corrected within the family, with an expected sign;
+their verdicts rest on the Wilcoxon tests (no assumption of normal or equal
+variances, which a population of two kinds of people need not meet), the
+mixed model's contrast is reported beside each.
 """
 
 from __future__ import annotations
@@ -63,16 +73,24 @@ def cell_means(df: pd.DataFrame) -> pd.DataFrame:
 
 @dataclass
 class MixedModel:
-    """A fitted ``value ~ C(controller) * C(intent) + (1 | participant)``.
+    """A fitted ``value ~ C(controller) * C(intent) + (1 | participant) + (1 | participant:intent)``.
+
+    Fitted on the participants' cell means (one value per participant, controller and
+    intent: the mean over repetitions), see the module docstring.
 
     Attributes
     ----------
     formula : str
+        The fixed part, as given to statsmodels.
     result : statsmodels MixedLMResults
     params, pvalues : pandas.Series
         Fixed effects (treatment coding, first level the reference) and their Wald p.
     group_var : float
         Variance of the participants' random intercepts (metric units squared).
+    intent_var : float
+        Variance of the participant-by-intent intercepts (0 with one intent).
+    residual_var : float
+        The participant-by-controller variance within an intent (of the cell means).
     """
 
     formula: str
@@ -86,6 +104,13 @@ class MixedModel:
     #: the metric was fitted standardised, ``(value - centre) / sd``: ``result`` is in those units
     sd: float = 1.0
     centre: float = 0.0
+    intent_var: float = 0.0
+
+    @property
+    def description(self) -> str:
+        """The whole model in one line (fixed and random parts, what it is fitted on)."""
+        random = " + (1 | participant)" + (" + (1 | participant:intent)" if self.frame["intent"].nunique() > 1 else "")
+        return f"{self.formula}{random}, on participant x cell means"
 
     def conf_int(self) -> pd.DataFrame:
         """95 % Wald intervals of the fixed effects, in the metric's units (columns 0, 1)."""
@@ -111,15 +136,24 @@ class MixedModel:
         return est, est - z * se, est + z * se, p
 
 
+def participant_cells(df: pd.DataFrame) -> pd.DataFrame:
+    """A frame of :func:`evaluation_frame` reduced to one row per participant, controller and intent (mean value)."""
+    return df.groupby(["participant", "controller", "intent"], as_index=False, sort=True)["value"].mean()
+
+
 def mixed_model(df: pd.DataFrame) -> MixedModel | None:
     """Fit the linear mixed model of one metric's frame (:func:`evaluation_frame`) by REML.
 
-    A factor with one level (one intent only, say) is left out of the formula.  When
-    the study does not cross every controller with every intent, the interaction
-    model is not estimable; the cell-means model ``value ~ C(cell)`` (one level per
-    controller and intent present) is fitted instead: the same cell means, the same
-    contrasts.  None when the metric does not vary or the fit fails (singular).
+    The trials are first averaged per participant and cell (:func:`participant_cells`);
+    the participant-by-intent intercepts are a variance component within each
+    participant (statsmodels ``vc_formula``).  A factor with one level (one intent
+    only, say) is left out.  When the study does not cross every controller with
+    every intent, the interaction model is not estimable; the cell-means model
+    ``value ~ C(cell)`` (one level per controller and intent present) is fitted
+    instead: the same cell means, the same contrasts.  None when the metric does not
+    vary or the fit fails (singular).
     """
+    df = participant_cells(df)
     if df["value"].nunique() < 2:
         return None
     # fitted on the standardised metric (an RMS error of a few mm has a variance of 1e-5 m^2, at which
@@ -133,24 +167,31 @@ def mixed_model(df: pd.DataFrame) -> MixedModel | None:
         formula = "value ~ C(cell)"
     else:
         formula = "value ~ " + (" * ".join(terms) if terms else "1")
+    vc = {"intent": "0 + C(intent)"} if df["intent"].nunique() > 1 else None
     with warnings.catch_warnings():
         # a boundary fit (no participant variance) or a slow convergence warns; the fit is still reported
         warnings.simplefilter("ignore")
         result = None
-        # L-BFGS first; at the boundary (no participant variance) it can meet a singular Hessian: Powell then
-        for method in ("lbfgs", "powell"):
+        # the best REML fit of three optimisers (on the cell means each takes a fraction of a second):
+        # near a boundary (a variance at 0) L-BFGS can stop short, at a lower likelihood, even when it
+        # says it converged, or meet a singular Hessian
+        for method in ("lbfgs", "bfgs", "powell"):
             try:
-                result = smf.mixedlm(formula, df, groups=df["participant"]).fit(reml=True, method=method)
-                break
+                fit = smf.mixedlm(formula, df, groups=df["participant"], re_formula="1",
+                                  vc_formula=vc).fit(reml=True, method=method)
             except (np.linalg.LinAlgError, ValueError):
                 continue
+            if result is None or (fit.converged, fit.llf) > (result.converged, result.llf):
+                result = fit
         if result is None:
             return None
     group_var = float(np.asarray(result.cov_re)[0, 0]) if result.cov_re.size else 0.0
+    intent_var = float(np.ravel(result.vcomp)[0]) if vc else 0.0
     params = result.fe_params * sd
     params.iloc[0] += centre        # the intercept: the reference cell's mean
     return MixedModel(formula, result, params, result.pvalues[result.fe_params.index],
-                      group_var * sd**2, float(result.scale) * sd**2, bool(result.converged), df, sd, centre)
+                      group_var * sd**2, float(result.scale) * sd**2, bool(result.converged), df, sd, centre,
+                      intent_var * sd**2)
 
 
 # --- non-parametric checks ------------------------------------------------------------------------

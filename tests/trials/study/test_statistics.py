@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+import statsmodels.api as sm
 import statsmodels.formula.api as smf
 from scipy import special, stats
 from statsmodels.stats.power import TTestPower
@@ -41,13 +42,27 @@ def test_frame_and_cell_means_by_hand():
 
 
 def test_mixed_model_matches_statsmodels_and_the_balanced_cell_means():
-    """The fit equals smf.mixedlm on the same table; on a balanced design a contrast is the raw cell-mean difference."""
+    """The fit equals smf.mixedlm on the participants' cell means; on a balanced design a contrast is the raw
+    cell-mean difference, with the Wald interval of the fixed-effect covariance."""
     rows = synthetic(1, n=10, effect=0.4)
     df = S.evaluation_frame(rows, "m")
     mm = S.mixed_model(df)
-    direct = smf.mixedlm("value ~ C(controller) * C(intent)", df, groups=df["participant"]).fit(reml=True)
+    cells = df.groupby(["participant", "controller", "intent"], as_index=False)["value"].mean()
+    assert len(cells) == 10 * 4 * 2 and len(mm.frame) == len(cells)
+    direct = smf.mixedlm("value ~ C(controller) * C(intent)", cells, groups=cells["participant"], re_formula="1",
+                         vc_formula={"intent": "0 + C(intent)"}).fit(reml=True)
     np.testing.assert_allclose(mm.params.to_numpy(), direct.fe_params.to_numpy(), rtol=1e-5, atol=1e-6)
     assert mm.group_var == pytest.approx(float(direct.cov_re.iloc[0, 0]), rel=1e-3)
+    assert mm.intent_var == pytest.approx(float(direct.vcomp[0]), abs=1e-3 * mm.residual_var)
+    assert mm.residual_var == pytest.approx(float(direct.scale), rel=1e-3)
+    # and the variances by the ANOVA (moments) route: no participant-by-intent variance was simulated, so REML
+    # puts it at the boundary and pools its sum of squares with the residual's (balanced design)
+    ols = smf.ols("value ~ C(controller) * C(intent) + C(participant) + C(participant):C(intent)", cells).fit()
+    table = sm.stats.anova_lm(ols, typ=1)
+    pooled = table.loc[["C(participant):C(intent)", "Residual"], "sum_sq"].sum() / table.loc[
+        ["C(participant):C(intent)", "Residual"], "df"].sum()
+    assert mm.intent_var < 1e-3 * mm.residual_var and mm.residual_var == pytest.approx(pooled, rel=1e-3)
+    assert mm.group_var == pytest.approx((table.loc["C(participant)", "mean_sq"] - pooled) / (4 * 2), rel=1e-3)
     a, b = ("risk-averse", "novel"), ("lqr", "as-demonstrated")
     est, lo, hi, p = mm.contrast(a, b)
     cell = df.groupby(["controller", "intent"])["value"].mean()
@@ -55,12 +70,40 @@ def test_mixed_model_matches_statsmodels_and_the_balanced_cell_means():
     assert lo < est < hi and 0 <= p <= 1
     # its Wald interval by hand from the fixed-effect covariance
     X = direct.model.exog
-    pick = [np.flatnonzero((df["controller"] == c).to_numpy() & (df["intent"] == i).to_numpy())[0] for c, i in (a, b)]
+    pick = [np.flatnonzero((cells["controller"] == c).to_numpy() & (cells["intent"] == i).to_numpy())[0] for c, i in (a, b)]
     L = X[pick[0]] - X[pick[1]]
     cov = direct.cov_params().to_numpy()[: len(L), : len(L)]
     se = math.sqrt(L @ cov @ L)
     assert hi - lo == pytest.approx(2 * 1.959963984540054 * se, rel=1e-4)
     assert p == pytest.approx(2 * stats.norm.sf(abs(est) / se), rel=1e-3)
+
+
+def test_a_contrast_within_an_intent_has_the_split_plot_error():
+    """Balanced: a controller contrast within an intent has the standard error of OLS with participant-by-intent
+    fixed effects, sqrt(2 MSE / n) (REML's residual variance is that MSE), whatever the participants' intent effects."""
+    rows = synthetic(8, n=12, effect=0.3, intents=("as-demonstrated", "alternative", "novel"))
+    rng = np.random.default_rng(8)
+    shift = {(f"P{p:02d}", i): rng.normal(0, 2.0) for p in range(12) for i in ("as-demonstrated", "alternative", "novel")}
+    for r in rows:
+        if r["phase"] == "evaluation":
+            r["m"] += shift[(r["participant"], r["intent"])]
+    df = S.evaluation_frame(rows, "m")
+    mm = S.mixed_model(df)
+    cells = df.groupby(["participant", "controller", "intent"], as_index=False)["value"].mean()
+    ols = smf.ols("value ~ C(controller) * C(intent) + C(participant):C(intent)", cells).fit()
+    assert mm.residual_var == pytest.approx(ols.mse_resid, rel=1e-3)
+    a, b = ("risk-averse", "novel"), ("risk-neutral", "novel")
+    est, lo, hi, p = mm.contrast(a, b)
+    wide = S.cell_means(df)
+    assert est == pytest.approx((wide[a] - wide[b]).mean(), abs=1e-6)
+    assert (hi - lo) / (2 * 1.959963984540054) == pytest.approx(math.sqrt(2 * ols.mse_resid / 12), rel=1e-3)
+    # the paired t test and this contrast agree; the trials' model with a random intercept alone does not
+    p_t = stats.ttest_rel(wide[a], wide[b]).pvalue
+    assert p < 0.05 and p_t < 0.05
+    old = smf.mixedlm("value ~ C(controller) * C(intent)", df, groups=df["participant"]).fit(reml=True)
+    X = old.model.exog
+    pick = [np.flatnonzero((df["controller"] == c).to_numpy() & (df["intent"] == i).to_numpy())[0] for c, i in (a, b)]
+    assert old.t_test((X[pick[0]] - X[pick[1]])[None, :]).pvalue > 0.2
 
 
 def test_one_intent_leaves_the_factor_out():
