@@ -32,6 +32,8 @@ TRAIL = 3000   #: ticks of trail drawn behind the object
 class EmulatorWindow:
     """The emulator's window: the input of the person at the device, the scene the device holds.
 
+    Use it as ``Emulator(make_person=w.make_person(n_max), make_device=w.make_device, on_frame=w)``.
+
     Parameters
     ----------
     window : Window
@@ -41,8 +43,6 @@ class EmulatorWindow:
         Posts mouse events each frame (headless runs).
     max_frames : int, optional
         Stop the emulator after this many frames.
-
-    Use ``Emulator(make_person=w.make_person(n_max), make_device=w.make_device, on_frame=w)``.
     """
 
     def __init__(self, window: Window, input_device: InputDevice, autopilot=None, max_frames: int | None = None):
