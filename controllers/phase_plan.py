@@ -109,17 +109,37 @@ def _solve_scaled(ctrl, A, B, scaled: _Scaled, theta: float):
     return sol.K, f, sol.K_hold
 
 
-def rate_theta(ctrl, A, B, scaled: _Scaled) -> float:
-    """The theta planned at one rate: the plugin's, or the same fraction of this rate's own bound if it breaks down.
+def _fraction(ctrl) -> float | None:
+    """``theta / theta*`` of the plugin's time-indexed plan, when its theta is a risk fraction of the bound."""
+    bound = getattr(ctrl, "risk_bound_", float("nan"))
+    if ctrl.theta is not None or not (np.isfinite(bound) and bound < 0):
+        return None
+    return ctrl.theta_ / bound
+
+
+def phase_theta(ctrl, A, B, reference: Reference, dpos) -> float:
+    """The theta of the phase plan at the demonstrated pace (rate 1).
+
+    A ``risk`` is a fraction of the admissible bound of the plan actually used
+    (issue 14): the phase plan's reference (GMR on phase) has its own bound, so
+    ``theta_phase = (theta / theta*_time) theta*_phase``; an explicit theta is used as given.
+    """
+    fraction = _fraction(ctrl)
+    if fraction is None:
+        return ctrl.theta_
+    scaled = _Scaled(reference, dpos, 1.0, 0.0, reference.T)
+    return fraction * ctrl._cached_bound(A, B, ctrl._problem(A, B, scaled))
+
+
+def rate_theta(ctrl, A, B, scaled: _Scaled, theta: float) -> float:
+    """The theta planned at one rate: ``theta``, or the same fraction of this rate's own bound if it breaks down.
 
     A slow rate shrinks the velocity covariance (by r^2), so its weights, its
     cost-to-go and therefore its breakdown bound differ from the demonstrated
     pace's: a risk-seeking theta admissible at rate 1 may break down at r = 0.5.
-    There the risk keeps its meaning as a fraction of breakdown: ``theta_r =
-    (theta / theta*_1) theta*_r`` with ``theta*`` the bisected bounds (``1/2``
-    of the rate's bound when the plugin's theta was given explicitly).
+    There the risk keeps its meaning as a fraction of breakdown (``1/2`` of the
+    rate's bound when the plugin's theta was given explicitly).
     """
-    theta = ctrl.theta_
     if theta >= 0.0:
         return theta
     problem = ctrl._problem(A, B, scaled)
@@ -128,10 +148,8 @@ def rate_theta(ctrl, A, B, scaled: _Scaled) -> float:
         return theta
     except RiccatiBreakdown:
         pass
-    bound = ctrl._cached_bound(A, B, problem)
-    ref_bound = getattr(ctrl, "risk_bound_", float("nan"))
-    fraction = theta / ref_bound if np.isfinite(ref_bound) and ref_bound < 0 else 0.5
-    return min(fraction, 1.0 - 1e-6) * bound
+    fraction = _fraction(ctrl)
+    return min(0.5 if fraction is None else fraction, 1.0 - 1e-6) * ctrl._cached_bound(A, B, problem)
 
 
 def replan(ctrl, A, B, reference: Reference, tau0: float, rate: float, horizon: float | None = None):
@@ -150,7 +168,10 @@ def replan(ctrl, A, B, reference: Reference, tau0: float, rate: float, horizon: 
     rest = max(end - tau0, 0.0) / rate
     H = rest if horizon is None else float(horizon)
     n = max(int(round(H / reference.dt)) + 1, 2)
-    K, f, _ = _solve_scaled(ctrl, A, B, _Scaled(reference, dpos, rate, tau0, n), ctrl.theta_)
+    tables = getattr(getattr(ctrl, "phase_force_", None), "tables", None)
+    # the theta the tables planned at the nearest planned rate at or below (rate_theta), else the plugin's
+    theta = ctrl.theta_ if tables is None else float(tables.thetas[np.searchsorted(tables.rates, rate, side="right") - 1])
+    K, f, _ = _solve_scaled(ctrl, A, B, _Scaled(reference, dpos, rate, tau0, n), theta)
     return K, f
 
 
@@ -167,15 +188,17 @@ class PhaseTables:
     """Gains ``K (R, T, 8)`` and feed-forward ``f (R, T, 2)`` by planned rate and phase sample.
 
     Row 0 is rate 0 (the slowest rate's gains, no feed-forward), then :data:`RATES`;
-    ``thetas (R,)`` the theta planned at each (:func:`rate_theta`).
+    ``thetas (R,)`` the theta planned at each (:func:`rate_theta`), from ``theta``
+    at rate 1 (default :func:`phase_theta`; the plugin passes its own when the
+    reference by phase is the one it planned on).
     """
 
-    def __init__(self, ctrl, A, B, reference: Reference):
+    def __init__(self, ctrl, A, B, reference: Reference, theta: float | None = None):
         dpos = phase_derivative(reference)
-        key = _digest(ctrl, A, B, reference, dpos)
+        key = _digest(ctrl, A, B, reference, dpos) + repr(theta).encode()
         hit = _TABLE_CACHE.get(key)
         if hit is None:
-            hit = self._build(ctrl, A, B, reference, dpos)
+            hit = self._build(ctrl, A, B, reference, dpos, theta)
             if len(_TABLE_CACHE) >= _TABLE_CACHE_SIZE:
                 _TABLE_CACHE.pop(next(iter(_TABLE_CACHE)))
             _TABLE_CACHE[key] = hit
@@ -185,17 +208,18 @@ class PhaseTables:
         self._inv_dt = 1.0 / reference.dt
 
     @staticmethod
-    def _build(ctrl, A, B, reference, dpos):
+    def _build(ctrl, A, B, reference, dpos, theta):
         T = reference.T
         grid = np.arange(T) * reference.dt
         K = np.empty((len(RATES) + 1, T, 8))
         f = np.zeros((len(RATES) + 1, T, 2))
         end = (T - 1) * reference.dt
         thetas = np.empty(len(RATES) + 1)
+        theta1 = phase_theta(ctrl, A, B, reference, dpos) if theta is None else theta
         for j, r in enumerate(RATES, start=1):
             n = int(np.ceil(end / (r * reference.dt))) + 1
             scaled = _Scaled(reference, dpos, r, 0.0, n)
-            thetas[j] = rate_theta(ctrl, A, B, scaled)
+            thetas[j] = rate_theta(ctrl, A, B, scaled, theta1)
             Kr, fr, hold = _solve_scaled(ctrl, A, B, scaled, thetas[j])
             Kr = np.concatenate([Kr, hold[None]]).reshape(n, 8)
             fr = np.concatenate([fr, np.zeros((1, 2))])

@@ -407,7 +407,7 @@ class RiccatiController(Controller):
             # the plan by phase and rate (cached per model) and the estimator, on the reference conditioned
             # on phase when it has one (Reference.for_phase); a run restarts it at step 0
             pref = reference.for_phase()
-            tables = phase_plan.PhaseTables(self, A, B, pref)
+            tables = phase_plan.PhaseTables(self, A, B, pref, theta=theta if pref is reference else None)
             self.phase_force_ = phase_plan.PhaseForce(tables, phase_plan.make_estimator(self.phase, pref),
                                                       pref, A, B)
             self._phase_ref = (pref.mean[:, :2], phase_plan.phase_derivative(pref))

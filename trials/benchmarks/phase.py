@@ -7,7 +7,7 @@ for (a)-(d), with and without feed-forward, ``phase = "time"``, ``"hmm"`` and
 ``"path"``, the human effort (mean |u_h|) is divided by the unassisted effort
 at the same pace and seed.  Targets for "hmm" (issue 13 item 6): ratio <= 1.05
 without feed-forward and <= 0.75 with it, at every pace and in the pause; at
-the demonstrated pace within 5 % of the time-indexed plan; RMS phase error
+the demonstrated pace within 5 % of the time-indexed plan (either way); RMS phase error
 <= 0.15 s of nominal time; a re-plan (1.5 s horizon, per-axis path) <= 1 ms
 (median); a phase-aware trial <= 2x a time-indexed one (tables cached, as in
 a study).  The loop never runs the recursion: at each 100 Hz update it reads
@@ -90,10 +90,11 @@ def run(quick: bool = False) -> list[Row]:
             name = c + ("+ff" if ff else "")
             rows.append(Row(f"{name}: worst effort ratio, hmm (time-indexed: {worst_time:.2f})", worst, "",
                             f"<= {target:g}", worst <= target))
-            # at the demonstrated pace phase-awareness must cost (almost) nothing; less effort is no miss
+            # at the demonstrated pace the phase-aware plan should do what the time-indexed one does: within 5 %
+            # either way (more effort is a cost, much less means the two plans are not the same assistance)
             nominal = ratios["12 s", c, ff, "hmm"] / ratios["12 s", c, ff, "time"] - 1.0
             rows.append(Row(f"{name}: hmm effort against time-indexed at 12 s", 100 * nominal, "%",
-                            f"<= +{100 * TARGET_NOMINAL:g} %", nominal <= TARGET_NOMINAL))
+                            f"within +-{100 * TARGET_NOMINAL:g} %", abs(nominal) <= TARGET_NOMINAL))
     for ff in (False, True):
         # with feed-forward the robot also moves the object ahead of the person's intent (the human
         # feeds forward too), and the estimate follows the object: the error is measured against the intent
@@ -148,10 +149,13 @@ def _costs(ref, quick: bool) -> list[Row]:
             run_trial("b", human="leader", reference=ref, seed=100 + i, controller_params={"phase": phase})
             acc.append(time.perf_counter() - t0)
     ratio = statistics.median(t_hmm) / statistics.median(t_time)
+    print(f"the loop's re-plan is the table read ({lookup_ms:.3f} ms median): the plans precomputed per rate, "
+          f"interpolated in rate; against an exact re-plan its gains are off by {statistics.median(errs):.2%} "
+          f"(median, relative) and {max(errs):.2%} (max). The exact recursion is not run in the loop.")
     return [
         Row("re-plan in the loop: gains and feed-forward from the tables, median", lookup_ms, "ms",
             f"<= {TARGET_REPLAN_MS:g} ms", lookup_ms <= TARGET_REPLAN_MS),
-        Row("re-plan, exact recursion, 1.5 s horizon (b, per-axis), median", replan_ms, "ms",
+        Row("re-plan, exact recursion, 1.5 s horizon (b, per-axis), median (not in the loop)", replan_ms, "ms",
             f"<= {TARGET_REPLAN_MS:g} ms", replan_ms <= TARGET_REPLAN_MS),
         Row("gain tables vs exact re-plan, relative error, median", statistics.median(errs), ""),
         Row("gain tables vs exact re-plan, relative error, max", max(errs), ""),
