@@ -42,9 +42,11 @@ def _pixels(path):
 def _changed(a, b) -> int:
     """Pixels of the views (the world and the plots: not the menu bar, not the blueprint tree,
     whose folding differs between two starts of the viewer, not the selection panel with
-    file times, not the time panel) whose colour differs visibly between two pictures.
-    Measured on lavapipe: 0 for the same moment twice, 2,282 between 0.5 s and 3 s."""
-    views = (slice(205, 1615), slice(50, 825))
+    file times, not the time panel, not the plots' last 35 px on the right, where the viewer's
+    "Listening for gRPC connections" notice may or may not still show, by timing) whose colour
+    differs visibly between two pictures.  Measured on lavapipe: 0 for the same moment twice,
+    2,282 between 0.5 s and 3 s (before the right edge was left out)."""
+    views = (slice(205, 1580), slice(50, 825))
     return int(np.count_nonzero(np.abs(a[views] - b[views]).sum(axis=2) > 60))
 
 
