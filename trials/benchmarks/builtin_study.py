@@ -16,16 +16,12 @@ under load is high.
 
 from __future__ import annotations
 
-import os
-import resource
-import subprocess
-import sys
 import tempfile
-import time
 import tomllib
 from pathlib import Path
 
 from assistlab.trials.benchmarks import Row
+from assistlab.trials.benchmarks.study import run_once
 from assistlab.trials.study import library
 
 TITLE = "Built-in study risk-sensitivity: a sample of it, and the full run's time on 2 cores"
@@ -68,22 +64,8 @@ def run(quick: bool = False) -> list[Row]:
     with tempfile.TemporaryDirectory(prefix="assistlab-bench-builtin-") as tmp:
         study = Path(tmp) / "sample.toml"
         study.write_text(_toml(doc))
-        out = Path(tmp) / "out"
-        cmd = [sys.executable, "-m", "assistlab.trials.cli.main", "study", str(study), "--out", str(out),
-               "--workers", str(CORES)]
-        load0 = os.getloadavg()[0]
-        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-        t0 = time.perf_counter()
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-        wall = time.perf_counter() - t0
-        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
-        if proc.returncode != 0:
-            raise RuntimeError(f"{' '.join(cmd)} failed: {proc.stderr.strip()[-500:]}")
-        rows = sum(1 for _ in open(out / "trials.csv")) - 1
-        if rows != sample:
-            raise RuntimeError(f"{out}: {rows} trials, expected {sample}")
-    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
-    load = (load0 + os.getloadavg()[0]) / 2
+        m = run_once(study, Path(tmp) / "out", CORES, True, trials=sample)
+    wall, cpu, load = m["wall"], m["cpu"], m["load"]
     # --quick: too unlike the full run (one repetition, short trials) to scale by participants
     full_cpu = cpu / sample * full_trials if quick else cpu * scale
     estimate = full_cpu / CORES
@@ -91,6 +73,7 @@ def run(quick: bool = False) -> list[Row]:
         Row(f"sample ({sample} trials, recordings, --workers {CORES}): wall time (load average {load:.1f})", wall, "s"),
         Row("sample: CPU time of all its processes", cpu, "s"),
         Row("CPU time per trial (fits and start-up included)", cpu / sample, "s"),
+        Row(f"sample: model fits ({2 * len(doc['participants'])}, summed over workers)", m["fits"], "s"),
         Row("full run: CPU time, " + ("per trial x its trials" if quick else f"{scale:g} x the sample"), full_cpu, "s"),
         Row(f"full run ({full_trials} trials) on {CORES} idle cores, estimated", estimate, "s",
             f"<= {TARGET:.0f} s", None if quick else estimate <= TARGET),

@@ -88,9 +88,10 @@ def usable_cores() -> int:
         return os.cpu_count() or 1
 
 
-def run_once(study: Path, out: Path, workers: int, record: bool) -> dict:
+def run_once(study: Path, out: Path, workers: int, record: bool, trials: int = TRIALS) -> dict:
     """One ``assistlab study`` in a fresh interpreter: wall time (s), CPU time of it and its workers (s),
-    load average, the model fits' time (s)."""
+    load average, the model fits' time (s).  RuntimeError unless it exits 0 with ``trials`` rows
+    (also used by :mod:`assistlab.trials.benchmarks.builtin_study`)."""
     cmd = [sys.executable, "-m", "assistlab.trials.cli.main", "study", str(study), "--out", str(out),
            "--workers", str(workers)] + ([] if record else ["--no-record"])
     load0 = os.getloadavg()[0]
@@ -103,8 +104,8 @@ def run_once(study: Path, out: Path, workers: int, record: bool) -> dict:
     if proc.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed: {proc.stderr.strip()[-500:]}")
     rows = sum(1 for _ in open(out / "trials.csv")) - 1
-    if rows != TRIALS:
-        raise RuntimeError(f"{out}: {rows} trials, expected {TRIALS}")
+    if rows != trials:
+        raise RuntimeError(f"{out}: {rows} trials, expected {trials}")
     fits = 0.0
     for model in out.glob("participants/*/**/model.npz"):
         with np.load(model) as f:
