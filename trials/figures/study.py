@@ -83,14 +83,26 @@ def _label_cells(ax, cells, xs):
     ax.grid(axis="y", alpha=0.3)
 
 
-def paired_lines(rows: list[dict], metrics: dict, path, scale: dict | None = None) -> Path:
-    """Per-participant paired lines of each metric (``metrics``: key -> (title, unit)) by intent and controller."""
+def _panels(rows: list[dict], metrics: dict, path, scale: dict | None, draw, title: str) -> Path:
+    """One panel per metric (``metrics``: key -> (title, unit)), cells by intent and controller;
+    ``draw(ax, means, cells, xs)`` draws a panel's data (``means``: cell -> participant -> mean)."""
     scale = scale or {}
     fig, axes = _axes_grid(metrics)
-    for ax, (key, (title, unit)) in zip(axes, metrics.items()):
+    for ax, (key, (name, unit)) in zip(axes, metrics.items()):
         means = _means(rows, key, scale.get(key, 1.0))
         cells = _cells(means)
         xs = _positions(cells)
+        draw(ax, means, cells, xs)
+        _label_cells(ax, cells, xs)
+        ax.set_title(f"{name} ({unit})", fontsize=10)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return save_png(fig, path, dpi=100)
+
+
+def paired_lines(rows: list[dict], metrics: dict, path, scale: dict | None = None) -> Path:
+    """Per-participant paired lines of each metric (``metrics``: key -> (title, unit)) by intent and controller."""
+    def draw(ax, means, cells, xs):
         people = sorted({p for d in means.values() for p in d})
         for person in people:
             for intent in dict.fromkeys(i for i, _ in cells):
@@ -100,28 +112,19 @@ def paired_lines(rows: list[dict], metrics: dict, path, scale: dict | None = Non
         for c, x in zip(cells, xs):
             vals = list(means[c].values())
             ax.plot([x - 0.3, x + 0.3], [np.mean(vals)] * 2, "-", color=CONTROLLER_COLORS.get(c[1], "k"), lw=3)
-        _label_cells(ax, cells, xs)
-        ax.set_title(f"{title} ({unit})", fontsize=10)
-    fig.suptitle("each participant's mean per condition (grey lines: one participant; bars: mean)")
-    fig.tight_layout()
-    return save_png(fig, path, dpi=100)
+
+    return _panels(rows, metrics, path, scale, draw,
+                   "each participant's mean per condition (grey lines: one participant; bars: mean)")
 
 
 def interval_plot(rows: list[dict], metrics: dict, path, scale: dict | None = None) -> Path:
     """Mean of the participants' means with 95 % t intervals, per intent and controller."""
-    scale = scale or {}
-    fig, axes = _axes_grid(metrics)
-    for ax, (key, (title, unit)) in zip(axes, metrics.items()):
-        means = _means(rows, key, scale.get(key, 1.0))
-        cells = _cells(means)
-        xs = _positions(cells)
+    def draw(ax, means, cells, xs):
         for c, x in zip(cells, xs):
             vals = np.array(list(means[c].values()))
             m = vals.mean()
             half = stats.t.ppf(0.975, len(vals) - 1) * vals.std(ddof=1) / math.sqrt(len(vals)) if len(vals) > 1 else 0.0
             ax.errorbar([x], [m], yerr=[half], fmt="o", color=CONTROLLER_COLORS.get(c[1], "k"), capsize=4, ms=5)
-        _label_cells(ax, cells, xs)
-        ax.set_title(f"{title} ({unit})", fontsize=10)
-    fig.suptitle("mean over participants with 95 % confidence interval (t), per intent and controller")
-    fig.tight_layout()
-    return save_png(fig, path, dpi=100)
+
+    return _panels(rows, metrics, path, scale, draw,
+                   "mean over participants with 95 % confidence interval (t), per intent and controller")
