@@ -56,6 +56,7 @@ GOAL_SPEED = 0.01         #: m/s
 SESSION_TIMEOUT = 1.0     #: s of host silence that ends the session
 MAX_BEHIND = 0.05         #: s behind the wall clock before resynchronising
 MAX_READ = 32             #: packets read per tick at most (a plan is PLAN_SEGMENTS = 11)
+FRAME_MAX = 0.1           #: s: the longest an on_frame waits for the ticks to be on time (the window stays alive)
 
 DROP_REASONS = ("malformed", "version", "foreign", "token", "stale", "unexpected")
 
@@ -380,8 +381,9 @@ class Emulator:
                         return
                     self._person = self.make_person(self.sessions)   # before the next handshake
                 t_next += dt
-                if self.on_frame is not None and now - t_frame >= self.frame_period and clock() < t_next:
-                    # only when the ticks are on time: a frame that runs late delays no tick twice
+                since = now - t_frame
+                if self.on_frame is not None and since >= self.frame_period and (clock() < t_next or since >= FRAME_MAX):
+                    # when the ticks are on time (a late frame delays no tick twice), and at least every FRAME_MAX s
                     t_frame = now
                     if self.on_frame(self) is False:
                         return
