@@ -1,4 +1,5 @@
-"""A device that vanishes or restarts mid-trial: the host ends the trial as interrupted, keeps its rows, says so once.
+"""A device that vanishes, restarts or is killed mid-trial: the host ends the trial as interrupted, keeps its rows,
+says so once.
 
 The emulator runs in a thread with a person who does not push; it stops after
 1 s and a new emulator takes over the same port (a restarted device: no session,
@@ -7,12 +8,14 @@ so the old host's packets are foreign to it).
 
 from __future__ import annotations
 
+import signal
 import threading
 
 import numpy as np
 import pytest
 
 from assistlab.app.bridge.emulator import Emulator
+from assistlab.app.bridge.process import EmulatorProcess
 from assistlab.trials.device_trial import SILENCE, run_device_trial
 from assistlab.trials.recording.reader import read_recording
 from assistlab.trials.recording.writer import Recorder
@@ -58,3 +61,23 @@ def test_a_restarted_device_interrupts_the_trial(capsys, tmp_path):
     ticks = (result.log["t"] / 1e-3).round().astype(int)
     assert back.rows == ticks[-1] + 1
     np.testing.assert_array_equal(back.trial_log()["pos"][ticks], result.log["pos"])
+
+
+def test_a_killed_device_interrupts_the_trial_and_the_recording_keeps_its_rows(tmp_path, capsys):
+    emu = EmulatorProcess(tmp_path / "device", "--human", "leader", "--time-limit", "30")
+    path = tmp_path / "trial.rrd"
+    killer = threading.Timer(2.5, lambda: emu.proc.send_signal(signal.SIGKILL))   # mid-trial, no goodbye
+    try:
+        killer.start()
+        result = run_device_trial("none", address=emu.address, max_seconds=20.0, connect_wait=10.0,
+                                  record=Recorder(path, chunk_steps=500))
+    finally:
+        killer.cancel()
+        emu.stop()
+    assert not result.complete and result.info["ended"] == "silent"
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if "interrupted" in ln]
+    assert len(lines) == 1 and "recording marked interrupted" in lines[0]
+    back = read_recording(path)
+    ticks = (result.log["t"] / 1e-3).round().astype(int)
+    assert back.status == "interrupted" and back.rows == ticks[-1] + 1 > 500
+    np.testing.assert_array_equal(back.trial_log()["vel"][ticks], result.log["vel"])
