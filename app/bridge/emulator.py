@@ -344,7 +344,8 @@ class Emulator:
                 "force_max": self.safety.force_max, "mode": "table" if self.mode == P.MODE_TABLE else "direct",
                 "counts": asdict(self.safety.counts), "limits": asdict(self.device.limits),
                 "drops": {k: self.drops[k] - self.session_drops[k] for k in DROP_REASONS},
-                "last_rx": self.safety.last_rx, "events": self.safety.events, "resyncs": self.resyncs}
+                "last_rx": self.safety.last_rx, "events": self.safety.events, "resyncs": self.resyncs,
+                "table_holes": self.table.holes, "table_past": self.table.past}
         path = self.log_dir / f"session-{self.sessions:03d}.npz"
         tmp = path.with_suffix(".tmp.npz")
         np.savez(tmp, wall=rows[:, 0], t=rows[:, 1], pos=rows[:, 2:4], vel=rows[:, 4:6], force_human=rows[:, 6:8],

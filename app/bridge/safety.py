@@ -55,14 +55,16 @@ class ForceTable:
         Device tick of the first row held.
     end : int
         First tick without a row (``-1`` before any table).
-    holes : int
-        Segments dropped because they would have left ``tick`` without a row (:meth:`store`).
+    holes, past : int
+        Segments dropped (:meth:`store`) because they start after the rows held end, or because
+        all their ticks had passed.
     """
 
     def __init__(self):
         self.start = 0
         self.end = -1
         self.holes = 0         #: segments dropped because they would have opened a hole
+        self.past = 0          #: segments dropped because all their ticks had passed
         self._rows = np.zeros((0, P.ROW_FLOATS))
         self._cols = None
 
@@ -82,8 +84,11 @@ class ForceTable:
         rows = np.asarray(rows, dtype=float)
         n = rows.shape[0]
         if self.covers(tick):
-            if start + n <= tick or start > self.end:
-                self.holes += 1    # nothing for the ticks to come, or a gap: the rows held stay
+            if start + n <= tick:
+                self.past += 1     # nothing for the ticks to come (the host lags): the rows held stay
+                return True
+            if start > self.end:
+                self.holes += 1    # a gap (the segment before it was lost or comes later): the rows held stay
                 return True
             a = min(start, tick)
             head = self._rows[a - self.start:start - self.start] if start > a else self._rows[:0]
@@ -99,9 +104,9 @@ class ForceTable:
         return self.start <= tick < self.end
 
     def clear(self) -> None:
-        holes = self.holes
+        holes, past = self.holes, self.past
         self.__init__()
-        self.holes = holes
+        self.holes, self.past = holes, past
 
     def force(self, tick: int, x: float, y: float, vx: float, vy: float):
         """``(fx, fy)`` N at ``tick`` for the state ``(x, y, vx, vy)``, or None without a row.

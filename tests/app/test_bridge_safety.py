@@ -151,7 +151,7 @@ def test_segments_merge_into_the_rows_held_and_never_open_a_hole():
     assert table.store(130, -np.ones((5, 14)), 103)  # 120..129 was lost: 130.. would leave a hole at 120
     assert (table.start, table.end, table.holes) == (101, 120, 1)
     assert table.store(90, -np.ones((12, 14)), 104)   # 90..101: all past (a lagging host): dropped too
-    assert (table.start, table.end, table.holes) == (101, 120, 2)
+    assert (table.start, table.end, table.holes, table.past) == (101, 120, 1, 1)
     xi = (0.01, -0.02, 0.1, 0.0)
     K, mean, ff = rows[5, :8].reshape(2, 4), rows[5, 8:12], rows[5, 12:]
     np.testing.assert_allclose(table.force(105, *xi), -K @ (np.array(xi) - mean) - ff, rtol=1e-13)   # eq. (7), row 105

@@ -88,7 +88,8 @@ def test_faults_on_the_link_are_survived_and_counted(emulator, reference, in_pro
     finally:
         proxy.close()
     expected = in_process.metrics["human_effort_mean"]
-    print(f"proxy {proxy.counts}; device drops {info['drops']}, trips {info['counts']}; host link "
+    print(f"proxy {proxy.counts}; device drops {info['drops']}, trips {info['counts']}, "
+          f"table segments dropped: {info['table_holes']} gaps, {info['table_past']} past; host link "
           f"{ {k: result.link[k] for k in ('lost', 'late', 'duplicates', 'rtt_p50', 'table_margin_min')} }; "
           f"effort {effort(log):.5f} vs {expected:.5f} N")
     assert proxy.counts["lost"] > 0 and proxy.counts["duplicated"] > 0
