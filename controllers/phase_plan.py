@@ -53,7 +53,8 @@ from assistlab.models.phase import ForwardPhase, PathPhase
 from assistlab.models.reference import Reference
 
 #: the rates planned once per model (dimensionless, 1 = the demonstrated pace)
-RATES = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5)
+#: (denser below 1: the velocity weights go as 1 / r^2 there, so the gains change fastest with the rate)
+RATES = (0.25, 0.375, 0.5, 0.625, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5)
 #: the estimator updates every this many 1 kHz steps (100 Hz)
 UPDATE_EVERY = 10
 #: phase estimators by plugin parameter

@@ -142,8 +142,11 @@ class _RateFilter:
         self.reset()
 
     def reset(self):
-        self.r_d = 1.0
-        self.rate = 1.0
+        # at the start nobody has moved yet: rate 0, so a plan's feed-forward (zero at r = 0) waits for the
+        # person instead of pushing the object on the demonstrations' schedule (with 1 here the robot started
+        # the object ahead of a slower person's intent: phase error with feed-forward 0.21 -> 0.19 s, b+ff at 8 s)
+        self.r_d = 0.0
+        self.rate = 0.0
 
     def dpos(self, tau: float) -> tuple[float, float]:
         i = min(max(int(round(tau / self._dt)), 0), self._n - 1)
@@ -279,7 +282,7 @@ class ForwardPhase:
         """Start of the task: all mass on the first stage of the first state."""
         self._alpha = None
         self.tau = 0.0
-        self.rate = 1.0
+        self.rate = 0.0
         self.gamma = np.zeros(self.model.n_states)
         self.gamma[0] = 1.0
         self._rate.reset()
@@ -393,7 +396,7 @@ class PathPhase:
     def reset(self) -> None:
         self._j = 0
         self.tau = 0.0
-        self.rate = 1.0
+        self.rate = 0.0
         self._rate.reset()
 
     def update(self, o) -> tuple[float, float]:

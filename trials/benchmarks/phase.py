@@ -110,13 +110,14 @@ def _costs(ref, quick: bool) -> list[Row]:
     A, B = World().model()
     rng = np.random.default_rng(0)
     ctrl = get_controller("b", phase="hmm").plan(A, B, DT, ref)
+    pref = ref.for_phase()         # what the phase plan was built on (GMR on phase when the model has it)
     end = (ref.T - 1) * ref.dt
     # exact re-plans over a 1.5 s horizon at random phases and rates
     times = []
     for _ in range(20 if quick else 200):
         tau, r = rng.uniform(0, end), rng.uniform(0.3, 2.4)
         t0 = time.perf_counter()
-        phase_plan.replan(ctrl, A, B, ref, tau, r, horizon=1.5)
+        phase_plan.replan(ctrl, A, B, pref, tau, r, horizon=1.5)
         times.append(time.perf_counter() - t0)
     replan_ms = 1e3 * statistics.median(times)
     # what the loop does at each 100 Hz update instead: read the precomputed plans at (tau, r)
@@ -132,7 +133,7 @@ def _costs(ref, quick: bool) -> list[Row]:
     errs = []
     for _ in range(5 if quick else 30):
         tau, r = rng.uniform(0, 0.8 * end), rng.uniform(0.3, 2.4)
-        K, _ = phase_plan.replan(ctrl, A, B, ref, tau, r)
+        K, _ = phase_plan.replan(ctrl, A, B, pref, tau, r)
         Ki, _ = tables.lookup(tau, r)
         errs.append(float(np.abs(Ki - K[0].ravel()).max() / np.abs(K[0]).max()))
     ctrl_ff = get_controller("b", phase="hmm", feedforward=True)
