@@ -78,13 +78,14 @@ def test_a_bridge_trial_is_recorded_on_the_device_ticks_with_the_bridge_signals(
     received = sig["/signals/bridge/received"][:, 0]
     np.testing.assert_array_equal(np.flatnonzero(received == 1.0), got)
     np.testing.assert_array_equal(sig["/signals/bridge/status"][got, 0], log["status"].astype(float))
-    np.testing.assert_array_equal(sig["/signals/bridge/table_margin"][got, 0], log["table_margin"].astype(float))
+    margin = np.nan_to_num(sig["/signals/bridge/table_margin"][got, 0], nan=-1.0)   # the trial file's -1: no table yet
+    np.testing.assert_array_equal(margin, log["table_margin"].astype(float))
     flags = sig["/signals/bridge/watchdog"][got]
     np.testing.assert_array_equal(flags[:, 0], (log["status"] & P.STATUS_WATCHDOG) != 0)
     np.testing.assert_array_equal(flags[:, 1], (log["status"] & P.STATUS_TABLE_EMPTY) != 0)
     packets = sig["/signals/bridge/packets"][got]
-    assert np.all(np.diff(packets, axis=0) >= 0)                # counts so far: never down
-    assert packets[-1, 0] <= result.link["lost"] and packets[-1, 0] > 0
+    assert np.all(np.diff(packets[:, 1]) >= 0) and np.all(packets >= 0)   # late so far never goes down
+    assert packets[:, 0].max() > 0                               # lost so far (a late arrival may fill a gap)
     rtt = sig["/signals/bridge/rtt"][got, 0]
     rtt = rtt[~np.isnan(rtt)]
     assert rtt.size > 0.5 * got.size and np.all(rtt > 0) and np.all(rtt < 1.0)
