@@ -25,7 +25,8 @@ from assistlab.models.errors import InputError
 from assistlab.trials.device_trial import run_device_trial
 from assistlab.trials.recording.layout import app_id_for
 from assistlab.trials.recording.writer import Recorder
-from assistlab.trials.study.runner import controller_params, load_reference, trial_info, trial_row
+from assistlab.trials.study.plans import load_reference
+from assistlab.trials.study.runner import controller_params, trial_info, trial_row
 
 KEYS = {"0": "none", "1": "lqr", "2": "risk-neutral", "3": "risk-averse", "4": "risk-seeking"}
 CONNECT_WAIT = 10.0   #: s: after a session the emulator builds its next person (a second or more)

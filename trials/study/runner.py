@@ -17,41 +17,33 @@ uninterrupted run.
 
 from __future__ import annotations
 
-import contextlib
-import functools
 import hashlib
-import importlib
 import json
-import multiprocessing
 import platform
 import shutil
-import signal
 import sys
-import threading
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
-from assistlab import controllers
 from assistlab.app.track import Track
-from assistlab.app.world import DT, discrete_model
+from assistlab.app.world import DT
 from assistlab.models.demonstrations import Demonstration
 from assistlab.models.errors import InputError
 from assistlab.models.fileio import atomic_savez, atomic_write_text, ensure_writable_dir, load_npz
-from assistlab.models.reference import Reference
 from assistlab.models.task_model import TaskModel, fit_task_model
 from assistlab.trials.humans import DISAGREEMENT, profile_params
 from assistlab.trials.humans.adaptive import AdaptiveLearner, make_learner
 from assistlab.trials.loop import EXTRA_TIME, run_trial
+from assistlab.trials.study.plans import load_reference, one_blas_thread, planned_controller, reference_key
 from assistlab.trials.study.progress import Progress
 from assistlab.trials.study.results import PARAM_COLUMNS, ResultsFile
 from assistlab.trials.study.schedule import TrialSpec, condition_order, trial_seed
 from assistlab.trials.study.spec import Condition, Study
+from assistlab.trials.study.workers import StopRequest, WorkerPool, drain
 
 MANIFEST = "manifest.json"
 #: the profile whose person learns across a participant's trials, and the file its state is kept in
@@ -159,95 +151,6 @@ def trial_row(spec: TrialSpec, result) -> dict:
     return row
 
 
-#: references loaded in this process: (path, mtime ns, size) -> Reference
-_REFERENCES: dict = {}
-
-
-def _reference_key(path) -> tuple:
-    """A reference file's version: (resolved path, mtime ns, size)."""
-    path = Path(path)
-    st = path.stat()
-    return (str(path.resolve()), st.st_mtime_ns, st.st_size)
-
-
-def load_reference(path) -> Reference:
-    """``Reference.load``, once per file version in a process: a study's evaluation trials share a few
-    references, and validating one (an eigendecomposition per step) cost ~0.1 s a trial, ~10 %
-    of a study (assistlab bench --only study)."""
-    key = _reference_key(path)
-    if key not in _REFERENCES:
-        if len(_REFERENCES) >= 16:
-            _REFERENCES.pop(next(iter(_REFERENCES)))
-        _REFERENCES[key] = Reference.load(Path(path))
-    return _REFERENCES[key]
-
-
-def one_blas_thread(fn):
-    """Run ``fn`` with BLAS on one thread (threadpoolctl; the setting is restored after).
-
-    A trial's linear algebra is on 4x4 matrices (the plans' Riccati passes, the
-    optimal-control person's best responses), where OpenBLAS's threads only
-    cost: a 4x4 DARE took 11 ms with 2 threads against 1.7 ms with one, and in a
-    study every core already runs a worker, whose BLAS threads then contend (an
-    optimal-control person's trial: 2.2 CPU-s against 0.9 at load 6,
-    2026-12-16).  Every function a worker runs is wrapped, so that local
-    processes, forked or spawned, and Dask workers all get it.
-    """
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        with threadpool_limits(limits=1, user_api="blas"):
-            return fn(*args, **kwargs)
-    return wrapper
-
-
-#: planned controllers in this process: (reference key, controller, its parameters as JSON) -> Controller
-_PLANS: dict = {}
-#: plans kept: a participant's four assisted controllers, for the two participants a worker may alternate between
-PLAN_CACHE = 8
-
-
-def planned_controller(name: str, params: dict, reference: Reference, reference_key):
-    """The controller ``name`` with ``params`` planned on ``reference``, once per process and reference.
-
-    A plan depends only on the controller, its parameters, the plant and the
-    reference (the participant's task model), not on the trial: each of a
-    participant's 36 assisted trials planned it again (~0.1 CPU-s, a tenth of
-    a trial).  Only plans indexed by time are kept: their loop force reads the
-    schedule and holds no state across trials (a phase-aware plan carries its
-    phase estimator, which is planned afresh).  ``run_trial`` plans a
-    controller instance it is given again; the cached instance answers that
-    with itself when the plant and reference are the ones it was planned on
-    (:class:`_PlannedOnce`).
-    """
-    if name == "none":
-        return name
-    key = (reference_key, name, json.dumps(params, sort_keys=True, default=str))
-    ctrl = _PLANS.get(key)
-    if ctrl is None:
-        A, B = discrete_model(dt=reference.dt)
-        ctrl = controllers.get(name, **params).plan(A, B, reference.dt, reference)
-        if getattr(ctrl, "phase_force_", None) is not None:
-            return ctrl
-        ctrl.plan = _PlannedOnce(ctrl, A, B, reference)
-        if len(_PLANS) >= PLAN_CACHE:
-            _PLANS.pop(next(iter(_PLANS)))
-        _PLANS[key] = ctrl
-    return ctrl
-
-
-class _PlannedOnce:
-    """``plan`` of a cached controller: itself for the plant and reference it was planned on, else a new plan."""
-
-    def __init__(self, ctrl, A, B, reference):
-        self._plan = type(ctrl).plan.__get__(ctrl)
-        self._ctrl, self._A, self._B, self._reference = ctrl, A, B, reference
-
-    def __call__(self, A, B, dt, reference):
-        same = (reference is self._reference and abs(dt - reference.dt) < 1e-15
-                and np.array_equal(A, self._A) and np.array_equal(B, self._B))
-        return self._ctrl if same else self._plan(A, B, dt, reference)
-
-
 @one_blas_thread
 def execute_trial(study: Study, spec: TrialSpec, out: str, reference_path: str | None, record: bool) -> dict:
     """Run one scripted trial and write its folder; returns its ``trials.csv`` row.
@@ -271,7 +174,7 @@ def execute_trial(study: Study, spec: TrialSpec, out: str, reference_path: str |
         person = learner.person(np.random.SeedSequence(spec.seed), profile_params(spec.human, **_human_params(study, spec)))
     ctrl = spec.controller
     if reference is not None and spec.phase != "acquisition":
-        ctrl = planned_controller(spec.controller, controller_params(study, spec), reference, _reference_key(reference_path))
+        ctrl = planned_controller(spec.controller, controller_params(study, spec), reference, reference_key(reference_path))
     result = run_trial(ctrl, human=person, reference=reference, seed=spec.seed,
                        record=recorder, controller_params=controller_params(study, spec),
                        human_params=_human_params(study, spec), time_limit=study.time_limit, info=info)
@@ -434,157 +337,10 @@ def check_conditions(study: Study, index: int, out: Path) -> None:
     reference = load_reference(path)
     for i, c in enumerate(study.conditions):
         try:
-            planned_controller(c.controller, c.controller_params(), reference, _reference_key(path))
+            planned_controller(c.controller, c.controller_params(), reference, reference_key(path))
         except InputError as exc:
             raise InputError(f"{study.source}: conditions[{i}] ({c.name}) on participant {pid}'s model: {exc}; "
                              "fix the study file and run the same command (the acquisition is kept)") from None
-
-
-def _ignore_sigint():
-    """Worker initializer: the parent alone decides when a study stops."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if hasattr(signal, "pthread_sigmask"):
-        # spawned with SIGINT blocked (_sigint_blocked): a Ctrl-C pending since is dropped here
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
-
-
-@contextlib.contextmanager
-def _sigint_blocked():
-    """SIGINT blocked while a local worker may be spawned (a ``submit``).
-
-    A spawned worker imports for 1-2 s before its initializer ignores SIGINT; it
-    inherits the blocked signal mask, so a Ctrl-C to the process group in that
-    time stays pending in it (and is dropped by the initializer) instead of
-    killing it and breaking the pool.  In the parent the Ctrl-C is only delayed
-    to the end of the submit, then stops the study as usual (:class:`_StopRequest`).
-    """
-    if not hasattr(signal, "pthread_sigmask"):
-        yield
-        return
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
-
-
-#: modules the trials import lazily (scipy.signal: assistlab.trials.humans.scripted, to keep the
-#: command line quick); a forking pool imports them before it forks, so that no worker imports them again
-WORKER_IMPORTS = ("scipy.signal",)
-
-
-def start_method() -> str:
-    """How local workers start: ``fork`` on Linux while this process has not imported rerun, else ``spawn``.
-
-    A forked worker starts with this process's imports (numpy, scipy, hmmlearn, pymunk,
-    the controllers): a spawned one imports them again, ~1-3 s a worker, which the
-    88-trial study's ``--workers 2`` paid on top of its ~20 s.  Rerun's runtime
-    threads (started by ``import rerun``) do not survive a fork, so a process that has
-    recorded (a script, a test) spawns its workers; ``assistlab study`` imports rerun only
-    in the workers.  macOS and Windows always spawn.
-    """
-    if sys.platform.startswith("linux") and "rerun" not in sys.modules:
-        return "fork"
-    return "spawn"
-
-
-class _Pool:
-    """Local processes or a Dask cluster behind one submit/wait interface."""
-
-    def __init__(self, workers: int, scheduler: str | None):
-        self.client = None
-        self.executor = None
-        if scheduler:
-            try:
-                from distributed import Client
-            except ImportError:
-                raise InputError("--scheduler needs dask.distributed: pip install 'assistlab[dask]'") from None
-            try:
-                self.client = Client(scheduler, timeout="5s")
-            except (OSError, TimeoutError, ValueError) as exc:
-                raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
-        elif workers > 1:
-            method = start_method()
-            if method == "fork":
-                for name in WORKER_IMPORTS:   # once here rather than in every worker
-                    importlib.import_module(name)
-            self.executor = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint,
-                                                mp_context=multiprocessing.get_context(method))
-        #: workers are forked (cheap to start again)
-        self.forks = self.executor is not None and start_method() == "fork"
-
-    @property
-    def parallel(self) -> bool:
-        return self.client is not None or self.executor is not None
-
-    def submit(self, fn, *args, **kwargs):
-        if self.client is not None:
-            return self.client.submit(fn, *args, pure=False, **kwargs)
-        with _sigint_blocked():
-            return self.executor.submit(fn, *args, **kwargs)
-
-    def as_completed(self, futures):
-        """Yield futures as they finish."""
-        if self.client is not None:
-            from distributed import as_completed
-            yield from as_completed(futures)
-            return
-        pending = set(futures)
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            yield from done
-
-    def close(self, cancel: bool = False):
-        if self.executor is not None:
-            self.executor.shutdown(wait=True, cancel_futures=cancel)
-        if self.client is not None:
-            self.client.close()
-
-
-class _StopRequest:
-    """Ctrl-C during a study: finish the trials in flight, keep them, then stop.
-
-    The first SIGINT only sets ``requested`` (a KeyboardInterrupt raised inside
-    pymunk's or cffi's callbacks would be swallowed there); the study checks it
-    between trials.  A second SIGINT stops at once.
-    """
-
-    def __enter__(self):
-        self.requested = False
-        self._old = None
-        if threading.current_thread() is threading.main_thread():
-            self._old = signal.signal(signal.SIGINT, self._handle)
-        return self
-
-    def _handle(self, signum, frame):
-        if self.requested:
-            raise KeyboardInterrupt
-        self.requested = True
-        print("\nCtrl-C: stopping after the trials in flight (Ctrl-C again to stop at once)", file=sys.stderr)
-
-    def checkpoint(self) -> None:
-        if self.requested:
-            raise KeyboardInterrupt
-
-    def __exit__(self, *exc):
-        if self._old is not None:
-            signal.signal(signal.SIGINT, self._old)
-        return False
-
-
-def _drain(pool: _Pool, futures: list, handle, stop: _StopRequest) -> None:
-    """Hand each result to ``handle`` as it finishes; on a stop request keep those in flight, drop the rest."""
-    taken = set()
-    for fut in pool.as_completed(futures):
-        handle(fut.result())
-        taken.add(fut)
-        if stop.requested:
-            for f in futures:
-                f.cancel()
-            for f in futures:
-                if f not in taken and not f.cancelled():
-                    handle(f.result())
-            raise KeyboardInterrupt
 
 
 def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = None, restart: bool = False,
@@ -613,7 +369,7 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
             raise InputError(f"study {study.name}: operator participants need a window (run it with `assistlab study`)")
         if any(not p.scripted and p.device is None for p in study.participants):   # (at a device: no window needed)
             getattr(operator, "check", lambda: None)()
-    pool = _Pool(workers, scheduler)     # connect first: a bad address writes nothing
+    pool = WorkerPool(workers, scheduler)     # connect first: a bad address writes nothing
     try:
         prepare_output(study, out, restart)
     except BaseException:
@@ -644,7 +400,7 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
     operators = [i for i in indices if not study.participants[i].scripted]
     interrupted = False
     try:
-        with _StopRequest() as stop:
+        with StopRequest() as stop:
             todo = [i for i in scripted if not _acquired(out, study, i, finished)]
             checked = set()
             if pool.parallel:
@@ -658,7 +414,7 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
                         check_conditions(study, index_of[pid], out)
                         checked.add(index_of[pid])
 
-                _drain(pool, [pool.submit(acquire, study, i, str(out), finished, record) for i in todo],
+                drain(pool, [pool.submit(acquire, study, i, str(out), finished, record) for i in todo],
                        acquired, stop)
             else:
                 for i in todo:
@@ -670,7 +426,7 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
                 # evaluation workers forked now inherit what the checks computed (the references,
                 # the risk bounds of assistlab.controllers.plugins): each would compute them again
                 pool.close()
-                pool = _Pool(workers, scheduler)
+                pool = WorkerPool(workers, scheduler)
             refs = {i: str(participant_dir(out, study.participants[i].id) / "reference.npz") for i in scripted}
             pending = [s for s in ev if s.path not in finished and s.participant_index in refs]
             if pool.parallel:
@@ -684,7 +440,7 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
                 jobs = [pool.submit(execute_chain, study, specs, str(out), refs[i], record) for i, specs in chains.items()]
                 jobs += [pool.submit(execute_trial, study, s, str(out), refs[s.participant_index], record)
                          for s in pending if s.human != ADAPTIVE]
-                _drain(pool, jobs, lambda r: take_rows(r) if isinstance(r, list) else take(r), stop)
+                drain(pool, jobs, lambda r: take_rows(r) if isinstance(r, list) else take(r), stop)
             else:
                 for s in pending:
                     take(execute_trial(study, s, str(out), refs[s.participant_index], record))

@@ -27,10 +27,10 @@ def test_workers_give_identical_results(finished, tmp_path):
     recordings = sorted(out.rglob("*.rrd"))
     assert len(recordings) == len(rows(out))
     assert all(read_recording(path).complete for path in recordings)
-    # spawned, not forked (assistlab.trials.study.runner._Pool: each worker starts clean, with its own recorder process)
-    from assistlab.trials.study.runner import _Pool
+    # spawned, not forked (assistlab.trials.study.workers.WorkerPool: each worker starts clean, with its own recorder process)
+    from assistlab.trials.study.workers import WorkerPool
 
-    pool = _Pool(2, None)
+    pool = WorkerPool(2, None)
     try:
         assert pool.executor._mp_context.get_start_method() == "spawn"
     finally:

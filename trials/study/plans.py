@@ -1,0 +1,109 @@
+"""Plans and references shared by a study's trials within one worker process.
+
+A study's assisted trials reuse a few task models and a few controllers per
+participant; loading a reference (validation: an eigendecomposition per step)
+and planning a controller (a Riccati pass) once per process rather than per
+trial saves about a tenth of a study.  Worker functions also run with BLAS on
+one thread (:func:`one_blas_thread`).
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from pathlib import Path
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from assistlab import controllers
+from assistlab.app.world import discrete_model
+from assistlab.models.reference import Reference
+
+#: references loaded in this process: (path, mtime ns, size) -> Reference
+_REFERENCES: dict = {}
+
+
+def reference_key(path) -> tuple:
+    """A reference file's version: (resolved path, mtime ns, size)."""
+    path = Path(path)
+    st = path.stat()
+    return (str(path.resolve()), st.st_mtime_ns, st.st_size)
+
+
+def load_reference(path) -> Reference:
+    """``Reference.load``, once per file version in a process: a study's evaluation trials share a few
+    references, and validating one (an eigendecomposition per step) cost ~0.1 s a trial, ~10 %
+    of a study (assistlab bench --only study)."""
+    key = reference_key(path)
+    if key not in _REFERENCES:
+        if len(_REFERENCES) >= 16:
+            _REFERENCES.pop(next(iter(_REFERENCES)))
+        _REFERENCES[key] = Reference.load(Path(path))
+    return _REFERENCES[key]
+
+
+def one_blas_thread(fn):
+    """Run ``fn`` with BLAS on one thread (threadpoolctl; the setting is restored after).
+
+    A trial's linear algebra is on 4x4 matrices (the plans' Riccati passes, the
+    optimal-control person's best responses), where OpenBLAS's threads only
+    cost: a 4x4 DARE took 11 ms with 2 threads against 1.7 ms with one, and in a
+    study every core already runs a worker, whose BLAS threads then contend (an
+    optimal-control person's trial: 2.2 CPU-s against 0.9 at load 6,
+    2026-12-16).  Every function a worker runs is wrapped, so that local
+    processes, forked or spawned, and Dask workers all get it.
+    """
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with threadpool_limits(limits=1, user_api="blas"):
+            return fn(*args, **kwargs)
+    return wrapper
+
+
+#: planned controllers in this process: (reference key, controller, its parameters as JSON) -> Controller
+_PLANS: dict = {}
+#: plans kept: a participant's four assisted controllers, for the two participants a worker may alternate between
+PLAN_CACHE = 8
+
+
+def planned_controller(name: str, params: dict, reference: Reference, reference_key):
+    """The controller ``name`` with ``params`` planned on ``reference``, once per process and reference.
+
+    A plan depends only on the controller, its parameters, the plant and the
+    reference (the participant's task model), not on the trial: each of a
+    participant's 36 assisted trials planned it again (~0.1 CPU-s, a tenth of
+    a trial).  Only plans indexed by time are kept: their loop force reads the
+    schedule and holds no state across trials (a phase-aware plan carries its
+    phase estimator, which is planned afresh).  ``run_trial`` plans a
+    controller instance it is given again; the cached instance answers that
+    with itself when the plant and reference are the ones it was planned on
+    (:class:`_PlannedOnce`).
+    """
+    if name == "none":
+        return name
+    key = (reference_key, name, json.dumps(params, sort_keys=True, default=str))
+    ctrl = _PLANS.get(key)
+    if ctrl is None:
+        A, B = discrete_model(dt=reference.dt)
+        ctrl = controllers.get(name, **params).plan(A, B, reference.dt, reference)
+        if getattr(ctrl, "phase_force_", None) is not None:
+            return ctrl
+        ctrl.plan = _PlannedOnce(ctrl, A, B, reference)
+        if len(_PLANS) >= PLAN_CACHE:
+            _PLANS.pop(next(iter(_PLANS)))
+        _PLANS[key] = ctrl
+    return ctrl
+
+
+class _PlannedOnce:
+    """``plan`` of a cached controller: itself for the plant and reference it was planned on, else a new plan."""
+
+    def __init__(self, ctrl, A, B, reference):
+        self._plan = type(ctrl).plan.__get__(ctrl)
+        self._ctrl, self._A, self._B, self._reference = ctrl, A, B, reference
+
+    def __call__(self, A, B, dt, reference):
+        same = (reference is self._reference and abs(dt - reference.dt) < 1e-15
+                and np.array_equal(A, self._A) and np.array_equal(B, self._B))
+        return self._ctrl if same else self._plan(A, B, dt, reference)
