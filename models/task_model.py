@@ -374,19 +374,11 @@ class TaskModel:
         D = len(FEATURES)
         expected = {"means": (K, D), "covars": (K, D, D), "transmat": (K, K), "startprob": (K,),
                     "priors": (K,), "scaler_mean": (D,), "scaler_std": (D,)}
-        for key, shape in expected.items():
-            if arrays[key].shape != shape:
-                raise InputError(f"{path}: {key} has shape {arrays[key].shape}, expected {shape}")
-            if not np.all(np.isfinite(arrays[key])):
-                raise InputError(f"{path}: {key} contains NaN or inf")
+        _check_arrays(path, arrays, expected, "covars")
         if arrays["durations"].ndim != 1 or arrays["durations"].size == 0 or np.any(arrays["durations"] <= 0):
             raise InputError(f"{path}: durations must be a non-empty array of positive seconds")
         if np.any(arrays["scaler_std"] <= 0):
             raise InputError(f"{path}: scaler_std must be positive")
-        try:
-            np.linalg.cholesky(arrays["covars"])
-        except np.linalg.LinAlgError:
-            raise InputError(f"{path}: covars are not all positive definite") from None
         model.means_, model.covars_ = arrays["means"], arrays["covars"]
         model.transmat_, model.startprob_, model.priors_ = arrays["transmat"], arrays["startprob"], arrays["priors"]
         model.scaler_mean_, model.scaler_std_ = arrays["scaler_mean"], arrays["scaler_std"]
@@ -403,15 +395,23 @@ class TaskModel:
                 ph = {k: np.asarray(data[k], dtype=float) for k in _PHASE_ARRAYS}
             except (TypeError, ValueError):
                 raise InputError(f"{path}: a phase_* field is malformed") from None
-            for key, shape in {"phase_means": (K, D), "phase_covars": (K, D, D)}.items():
-                if ph[key].shape != shape or not np.all(np.isfinite(ph[key])):
-                    raise InputError(f"{path}: {key} has shape {ph[key].shape} (expected {shape}) or is not finite")
-            try:
-                np.linalg.cholesky(ph["phase_covars"])
-            except np.linalg.LinAlgError:
-                raise InputError(f"{path}: phase_covars are not all positive definite") from None
+            _check_arrays(path, ph, {"phase_means": (K, D), "phase_covars": (K, D, D)}, "phase_covars")
             model.phase_means_, model.phase_covars_ = ph["phase_means"], ph["phase_covars"]
         return model
+
+
+def _check_arrays(path, arrays: dict, expected: dict, covariances: str) -> None:
+    """One line naming ``path`` and the field unless every array has its shape, is finite, and the stack
+    ``arrays[covariances]`` is positive definite."""
+    for key, shape in expected.items():
+        if arrays[key].shape != shape:
+            raise InputError(f"{path}: {key} has shape {arrays[key].shape}, expected {shape}")
+        if not np.all(np.isfinite(arrays[key])):
+            raise InputError(f"{path}: {key} contains NaN or inf")
+    try:
+        np.linalg.cholesky(arrays[covariances])
+    except np.linalg.LinAlgError:
+        raise InputError(f"{path}: {covariances} are not all positive definite") from None
 
 
 def align_to_path(t, pos, path, dt_path: float, duration: float) -> np.ndarray:
