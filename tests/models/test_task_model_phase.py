@@ -19,6 +19,7 @@ import pytest
 
 from assistlab.models import fit_task_model, load_task_model
 from assistlab.models.demonstrations import Demonstration
+from assistlab.models.errors import InputError
 from assistlab.models.reference import Reference
 
 pytestmark = pytest.mark.slow
@@ -113,6 +114,23 @@ def test_phase_fields_round_trip_and_older_files_still_load(warped_model, tmp_pa
     np.savez(tmp_path / "half.npz", **dict(old, phase_means=data["phase_means"]))
     with pytest.raises(Exception, match="phase_covars missing"):
         load_task_model(tmp_path / "half.npz")
+
+
+@pytest.mark.parametrize("key", ["covars", "phase_covars"])
+def test_a_corrupt_covariance_in_a_model_file_is_one_line_naming_the_field(warped_model, tmp_path, key):
+    warped_model.save(tmp_path / "model.npz")
+    data = dict(np.load(tmp_path / "model.npz"))
+    for name, bad, says in [("nan", np.nan, "contains NaN or inf"), ("indefinite", -1.0, "not all positive definite")]:
+        cov = data[key].copy()
+        cov[3, 0, 0] = bad                      # one state's variance: NaN, or negative (not positive definite)
+        np.savez(tmp_path / f"{name}.npz", **dict(data, **{key: cov}))
+        with pytest.raises(InputError, match=f"{name}.npz: {key} .*{says}") as info:
+            load_task_model(tmp_path / f"{name}.npz")
+        assert "\n" not in str(info.value)
+    cut = dict(data, **{key: data[key][:-1]})
+    np.savez(tmp_path / "short.npz", **cut)
+    with pytest.raises(InputError, match=f"short.npz: {key} has shape"):
+        load_task_model(tmp_path / "short.npz")
 
 
 def test_reference_by_phase_round_trips_and_for_phase_carries_the_hmm(warped_model, tmp_path):
