@@ -203,7 +203,8 @@ class PhaseTables:
             if len(_TABLE_CACHE) >= _TABLE_CACHE_SIZE:
                 _TABLE_CACHE.pop(next(iter(_TABLE_CACHE)))
             _TABLE_CACHE[key] = hit
-        self.rates, self.K, self.f, self.thetas = hit
+        self.rates, self.Kf, self.thetas = hit
+        self.K, self.f = self.Kf[..., :8], self.Kf[..., 8:]        # views
         self._rates = self.rates.tolist()
         self.T = reference.T
         self._inv_dt = 1.0 / reference.dt
@@ -231,19 +232,25 @@ class PhaseTables:
                 f[j, :, c] = np.interp(grid, ph, fr[:, c])
         K[0] = K[1]
         thetas[0] = thetas[1]
-        return np.array((0.0,) + RATES), K, f, thetas
+        # gains and feed-forward side by side: the loop interpolates one row of 10 per update
+        return np.array((0.0,) + RATES), np.concatenate([K, f], axis=2), thetas
 
     def lookup(self, tau: float, rate: float):
         """``(K (8,), f (2,))`` at phase ``tau`` (nearest 1 ms sample) and ``rate`` (linear between planned rates)."""
+        row = self.lookup_row(tau, rate)
+        return row[:8], row[8:]
+
+    def lookup_row(self, tau: float, rate: float) -> np.ndarray:
+        """:meth:`lookup` as one row ``[K (8,), f (2,)]`` (what the loop reads at each update)."""
         i = min(max(int(tau * self._inv_dt + 0.5), 0), self.T - 1)
         rates = self._rates
         if rate >= rates[-1]:
-            return self.K[-1, i], self.f[-1, i]
+            return self.Kf[-1, i].copy()
         j = 0
         while rates[j + 1] <= rate:
             j += 1
         w = (rate - rates[j]) / (rates[j + 1] - rates[j])
-        return (1.0 - w) * self.K[j, i] + w * self.K[j + 1, i], (1.0 - w) * self.f[j, i] + w * self.f[j + 1, i]
+        return (1.0 - w) * self.Kf[j, i] + w * self.Kf[j + 1, i]
 
 
 def make_estimator(phase: str, reference: Reference):
@@ -281,13 +288,12 @@ class PhaseForce:
         self._observes_force = any(f.startswith("u_") for f in getattr(estimator, "observe", ()))
         self._a22 = (float(A[2, 2]), float(A[3, 3]))
         self._b = (float(B[2, 0]), float(B[3, 1]))
-        self._pv = (0.0, 0.0)
+        self._pvx = self._pvy = 0.0
         self._k0 = 0
         self._tau0 = 0.0
         self._rate = 1.0
-        self._g = (0.0,) * 8
-        self._ff = (0.0, 0.0)
-        # (k, tau, rate, K (8,), f (2,)) at each estimator update: every step's phase follows from them
+        self._g = [0.0] * 10              # K (8) and f (2) of the last update, as floats
+        # (k, tau, rate, [K (8,), f (2,)]) at each estimator update: every step's phase follows from them
         self.updates: list[tuple] = []
         self.steps = 0
         self._previous = None
@@ -297,25 +303,13 @@ class PhaseForce:
         self._previous = (self.updates, self.steps)
         self.updates, self.steps = [], 0
         self.est.reset()
-        self._pv = (0.0, 0.0)
+        self._pvx = self._pvy = 0.0
 
     def force(self, k: int, x: float, y: float, vx: float, vy: float) -> tuple[float, float]:
-        if k == 0 and self.steps:
-            self._restart()
-        self.steps = k + 1
         if k % UPDATE_EVERY == 0:
-            ux = uy = 0.0
-            if self._observes_force and k:
-                # eq. (3): v[k] = a22 v[k-1] + b u[k-1], so the total force of the last step is known exactly
-                ux = (vx - self._a22[0] * self._pv[0]) / self._b[0]
-                uy = (vy - self._a22[1] * self._pv[1]) / self._b[1]
-            tau, rate = self.est.update(np.array((x, y, vx, vy, ux, uy)))
-            K, f = self.tables.lookup(tau, rate)
-            self._k0, self._tau0, self._rate = k, tau, rate
-            self._g = tuple(K.tolist())
-            self._ff = tuple(f.tolist())
-            self.updates.append((k, tau, rate, K, f))
-        self._pv = (vx, vy)
+            self._update(k, x, y, vx, vy)
+        self.steps = k + 1
+        self._pvx, self._pvy = vx, vy
         rate = self._rate
         tau = self._tau0 + rate * (k - self._k0) * self.dt
         i = int(tau / self.dt + 0.5)
@@ -324,9 +318,24 @@ class PhaseForce:
         ey = y - self._py[i]
         evx = vx - self._dx[i] * rate
         evy = vy - self._dy[i] * rate
-        g0, g1, g2, g3, g4, g5, g6, g7 = self._g
-        return (-(g0 * ex + g1 * ey + g2 * evx + g3 * evy) - self._ff[0],
-                -(g4 * ex + g5 * ey + g6 * evx + g7 * evy) - self._ff[1])
+        g0, g1, g2, g3, g4, g5, g6, g7, f0, f1 = self._g
+        return (-(g0 * ex + g1 * ey + g2 * evx + g3 * evy) - f0,
+                -(g4 * ex + g5 * ey + g6 * evx + g7 * evy) - f1)
+
+    def _update(self, k: int, x: float, y: float, vx: float, vy: float) -> None:
+        """The 100 Hz part of :meth:`force`: a new phase and rate, the gains and feed-forward read there."""
+        if k == 0 and self.steps:
+            self._restart()
+        ux = uy = 0.0
+        if self._observes_force and k:
+            # eq. (3): v[k] = a22 v[k-1] + b u[k-1], so the total force of the last step is known exactly
+            ux = (vx - self._a22[0] * self._pvx) / self._b[0]
+            uy = (vy - self._a22[1] * self._pvy) / self._b[1]
+        tau, rate = self.est.update(np.array((x, y, vx, vy, ux, uy)))
+        row = self.tables.lookup_row(tau, rate)
+        self._k0, self._tau0, self._rate = k, tau, rate
+        self._g = row.tolist()
+        self.updates.append((k, tau, rate, row))
 
     def segment(self, k0: int, n: int, tau: float | None = None, rate: float | None = None):
         """The plan the 1 kHz law applies at ticks ``k0 .. k0 + n - 1``: gains, reference and feed-forward rows.
@@ -361,8 +370,8 @@ class PhaseForce:
             raise InputError("segment takes tau and rate together (or neither)")
         if tau is None:
             k_u, tau_u, r = self._k0, self._tau0, self._rate
-            K = np.broadcast_to(np.asarray(self._g, dtype=float).reshape(2, 4), (n, 2, 4)).copy()
-            f = np.broadcast_to(np.asarray(self._ff, dtype=float), (n, 2)).copy()
+            K = np.broadcast_to(np.asarray(self._g[:8], dtype=float).reshape(2, 4), (n, 2, 4)).copy()
+            f = np.broadcast_to(np.asarray(self._g[8:], dtype=float), (n, 2)).copy()
         else:
             k_u, tau_u, r = k0, float(tau), float(rate)
             Kr, fr = self.tables.lookup(tau_u, r)
@@ -393,5 +402,5 @@ class PhaseForce:
         phase = np.array([u[1] for u in updates])[which] + rate * (k - k0[which]) * self.dt
         idx = np.clip((phase / self.dt + 0.5).astype(int), 0, self._T - 1)
         ref_mean = np.column_stack([pos[idx], dpos[idx] * rate[:, None]])
-        Ks = np.array([u[3] for u in updates]).reshape(-1, 2, 4)
+        Ks = np.array([u[3][:8] for u in updates]).reshape(-1, 2, 4)
         return {"phase": phase, "phase_rate": rate, "ref_mean": ref_mean, "gains": Ks[which]}

@@ -276,6 +276,25 @@ class ForwardPhase:
         self._pos = None if pos is None else np.asarray(pos, dtype=float)
         self._dt_tau = float(dt_tau)
         self._w = max(1, int(round(refine / dt_tau)))
+        # work buffers: an update allocates no stage-sized array (at 100 Hz the NumPy call overhead, not the
+        # arithmetic on 403 stages, is what costs); alpha alternates between two buffers (the recursion reads
+        # the last one while it writes the next)
+        S_n = self._n_stages
+        self._alpha_buf = (np.empty(S_n), np.empty(S_n))
+        self._pred = np.empty(S_n)
+        self._shift = np.empty(max(S_n - 1, 0))
+        if self._xy:
+            # rows [l21 dx, l11 dx, l22 dy] of the 2x2 whitening in one product: y1 = l11 dx, y2 = l21 dx + l22 dy
+            self._L3 = np.stack([self._l21, self._l11, self._l22])
+            self._M3 = np.stack([self._mx, self._mx, self._my])
+            self._o3 = np.empty((3, 1))
+            self._Y3 = np.empty((3, K))
+            self._logb = np.empty(K)
+        self._keep = 1.0 - self.restart
+        if self._pos is not None:
+            # the path's columns apart: a (m, 2) array minus a point is a slow broadcast (an inner loop of 2)
+            self._px, self._py = self._pos[:, 0].copy(), self._pos[:, 1].copy()
+            self._d = (np.empty(2 * self._w + 1), np.empty(2 * self._w + 1))
         self.reset()
 
     def reset(self) -> None:
@@ -290,37 +309,53 @@ class ForwardPhase:
     def log_emission(self, o: np.ndarray) -> np.ndarray:
         """``log N(o | mu_o,i, S_oo,i)`` of the observed features of ``o (6,)``, up to a constant common
         to all states, shape (K,)."""
+        return self._log_emission(np.asarray(o, dtype=float)).copy()
+
+    def _log_emission(self, o: np.ndarray) -> np.ndarray:
+        """:meth:`log_emission` into a work buffer (overwritten by the next call)."""
         if self._xy:
-            dx = o[0] - self._mx
-            dy = o[1] - self._my
-            y1 = self._l11 * dx
-            y2 = self._l21 * dx
-            y2 += self._l22 * dy
-            return self._log_norm - 0.5 * (y1 * y1 + y2 * y2)
+            o3, Y = self._o3, self._Y3
+            o3[0, 0] = o3[1, 0] = o[0]
+            o3[2, 0] = o[1]
+            np.subtract(o3, self._M3, out=Y)              # [dx, dx, dy]
+            np.multiply(self._L3, Y, out=Y)               # [l21 dx, l11 dx, l22 dy]
+            Y[2] += Y[0]                                  # rows 1, 2: y1, y2
+            y = Y[1:]
+            np.multiply(y, y, out=y)
+            np.add(y[0], y[1], out=Y[0])
+            Y[0] *= 0.5
+            return np.subtract(self._log_norm, Y[0], out=self._logb)
         y = np.einsum("kij,kj->ki", self._Linv, o[self._obs] - self._mu_o)
         return self._log_norm - 0.5 * np.einsum("ki,ki->k", y, y)
 
     def step(self, o: np.ndarray) -> np.ndarray:
-        """One forward update with observation ``o (6,)``; returns the stage posterior (normalised)."""
-        logb = self.log_emission(o)
-        logb -= logb.max()
-        b = np.exp(logb, out=logb)[self._state_of]
-        alpha = self._alpha
-        if alpha is None:
-            pred = np.zeros(self._n_stages)
+        """One forward update with observation ``o (6,)``; returns the stage posterior (normalised).
+
+        The returned array is a work buffer of the estimator, valid until the update after next: copy it to keep it.
+        """
+        logb = self._log_emission(o)
+        logb -= np.maximum.reduce(logb)
+        b = np.exp(logb, out=logb)[self._state_of]     # b_i(o) of each stage (indexing: faster than take(out=))
+        last = self._alpha
+        alpha = self._alpha_buf[1] if last is self._alpha_buf[0] else self._alpha_buf[0]
+        pred = self._pred
+        if last is None:
+            pred.fill(0.0)
             pred[0] = 1.0
         else:
-            pred = alpha * self._stay
-            pred[1:] += alpha[:-1] * self._move_on
+            # the expanded chain's transition is a stay plus a shift by one stage (Rabiner eq. 20)
+            np.multiply(last, self._stay, out=pred)
+            np.multiply(last[:-1], self._move_on, out=self._shift)
+            pred[1:] += self._shift
             if self.restart:
-                pred *= 1.0 - self.restart
+                pred *= self._keep
                 pred[0] += self.restart
-        alpha = pred * b
-        total = alpha.sum()
+        np.multiply(pred, b, out=alpha)
+        total = np.add.reduce(alpha)
         if not total > 0:               # nothing explains o: start over from the prediction
-            alpha = pred
-            total = alpha.sum()
-        alpha /= total
+            np.copyto(alpha, pred)
+            total = np.add.reduce(alpha)
+        np.divide(alpha, total, out=alpha)
         self._alpha = alpha
         return alpha
 
@@ -349,10 +384,16 @@ class ForwardPhase:
     def _refine(self, centre: float, o) -> float:
         """The nearest point of the mean path within ``refine`` s of ``centre``, as a phase."""
         j = int(round(centre / self._dt_tau))
-        lo = min(max(j - self._w, 0), self._pos.shape[0] - 1)
-        seg = self._pos[lo:max(j + self._w + 1, lo + 1)]
-        d = (seg[:, 0] - o[0]) ** 2 + (seg[:, 1] - o[1]) ** 2
-        return (lo + int(np.argmin(d))) * self._dt_tau
+        n = self._px.shape[0]
+        lo = min(max(j - self._w, 0), n - 1)
+        m = min(max(j + self._w + 1, lo + 1), n) - lo
+        d, e = self._d[0][:m], self._d[1][:m]
+        np.subtract(self._px[lo:lo + m], o[0], out=d)
+        np.multiply(d, d, out=d)
+        np.subtract(self._py[lo:lo + m], o[1], out=e)
+        np.multiply(e, e, out=e)
+        d += e
+        return (lo + int(d.argmin())) * self._dt_tau
 
     def filter(self, observations) -> np.ndarray:
         """State posteriors after each of ``observations (N, 6)``, shape (N, K) (from a reset).
