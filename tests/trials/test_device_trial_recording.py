@@ -1,8 +1,8 @@
 """The Rerun recording of a trial through the device bridge, read back with the real reader.
 
 The emulator (the leader, seed 0, 2 s) runs in a thread of this process; the
-host reaches it through the fault proxy (5 % loss each way), so some states
-never arrive.  The recording must hold every tick 0..N-1 on the in-process
+host reaches it through the fault proxy (5 % loss each way, 1-3 ms delay), so
+some states never arrive and some arrive after a newer one.  The recording must hold every tick 0..N-1 on the in-process
 layout, the received ticks equal to the trial file's rows bit for bit, NaN rows
 (``received`` 0) exactly at the ticks the trial file lacks, the plan's gains,
 and the bridge's signals as the trial file and the link statistics say.
@@ -51,11 +51,12 @@ def emulator():
 def test_a_bridge_trial_is_recorded_on_the_device_ticks_with_the_bridge_signals(emulator, tmp_path):
     rr.set_strict_mode(True)
     ref = leader_reference(10.0)
-    proxy = FaultProxy(emulator.address, loss=0.05, seed=3)
+    proxy = FaultProxy(emulator.address, loss=0.05, delay=0.001, jitter=0.002, seed=3)   # reorders states 1 ms apart
     path = tmp_path / "trial.rrd"
+    arrived = []        # the states in the order the host received them (loopback may reorder under load)
     try:
         result = run_device_trial("lqr", address=proxy.address, reference=ref, record=Recorder(path, chunk_steps=500),
-                                  info={"participant": "D01", "condition": "a"})
+                                  info={"participant": "D01", "condition": "a"}, on_state=arrived.append)
     finally:
         proxy.close()
     assert result.complete
@@ -83,14 +84,38 @@ def test_a_bridge_trial_is_recorded_on_the_device_ticks_with_the_bridge_signals(
     flags = sig["/signals/bridge/watchdog"][got]
     np.testing.assert_array_equal(flags[:, 0], (log["status"] & P.STATUS_WATCHDOG) != 0)
     np.testing.assert_array_equal(flags[:, 1], (log["status"] & P.STATUS_TABLE_EMPTY) != 0)
+    # the counts so far as the host saw them when each tick's state arrived: in ARRIVAL order, late never
+    # goes down, nor lost + late (a late arrival moves one packet from lost to late); lost alone may fall.
+    # In tick order neither need hold: a state overtaken by the next tick's is counted in a later poll.
     packets = sig["/signals/bridge/packets"][got]
-    assert np.all(np.diff(packets[:, 1]) >= 0) and np.all(packets >= 0)   # late so far never goes down
-    assert packets[:, 0].max() > 0                               # lost so far (a late arrival may fill a gap)
+    order = arrival_order(arrived, got)
+    in_arrival = packets[order]
+    print(f"link {result.link['lost']} lost, {result.link['late']} late; late counts falling in tick order at "
+          f"{np.count_nonzero(np.diff(packets[:, 1]) < 0)} ticks, lost at {np.count_nonzero(np.diff(packets[:, 0]) < 0)}")
+    assert np.all(packets >= 0) and packets[:, 0].max() > 0 and result.link["late"] > 0   # some lost, some late
+    assert np.all(np.diff(in_arrival[:, 1]) >= 0)
+    assert np.all(np.diff(in_arrival.sum(axis=1)) >= 0)
+    assert in_arrival[-1].sum() <= result.link["lost"] + result.link["late"]
     rtt = sig["/signals/bridge/rtt"][got, 0]
     rtt = rtt[~np.isnan(rtt)]
     assert rtt.size > 0.5 * got.size and np.all(rtt > 0) and np.all(rtt < 1.0)
     assert back.properties["metrics"]["human_effort_mean"] == pytest.approx(result.metrics["human_effort_mean"])
 
+
+def arrival_order(arrived, got):
+    """The ticks ``got`` sorted by when the state the host kept for each arrived (the newest seq of a tick:
+    tick 0 repeats until the trial starts; the trial-end states are never logged)."""
+    kept = {}
+    for i, s in enumerate(arrived):
+        if s.status & P.STATUS_TRIAL_END:
+            break                     # the host ends the trial at the first one
+        if s.tick not in kept or ((s.seq - kept[s.tick][1]) & 0xFFFFFFFF) < 1 << 31:
+            kept[s.tick] = (i, s.seq)
+    index = {tick: j for j, tick in enumerate(got)}
+    # a state later than FREEZE ticks arrived but was not logged: not in got
+    order = np.array([index[tick] for tick, _ in sorted(kept.items(), key=lambda item: item[1][0]) if tick in index])
+    assert order.size == got.size
+    return order
 
 
 def planned_gains(ref):
