@@ -180,8 +180,10 @@ def _digest(ctrl, A, B, reference: Reference, dpos) -> bytes:
     h = hashlib.blake2b(digest_size=16)
     for a in (A, B, ctrl.R, reference.mean, reference.cov, reference.force_cov, dpos):
         h.update(np.ascontiguousarray(a, dtype=float).tobytes())
-    h.update(repr((type(ctrl).__name__, ctrl.wp, ctrl.wv, ctrl.theta_, ctrl.full_covariance, ctrl.feedforward,
-                   ctrl.terminal, ctrl.solver, reference.dt)).encode())
+    # the explicit theta too, not only theta_: a risk fraction and an explicit theta equal to its theta_ plan
+    # different tables (phase_theta, rate_theta), and shared a cache entry before
+    h.update(repr((type(ctrl).__name__, ctrl.wp, ctrl.wv, ctrl.theta_, ctrl.theta, getattr(ctrl, "risk", None),
+                   ctrl.full_covariance, ctrl.feedforward, ctrl.terminal, ctrl.solver, reference.dt)).encode())
     return h.digest()
 
 

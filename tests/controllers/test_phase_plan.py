@@ -148,3 +148,21 @@ def test_plan_at_twice_the_pace_is_the_time_indexed_plan_of_the_resampled_refere
     plain = controllers.get(name, feedforward=True, theta=ctrl.theta_).plan(A, B, refs.DT, fast)
     np.testing.assert_allclose(K, plain.K_, rtol=0, atol=1e-9 * np.abs(plain.K_).max())
     np.testing.assert_allclose(f, plain.ff_, rtol=0, atol=1e-9 * np.abs(plain.ff_).max())
+
+
+def test_tables_of_a_risk_fraction_and_of_the_equal_explicit_theta_are_not_shared():
+    """(c) by risk and (c) with theta = its theta_ plan different tables on another reference (a cache-key regression).
+
+    On a reference with twice the covariance the bound is larger: the risk keeps its fraction (theta at rate 1 =
+    fraction x that bound), the explicit theta stays as given.
+    """
+    ref = _moving_reference(1500)
+    wide = Reference(t=ref.t, dt=ref.dt, mean=ref.mean, cov=2.0 * ref.cov, force_mean=ref.force_mean,
+                     force_cov=ref.force_cov, source="wide", dpos=ref.dpos)
+    by_risk = controllers.get("c", phase="path").plan(A, B, refs.DT, ref)
+    explicit = controllers.get("c", phase="path", theta=by_risk.theta_).plan(A, B, refs.DT, ref)
+    one = phase_plan.RATES.index(1.0) + 1
+    t_risk = phase_plan.PhaseTables(by_risk, A, B, wide).thetas[one]
+    t_explicit = phase_plan.PhaseTables(explicit, A, B, wide).thetas[one]
+    assert t_explicit == by_risk.theta_
+    assert t_risk != pytest.approx(t_explicit, rel=1e-3)
