@@ -283,13 +283,6 @@ class ForwardPhase:
         self._alpha_buf = (np.empty(S_n), np.empty(S_n))
         self._pred = np.empty(S_n)
         self._shift = np.empty(max(S_n - 1, 0))
-        if self._xy:
-            # rows [l21 dx, l11 dx, l22 dy] of the 2x2 whitening in one product: y1 = l11 dx, y2 = l21 dx + l22 dy
-            self._L3 = np.stack([self._l21, self._l11, self._l22])
-            self._M3 = np.stack([self._mx, self._mx, self._my])
-            self._o3 = np.empty((3, 1))
-            self._Y3 = np.empty((3, K))
-            self._logb = np.empty(K)
         self._keep = 1.0 - self.restart
         if self._pos is not None:
             # the path's columns apart: a (m, 2) array minus a point is a slow broadcast (an inner loop of 2)
@@ -309,22 +302,19 @@ class ForwardPhase:
     def log_emission(self, o: np.ndarray) -> np.ndarray:
         """``log N(o | mu_o,i, S_oo,i)`` of the observed features of ``o (6,)``, up to a constant common
         to all states, shape (K,)."""
-        return self._log_emission(np.asarray(o, dtype=float)).copy()
+        return self._log_emission(np.asarray(o, dtype=float))
 
     def _log_emission(self, o: np.ndarray) -> np.ndarray:
-        """:meth:`log_emission` into a work buffer (overwritten by the next call)."""
+        """:meth:`log_emission` without the conversion of ``o`` (a new array: :meth:`step` scales it in place)."""
         if self._xy:
-            o3, Y = self._o3, self._Y3
-            o3[0, 0] = o3[1, 0] = o[0]
-            o3[2, 0] = o[1]
-            np.subtract(o3, self._M3, out=Y)              # [dx, dx, dy]
-            np.multiply(self._L3, Y, out=Y)               # [l21 dx, l11 dx, l22 dy]
-            Y[2] += Y[0]                                  # rows 1, 2: y1, y2
-            y = Y[1:]
-            np.multiply(y, y, out=y)
-            np.add(y[0], y[1], out=Y[0])
-            Y[0] *= 0.5
-            return np.subtract(self._log_norm, Y[0], out=self._logb)
+            # |L^-1 (o - mu)|^2 with the 2x2 lower-triangular L^-1 (plain expressions on 40 states were faster
+            # than work buffers with out=, or one (3, K) product: measured)
+            dx = o[0] - self._mx
+            dy = o[1] - self._my
+            y1 = self._l11 * dx
+            y2 = self._l21 * dx
+            y2 += self._l22 * dy
+            return self._log_norm - 0.5 * (y1 * y1 + y2 * y2)
         y = np.einsum("kij,kj->ki", self._Linv, o[self._obs] - self._mu_o)
         return self._log_norm - 0.5 * np.einsum("ki,ki->k", y, y)
 
