@@ -27,9 +27,14 @@ tick as the host saw them when that tick's state arrived: ``/signals/bridge/rtt`
 late so far), ``/signals/bridge/table_margin`` (ticks of plan the device held
 beyond the tick, table mode), ``/signals/bridge/watchdog`` (the watchdog, table-empty and
 ramping status bits, 0/1) and ``/signals/bridge/status`` (all status bits).
-Rows are written in chunks while the trial runs, ``FREEZE`` ticks behind the
-newest state (a state later than that is counted late and not logged); a device
-that falls silent ends the trial ``interrupted``, with what was recorded kept.
+The rows are written when the trial ends, not while it runs: a chunk written in
+the session loop stalled the host's table re-sends by 20-60 ms under load (one
+core busy), past the device's 40 ms watchdog: 38-219 ramping ticks a 10.7 s
+trial with chunks of 500-8000 rows against 0 with the rows written at the end
+(2026-12-16).  A device that falls silent, a Ctrl-C or an error still ends the
+recording with every tick received, marked ``interrupted``; a host killed
+outright (SIGKILL) leaves the recording with its scene and no rows (the
+device's own log is complete).
 """
 
 from __future__ import annotations
@@ -58,7 +63,6 @@ from assistlab.trials.metrics import trial_metrics
 TABLE_RATE = 100.0      #: Hz, table re-sends
 SILENCE = 1.0           #: s without a state packet: the device is gone, the trial is interrupted
 FRAME_PERIOD = 1.0 / 60.0   #: s between ``on_frame`` calls (a window's frames)
-FREEZE = 200            #: ticks behind the newest state from which rows are final (recorded)
 
 # columns of the host's per-tick buffer (NaN: the tick's state never arrived)
 _X, _VX, _FH, _FR, _STATUS, _MARGIN, _RTT, _LOST, _LATE, _SEQ, _LATERAL = 0, 2, 4, 6, 8, 9, 10, 11, 12, 13, 14
@@ -107,13 +111,11 @@ class _Ticks:
         self.track = track
         self.buf = np.full((4096, _WIDTH), np.nan)
         self.n = 0            # ticks 0 .. n-1 seen (the highest received + 1)
-        self.frozen = 0       # rows below are final (recorded)
+        self.frozen = 0       # rows below are final (their lateral error projected)
         self.received = 0
 
     def put(self, s: P.State, rtt: float, lost: int, late: int) -> None:
         k = s.tick
-        if k < self.frozen:
-            return            # later than FREEZE ticks: counted late by the client, not logged
         if k >= self.buf.shape[0]:
             grown = np.full((max(2 * self.buf.shape[0], k + 1), _WIDTH), np.nan)
             grown[:self.n] = self.buf[:self.n]
@@ -186,8 +188,8 @@ def run_device_trial(controller="none", *, address, reference: Reference | None 
         every ``FRAME_PERIOD`` s (a window draws and reads its keys); returning False ends the
         trial (``info["ended"] = "aborted"``).
     record : assistlab.trials.loop.Recorder, optional
-        Receives the per-tick log in chunks (module docstring); opened once the device accepted
-        the session.
+        Receives the per-tick log when the trial ends (module docstring); opened before the
+        handshake.
     info : dict, optional
         Extra trial properties (participant, condition, ...) stored with the log and recording.
     timeout : float
@@ -285,7 +287,6 @@ def _session(client: DeviceClient, planner: TablePlanner, ticks: _Ticks, mode: s
     flagged = {"watchdog": 0, "table_empty": 0, "ramping": 0}
     ended = None
     t_frame = -FRAME_PERIOD
-    chunk = record.chunk_steps if record is not None else 0
     gx, gy = float(goal[0]), float(goal[1])
     while ended is None:
         now = clock()
@@ -343,11 +344,6 @@ def _session(client: DeviceClient, planner: TablePlanner, ticks: _Ticks, mode: s
                 t_sent = now
         elif force is not None:
             client.send_force(latest.tick, force)
-        if chunk and latest.tick - FREEZE >= ticks.frozen + chunk:
-            # right after a send: the device has the plan's margin (132 ms) to ride out the write
-            k0, k1 = ticks.frozen, latest.tick - FREEZE
-            ticks.freeze(k1)
-            record.chunk(ticks.dense(k1, table), k0, k1)
     rtt = np.array(stats.rtt) if stats.rtt else np.array([np.nan])
     link = {"states": stats.states, "lost": stats.lost, "late": stats.late, "duplicates": stats.duplicates,
             "drops": dict(stats.drops), "sent": stats.sent,

@@ -112,7 +112,6 @@ def arrival_order(arrived, got):
         if s.tick not in kept or ((s.seq - kept[s.tick][1]) & 0xFFFFFFFF) < 1 << 31:
             kept[s.tick] = (i, s.seq)
     index = {tick: j for j, tick in enumerate(got)}
-    # a state later than FREEZE ticks arrived but was not logged: not in got
     order = np.array([index[tick] for tick, _ in sorted(kept.items(), key=lambda item: item[1][0]) if tick in index])
     assert order.size == got.size
     return order
