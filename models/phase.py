@@ -229,20 +229,34 @@ class ForwardPhase:
         self._obs = np.array([OBS_FEATURES.index(f) for f in observe])
         idx = 1 + self._obs                                             # in [t, o]
         mu, S = model.means, model.covars
-        # emission over the observed features (the marginal of [t, o]), as whitening rows: |L^-1 (o - mu)|^2
+        # emission over the observed features (the marginal of [t, o]) as a quadratic form in o, so that
+        # all states' log-likelihoods are ONE matrix-vector product on the features f = [1, z, z_i z_j (i <= j)]
+        # of z = o - centre (at 100 Hz the NumPy call overhead, not the arithmetic, is what costs):
+        #   log N(o; m, S) = -d/2 log 2 pi - 1/2 log|S| - 1/2 (z - m')^T P (z - m'),  P = S^-1, m' = m - centre
+        #                  = c0 + sum_i c_i z_i + sum_{i<=j} c_ij z_i z_j
+        #   c0 = -d/2 log 2 pi - 1/2 log|S| - 1/2 m'^T P m',  c_i = (P m')_i,  c_ii = -P_ii / 2,  c_ij = -P_ij (i < j)
+        # centring on the states' mean keeps the cancellation between the terms at rounding level (~1e-13)
         S_oo = S[np.ix_(np.arange(K), idx, idx)]
         L = np.linalg.cholesky(S_oo)
-        self._Linv = np.linalg.inv(L)                                   # (K, d, d)
+        Linv = np.linalg.inv(L)                                          # (K, d, d)
+        P = np.swapaxes(Linv, 1, 2) @ Linv                               # S_oo^-1
         self._mu_o = mu[:, idx].copy()
-        self._log_norm = -np.log(np.diagonal(L, axis1=1, axis2=2)).sum(axis=1)
+        self._centre = self._mu_o.mean(axis=0)
+        m = self._mu_o - self._centre
+        d = len(idx)
+        iu, ju = np.triu_indices(d)
+        Pm = np.einsum("kij,kj->ki", P, m)
+        c0 = (-0.5 * d * np.log(2 * np.pi) - np.log(np.diagonal(L, axis1=1, axis2=2)).sum(axis=1)
+              - 0.5 * np.einsum("ki,ki->k", m, Pm))
+        self._coef = np.column_stack([c0, Pm, np.where(iu == ju, -0.5, -1.0) * P[:, iu, ju]])   # (K, 1 + d + d(d+1)/2)
+        self._iu, self._ju = iu, ju
         # phase within a state: t_i(o) = mu_t + S_to S_oo^-1 (o - mu_o), clipped to mu_t +- 2 sigma_t
         self._slope = np.linalg.solve(S_oo, S[:, idx, 0:1])[:, :, 0]    # (K, d)
         self._offset = mu[:, 0] - np.einsum("kj,kj->k", self._slope, self._mu_o)
-        # the default (x, y): the 2x2 whitening and the slope as flat arrays, fewer NumPy calls a step
+        # the default (x, y): the features from Python floats and the slope as flat arrays, fewer NumPy calls a step
         self._xy = self.observe == ("x", "y")
         if self._xy:
-            self._l11, self._l21, self._l22 = self._Linv[:, 0, 0], self._Linv[:, 1, 0], self._Linv[:, 1, 1]
-            self._mx, self._my = self._mu_o[:, 0].copy(), self._mu_o[:, 1].copy()
+            self._cx, self._cy = float(self._centre[0]), float(self._centre[1])
             self._sx, self._sy = self._slope[:, 0].copy(), self._slope[:, 1].copy()
         sd_t = np.sqrt(S[:, 0, 0])
         self._mu_t = mu[:, 0].copy()
@@ -283,7 +297,9 @@ class ForwardPhase:
         self._alpha_buf = (np.empty(S_n), np.empty(S_n))
         self._pred = np.empty(S_n)
         self._shift = np.empty(max(S_n - 1, 0))
-        self._keep = 1.0 - self.restart
+        # the restart folded into the chain's weights: (1 - restart) stay and (1 - restart) move, one product fewer an update
+        self._stay_k = (1.0 - self.restart) * self._stay
+        self._move_on_k = (1.0 - self.restart) * self._move_on
         if self._pos is not None:
             # the path's columns apart: a (m, 2) array minus a point is a slow broadcast (an inner loop of 2)
             self._px, self._py = self._pos[:, 0].copy(), self._pos[:, 1].copy()
@@ -300,30 +316,23 @@ class ForwardPhase:
         self._rate.reset()
 
     def log_emission(self, o: np.ndarray) -> np.ndarray:
-        """``log N(o | mu_o,i, S_oo,i)`` of the observed features of ``o (6,)``, up to a constant common
-        to all states, shape (K,)."""
-        return self._log_emission(np.asarray(o, dtype=float))
+        """``log N(o | mu_o,i, S_oo,i)`` of the observed features of ``o (6,)`` for every state, shape (K,)."""
+        return self._coef @ self._features(np.asarray(o, dtype=float))
 
-    def _log_emission(self, o: np.ndarray) -> np.ndarray:
-        """:meth:`log_emission` without the conversion of ``o`` (a new array: :meth:`step` scales it in place)."""
+    def _features(self, o: np.ndarray) -> np.ndarray:
+        """The quadratic features ``[1, z, z_i z_j (i <= j)]`` of ``z = o_obs - centre`` (see ``__init__``)."""
         if self._xy:
-            # |L^-1 (o - mu)|^2 with the 2x2 lower-triangular L^-1 (plain expressions on 40 states were faster
-            # than work buffers with out=, or one (3, K) product: measured)
-            dx = o[0] - self._mx
-            dy = o[1] - self._my
-            y1 = self._l11 * dx
-            y2 = self._l21 * dx
-            y2 += self._l22 * dy
-            return self._log_norm - 0.5 * (y1 * y1 + y2 * y2)
-        y = np.einsum("kij,kj->ki", self._Linv, o[self._obs] - self._mu_o)
-        return self._log_norm - 0.5 * np.einsum("ki,ki->k", y, y)
+            x, y = float(o[0]) - self._cx, float(o[1]) - self._cy
+            return np.array((1.0, x, y, x * x, x * y, y * y))
+        z = o[self._obs] - self._centre
+        return np.concatenate(([1.0], z, z[self._iu] * z[self._ju]))
 
     def step(self, o: np.ndarray) -> np.ndarray:
         """One forward update with observation ``o (6,)``; returns the stage posterior (normalised).
 
         The returned array is a work buffer of the estimator, valid until the update after next: copy it to keep it.
         """
-        logb = self._log_emission(o)
+        logb = self._coef @ self._features(o)           # log b_i(o), all states in one product
         logb -= np.maximum.reduce(logb)
         b = np.exp(logb, out=logb)[self._state_of]     # b_i(o) of each stage (indexing: faster than take(out=))
         last = self._alpha
@@ -333,12 +342,13 @@ class ForwardPhase:
             pred.fill(0.0)
             pred[0] = 1.0
         else:
-            # the expanded chain's transition is a stay plus a shift by one stage (Rabiner eq. 20)
-            np.multiply(last, self._stay, out=pred)
-            np.multiply(last[:-1], self._move_on, out=self._shift)
+            # the expanded chain's transition is a stay plus a shift by one stage (Rabiner eq. 20), and a restart:
+            # pred = (1 - restart) (stay alpha + shift(move alpha)) + restart e_0, the (1 - restart) folded into
+            # the weights (__init__)
+            np.multiply(last, self._stay_k, out=pred)
+            np.multiply(last[:-1], self._move_on_k, out=self._shift)
             pred[1:] += self._shift
             if self.restart:
-                pred *= self._keep
                 pred[0] += self.restart
         np.multiply(pred, b, out=alpha)
         total = np.add.reduce(alpha)

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from hmmlearn.hmm import GaussianHMM
+from scipy.stats import multivariate_normal
 
 from assistlab.models.phase import OBS_FEATURES, ForwardPhase, PathPhase, PhaseModel, gmr_input_derivative
 
@@ -40,6 +41,27 @@ def test_forward_variable_equals_hmmlearn_filtering_posterior(observe):
     for j in range(len(obs)):
         expected = hmm.predict_proba(obs[: j + 1, cols])[-1]     # smoothing at the last frame = filtering
         np.testing.assert_allclose(ours[j], expected, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("observe", [OBS_FEATURES, ("x", "y")])
+@pytest.mark.parametrize("which", ["random", "narrow"])
+def test_quadratic_feature_emission_equals_scipy_logpdf(observe, which):
+    """log_emission (one product on [1, z, z_i z_j]) is scipy's multivariate normal log-density of every state.
+
+    "narrow": 40 states 1 mm wide along a 0.1 m path, where the quadratic form's terms cancel the most.
+    """
+    pm = _random_model() if which == "random" else _synthetic_model()
+    est = ForwardPhase(pm, observe=observe)
+    idx = [1 + OBS_FEATURES.index(f) for f in observe]
+    cols = [OBS_FEATURES.index(f) for f in observe]
+    rng = np.random.default_rng(2)
+    states = rng.integers(0, pm.n_states, 20)
+    scale = 1.0 if which == "random" else 3e-3
+    obs = pm.means[states, 1:] + rng.normal(scale=scale, size=(20, 6))
+    for o in obs:
+        expected = [multivariate_normal.logpdf(o[cols], pm.means[i, idx], pm.covars[i][np.ix_(idx, idx)])
+                    for i in range(pm.n_states)]
+        np.testing.assert_allclose(est.log_emission(o), expected, rtol=1e-9, atol=1e-12)
 
 
 def _path(tau):
