@@ -178,15 +178,21 @@ def _trial(args) -> int:
     if assisted and args.feedforward:
         params["feedforward"] = True
     out = args.out
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     record = None
     if not args.no_record:
         # as in 'assistlab trial': rerun is imported only to record (the emulator starts without it)
         from assistlab.trials.recording.writer import Recorder
         record = Recorder(out / "trial.rrd")
-    result = run_device_trial(name, address=address, reference=reference, mode=args.mode,
-                              controller_params=params, rate=args.rate, connect_wait=args.wait,
-                              record=record, timeout=args.timeout)
+    try:
+        result = run_device_trial(name, address=address, reference=reference, mode=args.mode,
+                                  controller_params=params, rate=args.rate, connect_wait=args.wait,
+                                  record=record, timeout=args.timeout)
+    except InputError:
+        if created and not any(out.iterdir()):   # no device answered: leave no empty folder behind
+            out.rmdir()
+        raise
     result.save(out)
     if result.metrics:
         print(metrics_table(result.metrics, title=f"device trial: controller={result.info['controller']} "

@@ -178,4 +178,9 @@ def test_phase_needs_a_model_that_can_estimate_it(track_reference):
         PTrackEnv(reference=track_reference, phase="hmm")
     env = PTrackEnv(reference=track_reference, phase="path")
     obs, _ = env.reset(seed=0)
-    assert obs[16] == pytest.approx(0.0, abs=0.05) and obs[17] > 0
+    # the estimate starts at phase 0 and rate 0 (the feed-forward waits for the person), then follows the person
+    assert obs[16] == pytest.approx(0.0, abs=0.05) and obs[17] == 0.0
+    for _ in range(200):                       # 2 s at the 10 ms control period, no robot force
+        obs, *_ = env.step(np.zeros(2))
+    # the leader intends the reference's own 12 s pace: phase ~ time, rate ~ 1 (measured 1.98 s, 1.05)
+    assert obs[16] == pytest.approx(2.0, abs=0.3) and obs[17] == pytest.approx(1.0, abs=0.3)
