@@ -112,6 +112,7 @@ class Emulator:
         self.on_frame = on_frame
         self.frame_period = float(frame_period)
         self.device = None
+        self._coupled = False     # the session's device applies the human force inside the step
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self.sock.bind((host, int(port)))
@@ -218,6 +219,7 @@ class Emulator:
         self.direct = None
         self.world = World(dt=self.dt, start=self.start_pos)
         self.device = self.make_device(self.world, fmax)
+        self._coupled = hasattr(self.device, "applied_human")
         self.person, self.n_max = self._person
         self._person = None
         self.tick = 0
@@ -300,7 +302,7 @@ class Emulator:
         gx, gy = self.goal
         goal = (x - gx) ** 2 + (y - gy) ** 2 < GOAL_RADIUS ** 2 and vx * vx + vy * vy < GOAL_SPEED ** 2
         last = goal or k + 1 >= self.n_max
-        coupled = hasattr(dev, "applied_human")
+        coupled = self._coupled
         if coupled:   # the coupling's force acts inside the step: send the force that acted from k to k+1
             if last:
                 hx, hy = dev.human_force_now()    # the last row: commanded, never applied (as the loop logs it)
