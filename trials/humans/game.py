@@ -69,7 +69,9 @@ def newton_dare(A, B, Q, R, L0, *, rtol: float = 1e-12, max_iter: int = 30):
     ``P_i = F_i' P_i F_i + Q + L_i' R L_i`` and set ``L_{i+1} = (R + B' P_i B)^-1 B' P_i A``;
     every ``F_i`` stays stable and ``P_i`` falls monotonically, quadratically near the end,
     to the stabilising solution.  The Stein equation is solved as the ``n^2`` linear system
-    ``(I - F' (x) F') vec(P) = vec(Q + L' R L)`` (n = 4: 16 unknowns).  From the last best
+    ``(I - F' (x) F') vec(P) = vec(Q + L' R L)`` (n = 4: 16 unknowns; SciPy's
+    ``solve_discrete_lyapunov`` gives the same P but takes ~390 us a call against ~58 us here,
+    2026-12-16, which the study's many re-plans would pay).  From the last best
     response 3-6 steps, ~0.3 ms against ~1.7 ms for ``solve_discrete_are`` (the
     optimal-control person re-plans every 0.25 s: some 50 solves a trial).
 
