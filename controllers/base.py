@@ -12,9 +12,18 @@ with ``xi = [x, y, vx, vy]``.  The paper writes K with a leading minus in eq.
 drop it (DESIGN.md sec. 2).  Past the end of the reference the plugin's
 ``K_hold_`` (the stationary gain at the last weights, for the Riccati plugins;
 otherwise the last gain) and the last mean are held, without feed-forward.
+
+A plan depends only on the plugin's parameters, the plant and the reference, so
+one planned instance can serve many trials: :meth:`Controller.planned_for` says
+whether it was planned on a given plant and reference with its current
+parameters, and ``run_trial`` plans an instance only when it was not.
 """
 
 from __future__ import annotations
+
+import copy
+import dataclasses
+import inspect
 
 import numpy as np
 
@@ -38,6 +47,11 @@ class Controller:
         plans one, e.g. ``feedforward=True``).
     K_hold_ : ndarray, shape (2, 4)
         Gain held past the horizon (steps ``k >= T-1``), towards ``mean_[-1]``.
+    plant_ : tuple (ndarray (4, 4), ndarray (4, 2), float)
+        ``(A, B, dt)`` the plan was computed for (copies; dt in s), or None
+        before a plan and for plugins that do not record it.
+    reference_ : Reference or None
+        The reference the plan was computed for.
     """
 
     #: registry name, e.g. ``"risk-averse"``
@@ -45,9 +59,47 @@ class Controller:
     #: whether the plugin needs a Reference to plan
     needs_reference = True
 
+    #: what the plan was computed for; set by :meth:`_planned_on` at the end of a plugin's plan
+    plant_ = None
+    reference_ = None
+    #: the parameters (:meth:`get_params`) at that plan
+    _planned_params = None
+
     def plan(self, A: np.ndarray, B: np.ndarray, dt: float, reference: Reference | None) -> Controller:
-        """Compute the gain schedule for plant ``(A (4,4), B (4,2))`` sampled at ``dt`` s."""
+        """Compute the gain schedule for plant ``(A (4,4), B (4,2))`` sampled at ``dt`` s.
+
+        A plugin's ``plan`` ends with :meth:`_planned_on` so that
+        :meth:`planned_for` can tell the plan may be reused; one that does not is
+        planned again for every trial.
+        """
         raise NotImplementedError
+
+    def get_params(self) -> dict:
+        """The plugin's parameters: the ``__init__`` arguments, read from the attributes of the same name."""
+        names = [p.name for p in inspect.signature(type(self).__init__).parameters.values()
+                 if p.name != "self" and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+        return {name: getattr(self, name, None) for name in names}
+
+    def planned_for(self, A: np.ndarray, B: np.ndarray, dt: float, reference: Reference | None) -> bool:
+        """Whether the current plan was computed for this plant and reference with the current parameters.
+
+        True when ``A`` (4, 4), ``B`` (4, 2) and ``dt`` (s) equal the ones of the
+        last :meth:`plan` exactly, ``reference`` is the same object or holds
+        equal arrays, and no parameter (:meth:`get_params`) changed since; then
+        planning again would give the same schedule, bit for bit.  False before
+        any plan and for a plugin whose ``plan`` does not record the plant.
+        """
+        if self.plant_ is None:
+            return False
+        A0, B0, dt0 = self.plant_
+        return (float(dt) == dt0 and _same(np.asarray(A, dtype=float), A0) and _same(np.asarray(B, dtype=float), B0)
+                and _same(reference, self.reference_) and _same(self.get_params(), self._planned_params))
+
+    def _planned_on(self, A, B, dt, reference) -> None:
+        """Record what the plan just stored was computed for (the end of a plugin's :meth:`plan`)."""
+        self.plant_ = (np.array(A, dtype=float), np.array(B, dtype=float), float(dt))
+        self.reference_ = reference
+        self._planned_params = copy.deepcopy(self.get_params())
 
     # -- used by the trial loop -------------------------------------------------
     def _set_schedule(self, K: np.ndarray, mean: np.ndarray, theta: float,
@@ -82,6 +134,9 @@ class Controller:
         hold = np.asarray(hold, dtype=float)
         if hold.shape != (2, 4) or not np.all(np.isfinite(hold)):
             raise ValueError(f"bad hold gain shape {hold.shape} or values")
+        # a new schedule is planned for nothing until the plugin's plan records it (_planned_on):
+        # a plan that fails after this point must not pass for the previous one
+        self.plant_ = self.reference_ = self._planned_params = None
         self.K_ = K
         self.K_hold_ = hold
         self.mean_ = mean
@@ -234,7 +289,27 @@ class NoAssist(Controller):
         self.ff_ = np.zeros((0, 2))
         self.K_hold_ = np.zeros((2, 4))
         self.theta_ = 0.0
+        self._planned_on(A, B, dt, reference)
         return self
 
     def force(self, k, x, y, vx, vy):
         return (0.0, 0.0)
+
+
+def _same(a, b) -> bool:
+    """Equal values: arrays element by element (and shape), dataclasses (a Reference, its phase model) field by
+    field, dicts key by key, anything else by ``==``; the same object is always equal."""
+    if a is b:
+        return True
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return (isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.shape == b.shape
+                and np.array_equal(a, b))
+    if type(a) is not type(b):
+        return False
+    if dataclasses.is_dataclass(a):
+        return all(_same(getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(a))
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    return bool(a == b)

@@ -171,7 +171,7 @@ class RiccatiController(Controller):
 
     Attributes (after :meth:`plan`)
     -------------------------------
-    K_, mean_, theta_, ff_ : see :class:`assistlab.controllers.base.Controller`
+    K_, mean_, theta_, ff_, plant_, reference_ : see :class:`assistlab.controllers.base.Controller`
     Pi_ : ndarray, shape (T, 4, 4)
         Cost-to-go matrices.
     weights_ : ndarray, shape (T, 4) or (T, 4, 4)
@@ -412,6 +412,8 @@ class RiccatiController(Controller):
                                                       pref, A, B)
             self._phase_ref = (pref.mean[:, :2], phase_plan.phase_derivative(pref))
             self._fast_force = self.phase_force_.force
+        # a reused phase-aware plan is safe too: its PhaseForce restarts the estimator at each run's step 0
+        self._planned_on(A, B, dt, reference)
         return self
 
     def applied(self, n: int) -> dict:

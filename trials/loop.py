@@ -107,7 +107,13 @@ def run_trial(controller="none", *, human="leader", reference: Reference | None 
     ----------
     controller : str or assistlab.controllers.Controller
         A registry name or alias (``none``, ``lqr``/``a`` ... ``risk-seeking``/``d``),
-        or a configured controller instance (planned here).
+        or a controller instance.  An instance is planned here unless it is
+        already planned for this trial's plant and ``reference``
+        (:meth:`~assistlab.controllers.base.Controller.planned_for`): then its
+        plan is used as it is, so one plan can serve many trials (a study
+        plans each participant's controllers once per worker), with the same
+        numbers as a fresh plan.  A phase-aware plan (``phase`` "hmm" or
+        "path") restarts its phase estimator at step 0 of every run.
     human : str or ScriptedHuman
         A profile name (``leader``, ``disagreeing``, ``delayed``) or a prepared human.
     reference : Reference, optional
@@ -141,7 +147,8 @@ def run_trial(controller="none", *, human="leader", reference: Reference | None 
         raise InputError(f"controller '{ctrl.name}' needs a reference (--reference REF.npz)")
     if reference is not None and abs(reference.dt - dt) > 1e-12:
         raise InputError(f"{reference.source}: dt={reference.dt} s, but the trial runs at dt={dt} s")
-    ctrl.plan(A, B, dt, reference)
+    if not ctrl.planned_for(A, B, dt, reference):
+        ctrl.plan(A, B, dt, reference)
 
     person, profile, n_max = trial_person(human, track, seed, dt, human_params, time_limit)
 

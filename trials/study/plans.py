@@ -13,7 +13,6 @@ import functools
 import json
 from pathlib import Path
 
-import numpy as np
 from threadpoolctl import threadpool_limits
 
 from assistlab import controllers
@@ -73,12 +72,11 @@ def planned_controller(name: str, params: dict, reference: Reference, reference_
     A plan depends only on the controller, its parameters, the plant and the
     reference (the participant's task model), not on the trial: each of a
     participant's 36 assisted trials planned it again (~0.1 CPU-s, a tenth of
-    a trial).  Only plans indexed by time are kept: their loop force reads the
-    schedule and holds no state across trials (a phase-aware plan carries its
-    phase estimator, which is planned afresh).  ``run_trial`` plans a
-    controller instance it is given again; the cached instance answers that
-    with itself when the plant and reference are the ones it was planned on
-    (:class:`_PlannedOnce`).
+    a trial).  The cached instance is planned for the trial loop's plant and
+    this reference (:meth:`~assistlab.controllers.base.Controller.planned_for`),
+    so ``run_trial`` uses its plan as it is.  Only plans indexed by time are
+    kept: a phase-aware plan carries its phase estimator and is planned
+    afresh for each trial.
     """
     if name == "none":
         return name
@@ -89,21 +87,7 @@ def planned_controller(name: str, params: dict, reference: Reference, reference_
         ctrl = controllers.get(name, **params).plan(A, B, reference.dt, reference)
         if getattr(ctrl, "phase_force_", None) is not None:
             return ctrl
-        ctrl.plan = _PlannedOnce(ctrl, A, B, reference)
         if len(_PLANS) >= PLAN_CACHE:
             _PLANS.pop(next(iter(_PLANS)))
         _PLANS[key] = ctrl
     return ctrl
-
-
-class _PlannedOnce:
-    """``plan`` of a cached controller: itself for the plant and reference it was planned on, else a new plan."""
-
-    def __init__(self, ctrl, A, B, reference):
-        self._plan = type(ctrl).plan.__get__(ctrl)
-        self._ctrl, self._A, self._B, self._reference = ctrl, A, B, reference
-
-    def __call__(self, A, B, dt, reference):
-        same = (reference is self._reference and abs(dt - reference.dt) < 1e-15
-                and np.array_equal(A, self._A) and np.array_equal(B, self._B))
-        return self._ctrl if same else self._plan(A, B, dt, reference)
