@@ -17,7 +17,7 @@ import json
 import math
 import threading
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
 
@@ -30,7 +30,7 @@ from assistlab.app.world import DT, World
 from assistlab.models.errors import InputError
 from assistlab.models.fileio import atomic_savez, atomic_write_text
 from assistlab.models.reference import Reference
-from assistlab.trials.humans import ScriptedHuman, make_human, profile_params
+from assistlab.trials.humans import ScriptedHuman, make_human, person_params, profile_params
 from assistlab.trials.metrics import trial_metrics
 from assistlab.trials.schema import BUFFER_ARRAYS, LOG_COLUMNS, TRIAL_ARRAYS
 
@@ -73,7 +73,8 @@ class TrialResult:
         scripted people add ``intent_pos (N,2)``, where the person meant to be, m.
     metrics : dict of str to float
     info : dict
-        Controller, theta, human profile and parameters, seed, dt.
+        Controller, theta, human profile and parameters (``human_params``: the body's
+        HumanParams and the optimal or adaptive person's own), seed, dt.
     """
 
     log: dict
@@ -153,7 +154,7 @@ def run_trial(controller="none", *, human="leader", reference: Reference | None 
     person, profile, n_max = trial_person(human, track, seed, dt, human_params, time_limit)
 
     info = dict(info or {}, controller=ctrl.name, theta=getattr(ctrl, "theta_", 0.0), human=profile,
-                human_params=_jsonable(person.params), seed=seed, dt=dt)
+                human_params=_jsonable(person_params(person)), seed=seed, dt=dt)
     buf = np.empty((n_max, len(LOG_COLUMNS)))
     log_view = LogView(buf, track)
     if record is not None:
@@ -329,5 +330,5 @@ class Rows(dict):
         return lateral
 
 
-def _jsonable(params) -> dict:
-    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(params).items()}
+def _jsonable(params: dict) -> dict:
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in params.items()}

@@ -31,7 +31,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "nearest point of the mean path (path) (default: time)")
     p.add_argument("--feedforward", action="store_true", help="also plan the feed-forward of the moving reference")
     p.add_argument("--human-param", type=key_value, action="append", default=[], metavar="KEY=VALUE",
-                   help="a parameter of the scripted human, e.g. duration=8 or "
+                   help="a parameter of the human (the optimal and adaptive people also take their own, e.g. "
+                        "replan=0.1 or kappa=0), e.g. duration=8 or "
                         "'segments=[{\"kind\": \"pause\", \"t\": 6, \"duration\": 1}]' (repeatable)")
     p.add_argument("--seed", type=seed_type, default=0, help="seed of the human's noise (default: 0)")
     p.add_argument("--time-limit", type=positive_seconds, help="s (default: the human's duration + 15 s)")

@@ -87,16 +87,17 @@ class Adaptation:
     kappa: float = 2000.0
     within_tau: float = 0.3
 
-    def check(self) -> Adaptation:
+    def check(self, who: str = "adaptation") -> Adaptation:
+        """Self, or InputError (one line, starting with ``who``) naming the first bad value."""
         for key, value in vars(self).items():
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-                raise InputError(f"adaptation: {key} must be a finite number >= 0, got {value!r}")
+                raise InputError(f"{who}: {key} must be a finite number >= 0, got {value!r}")
         if not self.gamma < 1:
-            raise InputError(f"adaptation: gamma must be below 1, got {self.gamma}")
+            raise InputError(f"{who}: gamma must be below 1, got {self.gamma}")
         if not 0 < self.stiffness_min <= self.stiffness_max:
-            raise InputError("adaptation: need 0 < stiffness_min <= stiffness_max")
+            raise InputError(f"{who}: need 0 < stiffness_min <= stiffness_max, got {self.stiffness_min}, {self.stiffness_max}")
         if not (self.smooth > 0 and self.within_tau > 0):
-            raise InputError("adaptation: smooth and within_tau must be > 0 s")
+            raise InputError(f"{who}: smooth and within_tau must be > 0 s, got {self.smooth}, {self.within_tau}")
         return self
 
 
@@ -111,6 +112,7 @@ class AdaptiveHuman(ScriptedHuman):
                  stiffness: np.ndarray, adaptation: Adaptation, dt: float = DT):
         super().__init__(params, track, n_steps, seed, dt)
         n = self._n
+        self.adaptation = adaptation
         self.feedforward = np.asarray(feedforward, float)[:n]
         self.stiffness = np.asarray(stiffness, float)[:n]
         damping = params.damping * np.sqrt(self.stiffness / max(params.stiffness, 1e-12))

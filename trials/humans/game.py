@@ -154,12 +154,14 @@ class Player:
     memory: float = 1.0
     ridge: float = 1e-3
 
-    def check(self) -> Player:
+    def check(self, who: str = "optimal person") -> Player:
+        """Self, or InputError (one line, starting with ``who``) naming the first bad value."""
         for key, value in vars(self).items():
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-                raise InputError(f"optimal person: {key} must be a finite number >= 0, got {value!r}")
-        if not (self.position_weight > 0 and self.effort_weight > 0 and self.replan > 0 and self.memory > 0):
-            raise InputError("optimal person: position_weight, effort_weight, replan and memory must be > 0")
+                raise InputError(f"{who}: {key} must be a finite number >= 0, got {value!r}")
+        for key in ("position_weight", "effort_weight", "replan", "memory"):
+            if not getattr(self, key) > 0:
+                raise InputError(f"{who}: {key} must be > 0, got {getattr(self, key)!r}")
         return self
 
     def costs(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -199,7 +201,9 @@ class OptimalHuman(ScriptedHuman):
         self._phi[:, :4] = 0.0
         self._z = self._phi[:, :4]
         self._ur = np.zeros((n_steps + 1, 2))
-        window = int(5 * self.player.memory / dt)
+        # weights by age back to 5 time constants, and never longer than the trial (a long memory
+        # would otherwise allocate its whole window)
+        window = min(int(5 * self.player.memory / dt), n_steps + 1)
         self._w = np.exp(-np.arange(window, 0, -1) * dt / self.player.memory)   # by age in steps, oldest first
         self._prev = None              # (vx, vy, ux, uy) of the step before
         m_hat, d_hat = params.mass_estimate, params.damping_estimate

@@ -117,19 +117,35 @@ PROFILES: dict[str, HumanParams] = {
 }
 
 
-def profile_params(name: str, **overrides) -> HumanParams:
-    """Parameters of profile ``name`` with ``overrides`` (a study file's keys) applied."""
+def check_profile(name: str) -> None:
+    """InputError (one line, with a close match) unless ``name`` is a profile of :data:`PROFILES`."""
     if name not in PROFILES:
         close = difflib.get_close_matches(name, list(PROFILES), n=1)
         hint = f" (did you mean '{close[0]}'?)" if close else ""
         raise InputError(f"unknown human profile '{name}'{hint}; choose from {', '.join(PROFILES)}")
-    known = {f.name for f in fields(HumanParams)}
-    bad = sorted(set(overrides) - known)
+
+
+def check_keys(name: str, keys, known) -> None:
+    """InputError (one line listing the ``known`` keys) if a key of ``keys`` is not one of them."""
+    bad = sorted(set(keys) - set(known))
     if bad:
         raise InputError(f"human '{name}': unknown parameter(s) {', '.join(bad)}; "
                          f"known: {', '.join(sorted(known))}")
+
+
+def profile_params(name: str, **overrides) -> HumanParams:
+    """Parameters of profile ``name`` with ``overrides`` (a study file's keys) applied.
+
+    The keys of :class:`HumanParams` only; :func:`assistlab.trials.humans.profile_params`
+    also takes the ``optimal`` and ``adaptive`` people's own parameters.
+    """
+    check_profile(name)
+    check_keys(name, overrides, {f.name for f in fields(HumanParams)})
     if "segments" in overrides:
-        overrides["segments"] = tuple(dict(s) for s in overrides["segments"])
+        segments = overrides["segments"]
+        if not (isinstance(segments, (list, tuple)) and all(isinstance(s, dict) for s in segments)):
+            raise InputError(f"human '{name}': segments must be a list of tables (kind = ...), got {segments!r}")
+        overrides["segments"] = tuple(dict(s) for s in segments)
     params = replace(PROFILES[name], **overrides)
     _check(name, params)
     return params

@@ -35,8 +35,8 @@ from assistlab.models.demonstrations import Demonstration
 from assistlab.models.errors import InputError
 from assistlab.models.fileio import atomic_savez, atomic_write_text, ensure_writable_dir, load_npz
 from assistlab.models.task_model import TaskModel, fit_task_model
-from assistlab.trials.humans import DISAGREEMENT, profile_params
-from assistlab.trials.humans.adaptive import AdaptiveLearner, make_learner
+from assistlab.trials.humans import DISAGREEMENT, own_params, profile_params
+from assistlab.trials.humans.adaptive import AdaptiveLearner
 from assistlab.trials.loop import EXTRA_TIME, run_trial
 from assistlab.trials.study.plans import load_reference, one_blas_thread, planned_controller, reference_key
 from assistlab.trials.study.progress import Progress
@@ -201,7 +201,8 @@ def _learner_before(study: Study, spec: TrialSpec, out: str) -> AdaptiveLearner:
     p = study.participants[spec.participant_index]
     params = profile_params(p.human, **p.params)
     limit = study.time_limit if study.time_limit is not None else params.duration + EXTRA_TIME + LEARNER_SPARE
-    learner = make_learner(params, Track(), int(round(limit / DT)) + 1, DT)
+    # the participant's own learning parameters (Adaptation keys of its params) with the body's
+    learner = AdaptiveLearner(params, Track(), int(round(limit / DT)) + 1, own_params(p.human, **p.params), DT)
     order = [s.path for s in plan_evaluation(study, spec.participant_index)]
     i = order.index(spec.path)
     if i:
