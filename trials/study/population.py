@@ -2,7 +2,8 @@
 
 One place for the study file's ``[[participants]] group = ..., n = ...`` entries
 (DESIGN.md sec. 3, "Populations") and the Gymnasium environment's ``population``
-option.  A parameter (a :class:`~assistlab.trials.humans.HumanParams` field) is a
+option.  A parameter (a :class:`~assistlab.trials.humans.HumanParams` field, or one of
+the optimal or adaptive person's own, :data:`~assistlab.trials.humans.OWN_PARAMS`) is a
 number (fixed) or one distribution:
 
 * ``{ lognormal = { median = m, gsd = g } }``: ``m * g**z``, ``z ~ N(0, 1)``; ``g`` is the
