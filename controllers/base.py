@@ -84,8 +84,9 @@ class Controller:
         """Whether the current plan was computed for this plant and reference with the current parameters.
 
         True when ``A`` (4, 4), ``B`` (4, 2) and ``dt`` (s) equal the ones of the
-        last :meth:`plan` exactly, ``reference`` is the same object or holds
-        equal arrays, and no parameter (:meth:`get_params`) changed since; then
+        last :meth:`plan` exactly, ``reference`` is the same object (a Reference
+        is not changed in place once built) or holds equal arrays, and no
+        parameter (:meth:`get_params`) changed since; then
         planning again would give the same schedule, bit for bit.  False before
         any plan and for a plugin whose ``plan`` does not record the plant.
         """
