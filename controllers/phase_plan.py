@@ -49,7 +49,7 @@ import numpy as np
 
 from assistlab.controllers.riccati import RiccatiBreakdown
 from assistlab.models.errors import InputError
-from assistlab.models.phase import ForwardPhase, PathPhase
+from assistlab.models.phase import ForwardPhase, PathPhase, RobotDisplacement
 from assistlab.models.reference import Reference
 
 #: the rates planned once per model (dimensionless, 1 = the demonstrated pace)
@@ -276,9 +276,13 @@ class PhaseForce:
     estimator : ForwardPhase or PathPhase
     reference : Reference
     A, B : the plant (to recover the total force of the last step for estimators that observe it)
+    arm : True, None or RobotDisplacement
+        The model of the person's arm that says how far the robot's own force moved the object
+        (True: :class:`~assistlab.models.phase.RobotDisplacement` with its default impedance; None: none,
+        the estimator reads the object's position as the person's).
     """
 
-    def __init__(self, tables: PhaseTables, estimator, reference: Reference, A, B):
+    def __init__(self, tables: PhaseTables, estimator, reference: Reference, A, B, arm=True):
         self.tables = tables
         self.est = estimator
         self.dt = reference.dt
@@ -291,6 +295,7 @@ class PhaseForce:
         self._a22 = (float(A[2, 2]), float(A[3, 3]))
         self._b = (float(B[2, 0]), float(B[3, 1]))
         self._pvx = self._pvy = 0.0
+        self.arm = None if arm is None else (arm if isinstance(arm, RobotDisplacement) else RobotDisplacement(A, B))
         self._k0 = 0
         self._tau0 = 0.0
         self._rate = 1.0
@@ -305,6 +310,8 @@ class PhaseForce:
         self._previous = (self.updates, self.steps)
         self.updates, self.steps = [], 0
         self.est.reset()
+        if self.arm is not None:
+            self.arm.reset()
         self._pvx = self._pvy = 0.0
 
     def force(self, k: int, x: float, y: float, vx: float, vy: float) -> tuple[float, float]:
@@ -321,8 +328,11 @@ class PhaseForce:
         evx = vx - self._dx[i] * rate
         evy = vy - self._dy[i] * rate
         g0, g1, g2, g3, g4, g5, g6, g7, f0, f1 = self._g
-        return (-(g0 * ex + g1 * ey + g2 * evx + g3 * evy) - f0,
-                -(g4 * ex + g5 * ey + g6 * evx + g7 * evy) - f1)
+        ux = -(g0 * ex + g1 * ey + g2 * evx + g3 * evy) - f0
+        uy = -(g4 * ex + g5 * ey + g6 * evx + g7 * evy) - f1
+        if self.arm is not None:
+            self.arm.step(ux, uy)
+        return ux, uy
 
     def _update(self, k: int, x: float, y: float, vx: float, vy: float) -> None:
         """The 100 Hz part of :meth:`force`: a new phase and rate, the gains and feed-forward read there."""
@@ -333,7 +343,10 @@ class PhaseForce:
             # eq. (3): v[k] = a22 v[k-1] + b u[k-1], so the total force of the last step is known exactly
             ux = (vx - self._a22[0] * self._pvx) / self._b[0]
             uy = (vy - self._a22[1] * self._pvy) / self._b[1]
-        tau, rate = self.est.update(np.array((x, y, vx, vy, ux, uy)))
+        # what the robot's own force moved the object by is taken out: the estimate follows the person, and the
+        # feed-forward read at it does not push the object on by its own past push (RobotDisplacement)
+        arm = self.arm
+        tau, rate = self.est.update(np.array((x, y, vx, vy, ux, uy)), None if arm is None else (arm.dx, arm.dy))
         row = self.tables.lookup_row(tau, rate)
         self._k0, self._tau0, self._rate = k, tau, rate
         self._g = row.tolist()

@@ -60,6 +60,9 @@ PERIOD = 0.01
 RATE_EPS = 0.01
 #: the rate is clipped to [0, MAX_RATE]
 MAX_RATE = 3.0
+#: assumed endpoint stiffness K_h (N/m) and viscosity B_h (Ns/m) of the person's arm (:class:`RobotDisplacement`)
+ARM_STIFFNESS = 500.0
+ARM_DAMPING = 20.0
 
 
 @dataclass(frozen=True)
@@ -128,6 +131,57 @@ class PhaseModel:
         return cls(means=np.asarray(data["phase_means"], dtype=float), covars=np.asarray(data["phase_covars"], dtype=float),
                    transmat=np.asarray(data["phase_transmat"], dtype=float), frame=float(data["phase_frame"]),
                    duration=float(data["phase_duration"]))
+
+
+class RobotDisplacement:
+    """How far the robot's own force has moved the object away from the person's intent (module docstring).
+
+    The person's arm is an impedance about the intent ``p_d`` (stiffness ``K_h``, damping ``B_h``)
+    plus a feed-forward for the intended motion: ``u_h = f_h + K_h (p_d - p) + B_h (v_d - v)``.
+    The object obeys eq. (3), ``xi[k+1] = A xi[k] + B (u_h[k] + u_r[k])``, which is linear, so its
+    state is ``xi = xi_0 + delta`` with ``xi_0`` the motion under the person alone and ``delta``
+    the response to the robot's force through the arm::
+
+        delta[k+1] = A delta[k] + B (u_r[k] - K_h delta_p[k] - B_h delta_v[k]),   delta[0] = 0
+
+    ``p - delta_p`` is where the person alone would have the object: the intent up to the
+    person's own tracking error.  ``K_h``, ``B_h`` are assumptions about a person (arm endpoint
+    stiffness a few hundred N/m, Mussa-Ivaldi et al. 1985, J. Neurosci. 5; Burdet et al. 2001,
+    Nature 414; viscosity 5-40 Ns/m, Tsuji et al. 1995, Biol. Cybern. 72), not measured.
+
+    Parameters
+    ----------
+    A : ndarray (4, 4)
+    B : ndarray (4, 2)
+        The plant of eq. (3).
+    stiffness : float
+        ``K_h``, N/m.
+    damping : float
+        ``B_h``, Ns/m.
+    """
+
+    def __init__(self, A, B, stiffness: float = ARM_STIFFNESS, damping: float = ARM_DAMPING):
+        if not (np.isfinite(stiffness) and stiffness > 0 and np.isfinite(damping) and damping >= 0):
+            raise InputError(f"arm impedance must be a positive stiffness and a non-negative damping, "
+                             f"got {stiffness!r} N/m, {damping!r} Ns/m")
+        self.stiffness, self.damping = float(stiffness), float(damping)
+        # per axis (eq. 3 is diagonal per axis): p += h v; v = a v + b u
+        self._h = (float(A[0, 2]), float(A[1, 3]))
+        self._a = (float(A[2, 2]), float(A[3, 3]))
+        self._b = (float(B[2, 0]), float(B[3, 1]))
+        self.reset()
+
+    def reset(self) -> None:
+        self.dx = self.dy = self._vx = self._vy = 0.0
+
+    def step(self, ux: float, uy: float) -> None:
+        """Advance ``delta`` by one step under the robot's force ``(ux, uy)`` (N) of this step."""
+        k, c = self.stiffness, self.damping
+        dx, dy, vx, vy = self.dx, self.dy, self._vx, self._vy
+        self.dx = dx + self._h[0] * vx
+        self.dy = dy + self._h[1] * vy
+        self._vx = self._a[0] * vx + self._b[0] * (ux - k * dx - c * vx)
+        self._vy = self._a[1] * vy + self._b[1] * (uy - k * dy - c * vy)
 
 
 class _RateFilter:
@@ -359,9 +413,16 @@ class ForwardPhase:
         self._alpha = alpha
         return alpha
 
-    def update(self, o) -> tuple[float, float]:
-        """Update with ``o = [x, y, vx, vy, u_x, u_y]``; returns ``(tau, rate)``."""
-        o = np.asarray(o, dtype=float)
+    def update(self, o, displacement=None) -> tuple[float, float]:
+        """Update with ``o = [x, y, vx, vy, u_x, u_y]``; returns ``(tau, rate)``.
+
+        ``displacement (2,)``, m: what the robot moved the object by (:class:`RobotDisplacement`),
+        taken off the position first, so that the estimate follows the person's intent.
+        """
+        o = np.array(o, dtype=float)
+        if displacement is not None:
+            o[0] -= displacement[0]
+            o[1] -= displacement[1]
         alpha = self.step(o)
         gamma = np.add.reduceat(alpha, self._first)
         if self._pos is not None:
@@ -440,11 +501,15 @@ class PathPhase:
         self.rate = 0.0
         self._rate.reset()
 
-    def update(self, o) -> tuple[float, float]:
-        """Update with ``o = [x, y, vx, vy, ...]``; returns ``(tau, rate)``."""
+    def update(self, o, displacement=None) -> tuple[float, float]:
+        """Update with ``o = [x, y, vx, vy, ...]`` (and ``displacement``, as :meth:`ForwardPhase.update`); returns ``(tau, rate)``."""
+        x, y = float(o[0]), float(o[1])
+        if displacement is not None:
+            x -= float(displacement[0])
+            y -= float(displacement[1])
         j0 = self._j
         seg = self._pos[j0:j0 + self._w + 1]
-        d = (seg[:, 0] - o[0]) ** 2 + (seg[:, 1] - o[1]) ** 2
+        d = (seg[:, 0] - x) ** 2 + (seg[:, 1] - y) ** 2
         self._j = j0 + int(np.argmin(d))
         tau = self._j * self._dt
         dtau = tau - self.tau
