@@ -346,7 +346,7 @@ class PhaseForce:
         # what the robot's own force moved the object by is taken out: the estimate follows the person, and the
         # feed-forward read at it does not push the object on by its own past push (RobotDisplacement)
         arm = self.arm
-        tau, rate = self.est.update(np.array((x, y, vx, vy, ux, uy)), None if arm is None else (arm.dx, arm.dy))
+        tau, rate = self.est.update(np.array((x, y, vx, vy, ux, uy)), None if arm is None else arm.state())
         row = self.tables.lookup_row(tau, rate)
         self._k0, self._tau0, self._rate = k, tau, rate
         self._g = row.tolist()

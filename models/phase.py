@@ -172,16 +172,20 @@ class RobotDisplacement:
         self.reset()
 
     def reset(self) -> None:
-        self.dx = self.dy = self._vx = self._vy = 0.0
+        self.dx = self.dy = self.dvx = self.dvy = 0.0
+
+    def state(self) -> tuple[float, float, float, float]:
+        """``delta = (dx, dy, dvx, dvy)``: m and m/s."""
+        return self.dx, self.dy, self.dvx, self.dvy
 
     def step(self, ux: float, uy: float) -> None:
         """Advance ``delta`` by one step under the robot's force ``(ux, uy)`` (N) of this step."""
         k, c = self.stiffness, self.damping
-        dx, dy, vx, vy = self.dx, self.dy, self._vx, self._vy
+        dx, dy, vx, vy = self.dx, self.dy, self.dvx, self.dvy
         self.dx = dx + self._h[0] * vx
         self.dy = dy + self._h[1] * vy
-        self._vx = self._a[0] * vx + self._b[0] * (ux - k * dx - c * vx)
-        self._vy = self._a[1] * vy + self._b[1] * (uy - k * dy - c * vy)
+        self.dvx = self._a[0] * vx + self._b[0] * (ux - k * dx - c * vx)
+        self.dvy = self._a[1] * vy + self._b[1] * (uy - k * dy - c * vy)
 
 
 class _RateFilter:
@@ -421,8 +425,7 @@ class ForwardPhase:
         """
         o = np.array(o, dtype=float)
         if displacement is not None:
-            o[0] -= displacement[0]
-            o[1] -= displacement[1]
+            o[:len(displacement)] -= displacement
         alpha = self.step(o)
         gamma = np.add.reduceat(alpha, self._first)
         if self._pos is not None:
@@ -503,10 +506,9 @@ class PathPhase:
 
     def update(self, o, displacement=None) -> tuple[float, float]:
         """Update with ``o = [x, y, vx, vy, ...]`` (and ``displacement``, as :meth:`ForwardPhase.update`); returns ``(tau, rate)``."""
-        x, y = float(o[0]), float(o[1])
+        x, y, vx, vy = float(o[0]), float(o[1]), float(o[2]), float(o[3])
         if displacement is not None:
-            x -= float(displacement[0])
-            y -= float(displacement[1])
+            x, y, vx, vy = (a - float(b) for a, b in zip((x, y, vx, vy), displacement))
         j0 = self._j
         seg = self._pos[j0:j0 + self._w + 1]
         d = (seg[:, 0] - x) ** 2 + (seg[:, 1] - y) ** 2
@@ -514,7 +516,7 @@ class PathPhase:
         tau = self._j * self._dt
         dtau = tau - self.tau
         self.tau = tau
-        self.rate = self._rate.update(dtau, tau, float(o[2]), float(o[3]))
+        self.rate = self._rate.update(dtau, tau, vx, vy)
         return self.tau, self.rate
 
 
