@@ -36,6 +36,7 @@ from assistlab.app.track import Track
 from assistlab.app.world import DT, World
 from assistlab.controllers import phase_plan
 from assistlab.models.errors import InputError
+from assistlab.models.phase import RobotDisplacement
 from assistlab.trials.env.options import (
     DEFAULT_CONTROL_PERIOD,
     ERROR_TARGETS,
@@ -265,6 +266,8 @@ class PTrackEnv(gym.Env):
         if self.phase != "time":
             # a fresh estimator per episode, as a phase-aware plugin makes per trial
             self._est = phase_plan.make_estimator(self.phase, self.reference.for_phase())
+            # what the agent's force moved the object by, taken off the estimator's input (as PhaseForce does)
+            self._arm = RobotDisplacement(*self._world.model())
             self._estimate(0, x, y, vx, vy, 0.0, 0.0)
         self._begin_recording()
         self._wall_start = None
@@ -275,7 +278,7 @@ class PTrackEnv(gym.Env):
 
     def _estimate(self, k: int, x: float, y: float, vx: float, vy: float, ux: float, uy: float) -> None:
         """The phase estimator's update at step k from the state and the total force of the last step."""
-        tau, rate = self._est.update(np.array((x, y, vx, vy, ux, uy)))
+        tau, rate = self._est.update(np.array((x, y, vx, vy, ux, uy)), self._arm.state())
         self._tau = (k, float(tau), float(rate))
 
     def _observation(self) -> np.ndarray:
@@ -330,6 +333,8 @@ class PTrackEnv(gym.Env):
         for _ in range(self.steps_per_action):
             # steps 3-6 of the loop for row k; steps 1-2 (state, person) were done on arriving at k
             rx, ry = command(fx, fy)
+            if est is not None:
+                self._arm.step(rx, ry)
             buf[k] = (k * dt, x, y, vx, vy, hx, hy, rx, ry)
             effort_h += math.hypot(hx, hy)
             effort_r += math.hypot(rx, ry)
