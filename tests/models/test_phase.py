@@ -3,9 +3,19 @@
 import numpy as np
 import pytest
 from hmmlearn.hmm import GaussianHMM
+from scipy.signal import dlsim
 from scipy.stats import multivariate_normal
 
-from assistlab.models.phase import OBS_FEATURES, ForwardPhase, PathPhase, PhaseModel, gmr_input_derivative
+from assistlab.app.world import World
+from assistlab.models.errors import InputError
+from assistlab.models.phase import (
+    OBS_FEATURES,
+    ForwardPhase,
+    PathPhase,
+    PhaseModel,
+    RobotDisplacement,
+    gmr_input_derivative,
+)
 
 
 def _random_model(K=6, seed=0):
@@ -180,3 +190,67 @@ def test_task_model_reference_carries_dpos_and_the_hmm(small_model, tmp_path):
     back = Reference.load(tmp_path / "ref.npz")
     np.testing.assert_array_equal(back.dpos, ref.dpos)
     np.testing.assert_array_equal(back.phase_model.covars, pm.covars)
+
+
+def _arm_response(A, B, u, stiffness, damping):
+    """delta of eq. (3) with the arm's impedance closed around it, by scipy: xi[k+1] = (A - B G) xi[k] + B u[k]."""
+    G = np.hstack([stiffness * np.eye(2), damping * np.eye(2)])
+    _, y, _ = dlsim((A - B @ G, B, np.eye(4), np.zeros((4, 2)), 1.0), u)
+    # dlsim's y[k] is the state before input k is applied: delta[k]
+    return y
+
+
+def test_robot_displacement_is_the_arm_and_objects_response_to_the_robot_force():
+    """Step by step scipy's simulation of the closed loop; a constant force settles at F / K_h (the arm's spring)."""
+    A, B = World().model()
+    rng = np.random.default_rng(4)
+    u = np.vstack([rng.normal(scale=3.0, size=(500, 2)), np.tile([2.0, -1.0], (20000, 1))])
+    arm = RobotDisplacement(A, B, stiffness=400.0, damping=30.0)
+    ours = np.empty((len(u), 4))
+    for k, (ux, uy) in enumerate(u):
+        ours[k] = arm.state()
+        arm.step(ux, uy)
+    np.testing.assert_allclose(ours, _arm_response(A, B, u, 400.0, 30.0), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ours[-1], [2.0 / 400.0, -1.0 / 400.0, 0.0, 0.0], rtol=0, atol=1e-7)
+    arm.reset()
+    assert arm.state() == (0.0, 0.0, 0.0, 0.0)
+    with pytest.raises(InputError, match="stiffness"):
+        RobotDisplacement(A, B, stiffness=0.0)
+
+
+@pytest.mark.parametrize("kind", ["refined", "path"])
+def test_estimate_follows_the_intent_not_the_object_the_robot_pushes(kind):
+    """A person at 0.7x, a robot pushing 2 N along the path: the object runs ahead, the estimate stays on the intent.
+
+    The object is the intent plus the arm's response to the robot's force (scipy, :func:`_arm_response`),
+    the arm the estimator assumes; with the displacement taken off the estimate follows the intent within
+    0.1 s RMS (0.2 s, path), read from the object it runs ahead by more than 0.2 s on average (the flat start: 4 mm there is seconds of phase).
+    """
+    A, B = World().model()
+    t = np.arange(0, 12.0, 1e-3)
+    tau = np.minimum(0.7 * t, 10.0)
+    pos, dpos = _path(tau)
+    tangent = dpos / np.maximum(np.linalg.norm(dpos, axis=1, keepdims=True), 1e-9)
+    tangent[np.linalg.norm(dpos, axis=1) < 1e-9] = [0.0, 1.0]        # the start's direction of motion
+    u_r = 2.0 * tangent
+    delta = _arm_response(A, B, u_r, 500.0, 20.0)
+    obj = np.column_stack([pos, 0.7 * dpos]) + delta
+    obj[:, :2] += np.random.default_rng(5).normal(scale=3e-4, size=pos.shape)      # sensor noise, as in the warp test
+    grid = np.arange(0, 10.001, 1e-3)
+    gp, gd = _path(grid)
+    errs = {}
+    for correct in (True, False):
+        est = PathPhase(gp, gd, 1e-3) if kind == "path" else ForwardPhase(_synthetic_model(), gd, 1e-3, pos=gp)
+        arm = RobotDisplacement(A, B, stiffness=500.0, damping=20.0)
+        got = []
+        for k in range(len(t)):
+            if k % 10 == 0:
+                o = np.concatenate([obj[k], np.zeros(2)])
+                got.append(est.update(o, arm.state() if correct else None)[0])
+            arm.step(*u_r[k])
+        got = np.array(got)
+        moving = tau[::10] < 9.5
+        errs[correct] = got[moving] - tau[::10][moving]
+    # measured: 0.07 s (refined) and 0.13 s (path: the nearest point jumps with the noise where the path is slow)
+    assert np.sqrt(np.mean(errs[True] ** 2)) < (0.2 if kind == "path" else 0.1), np.sqrt(np.mean(errs[True] ** 2))
+    assert np.mean(errs[False]) > 0.2, np.mean(errs[False])
