@@ -224,7 +224,8 @@ def test_estimate_follows_the_intent_not_the_object_the_robot_pushes(kind):
 
     The object is the intent plus the arm's response to the robot's force (scipy, :func:`_arm_response`),
     the arm the estimator assumes; with the displacement taken off the estimate follows the intent within
-    0.1 s RMS (0.2 s, path), read from the object it runs ahead by more than 0.2 s on average (the flat start: 4 mm there is seconds of phase).
+    0.1 s RMS (0.2 s, path), read from the object it runs ahead by more than 0.2 s on average
+    (the flat start: 4 mm there is seconds of phase).
     """
     A, B = World().model()
     t = np.arange(0, 12.0, 1e-3)
