@@ -11,7 +11,11 @@ consistent (DESIGN.md sec. 2)::
     u_r[k]  = -K(tau, r) (xi[k] - mean(k)) - f(tau, r),
 
 ``p`` the reference's mean position and ``p' = d p / d tau``, so the position
-and velocity references never disagree.
+and velocity references never disagree.  The estimator reads the object's
+state less what the robot's own force moved it by
+(:class:`assistlab.models.phase.RobotDisplacement`, stepped here with each
+step's force): the phase is the person's, and the feed-forward is not read at
+a phase it pushed the object to itself.
 
 Gains by phase and rate: receding-horizon planning, precomputed
 ---------------------------------------------------------------

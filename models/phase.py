@@ -42,6 +42,33 @@ low-passed derivative of tau where the path is slow::
 
 so that a pause gives ``rate ~ 0`` at once and the start and end of the task,
 where ``p'`` vanishes, fall back on the phase's own progress.
+
+The person's intent, not the object the robot pushes
+-----------------------------------------------------
+With feed-forward the robot moves the object ahead of a slower person (and
+behind a faster one), and read from the object that is phase: at the start,
+where the mean path barely moves, 1-2 mm is 0.3-0.5 s, and the feed-forward
+read at the advanced phase pushes further (a positive feedback through the
+estimate).  Both estimators therefore take an optional ``displacement`` off
+the observed position and velocity first: what the robot's own force moved
+the object by, :class:`RobotDisplacement`.  The person's arm is an impedance
+about the intent (Hogan 1985, "Impedance control", J. Dyn. Syst. Meas.
+Control 107) plus a feed-forward for the intended motion; eq. (3) is linear,
+so the object's state is the motion under the person alone plus ``delta``, the
+response of object and arm to the robot's force::
+
+    delta[k+1] = A delta[k] + B (u_r[k] - K_h delta_p[k] - B_h delta_v[k])
+
+and ``xi - delta`` is where the person alone would have the object.  ``K_h``
+and ``B_h`` are assumptions about people, not measured on the person:
+:data:`ARM_STIFFNESS` 500 N/m (the middle of the few hundred N/m of arm
+endpoint stiffness, Mussa-Ivaldi et al. 1985, J. Neurosci. 5; Burdet et al.
+2001, Nature 414) and
+:data:`ARM_DAMPING` 20 Ns/m (Tsuji et al. 1995, Biol. Cybern. 72: 5-40 Ns/m).
+A stiffer person than assumed is corrected too much (the estimate lags them a
+little), a more compliant one too little.  The phase-aware plugins
+(:class:`assistlab.controllers.phase_plan.PhaseForce`) and the Gymnasium
+environment step it with the robot's force at 1 kHz.
 """
 
 from __future__ import annotations
