@@ -192,10 +192,14 @@ class RobotDisplacement:
             raise InputError(f"arm impedance must be a positive stiffness and a non-negative damping, "
                              f"got {stiffness!r} N/m, {damping!r} Ns/m")
         self.stiffness, self.damping = float(stiffness), float(damping)
-        # per axis (eq. 3 is diagonal per axis): p += h v; v = a v + b u
-        self._h = (float(A[0, 2]), float(A[1, 3]))
-        self._a = (float(A[2, 2]), float(A[3, 3]))
-        self._b = (float(B[2, 0]), float(B[3, 1]))
+        # per axis (eq. 3 is diagonal per axis): p += h v;  v = a v + b (u - K_h p - B_h v) = (a - b B_h) v - b K_h p + b u
+        # (plain float attributes: PhaseForce steps this at 1 kHz)
+        k, c = self.stiffness, self.damping
+        self._hx, self._hy = float(A[0, 2]), float(A[1, 3])
+        bx, by = float(B[2, 0]), float(B[3, 1])
+        self._vvx, self._vvy = float(A[2, 2]) - bx * c, float(A[3, 3]) - by * c
+        self._vpx, self._vpy = -bx * k, -by * k
+        self._bx, self._by = bx, by
         self.reset()
 
     def reset(self) -> None:
@@ -207,12 +211,11 @@ class RobotDisplacement:
 
     def step(self, ux: float, uy: float) -> None:
         """Advance ``delta`` by one step under the robot's force ``(ux, uy)`` (N) of this step."""
-        k, c = self.stiffness, self.damping
         dx, dy, vx, vy = self.dx, self.dy, self.dvx, self.dvy
-        self.dx = dx + self._h[0] * vx
-        self.dy = dy + self._h[1] * vy
-        self.dvx = self._a[0] * vx + self._b[0] * (ux - k * dx - c * vx)
-        self.dvy = self._a[1] * vy + self._b[1] * (uy - k * dy - c * vy)
+        self.dx = dx + self._hx * vx
+        self.dy = dy + self._hy * vy
+        self.dvx = self._vvx * vx + self._vpx * dx + self._bx * ux
+        self.dvy = self._vvy * vy + self._vpy * dy + self._by * uy
 
 
 class _RateFilter:
@@ -447,12 +450,16 @@ class ForwardPhase:
     def update(self, o, displacement=None) -> tuple[float, float]:
         """Update with ``o = [x, y, vx, vy, u_x, u_y]``; returns ``(tau, rate)``.
 
-        ``displacement (2,)``, m: what the robot moved the object by (:class:`RobotDisplacement`),
-        taken off the position first, so that the estimate follows the person's intent.
+        ``displacement (4,)``, m and m/s: what the robot moved the object's position and velocity by
+        (:meth:`RobotDisplacement.state`), taken off first, so that the estimate follows the person's intent.
         """
         o = np.array(o, dtype=float)
         if displacement is not None:
-            o[:len(displacement)] -= displacement
+            d = displacement
+            o[0] -= d[0]
+            o[1] -= d[1]
+            o[2] -= d[2]
+            o[3] -= d[3]
         alpha = self.step(o)
         gamma = np.add.reduceat(alpha, self._first)
         if self._pos is not None:

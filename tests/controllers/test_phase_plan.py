@@ -166,3 +166,43 @@ def test_tables_of_a_risk_fraction_and_of_the_equal_explicit_theta_are_not_share
     t_explicit = phase_plan.PhaseTables(explicit, A, B, wide).thetas[one]
     assert t_explicit == by_risk.theta_
     assert t_risk != pytest.approx(t_explicit, rel=1e-3)
+
+
+def _closed_loop(pf, ref, rate=0.6, stiffness=500.0, damping=20.0, seconds=4.0):
+    """A person at ``rate`` x the arc's pace (an impedance about the intent plus the intent's inverse dynamics)
+    and the plan's 1 kHz law on the object of eq. (3); returns the estimated and the intended phase per step."""
+    M = refs.DT / B[2, 0] * (1 - A[2, 2]) / -np.log(A[2, 2])       # eq. (3)'s mass and damping, from the ZOH plant
+    D = (1 - A[2, 2]) / B[2, 0]
+    n = int(seconds / refs.DT)
+    tau = rate * refs.DT * np.arange(n + 1)
+    w = 2 * np.pi / (ref.T * refs.DT)
+    p_d = 0.05 * np.column_stack([np.cos(w * tau), np.sin(w * tau)])
+    v_d = rate * 0.05 * w * np.column_stack([-np.sin(w * tau), np.cos(w * tau)])
+    a_d = -(rate * w) ** 2 * p_d
+    xi = np.concatenate([p_d[0], v_d[0]])
+    est = np.empty(n)
+    for k in range(n):
+        u_r = np.array(pf.force(k, *xi))
+        u_h = M * a_d[k] + D * v_d[k] + stiffness * (p_d[k] - xi[:2]) + damping * (v_d[k] - xi[2:])
+        est[k] = pf._tau0 + pf._rate * (k - pf._k0) * refs.DT
+        xi = A @ xi + B @ (u_h + u_r)
+    return est, tau[:n]
+
+
+def test_with_feedforward_the_phase_follows_the_person_not_the_object_the_robot_pushes():
+    """(b)+ff by phase, a person at 0.6x with the arm the estimator assumes: the object runs ahead of the intent
+    under the robot's feed-forward; with the robot's displacement taken off (the default) the estimate stays on the
+    intent, read from the object (``arm=None``) it runs ahead."""
+    ref = _moving_reference()
+    ctrl = controllers.get("b", phase="path", feedforward=True).plan(A, B, refs.DT, ref)
+    pf = ctrl.phase_force_
+    assert pf.arm is not None
+    est, tau = _closed_loop(pf, ref)
+    plain = phase_plan.PhaseForce(pf.tables, phase_plan.make_estimator("path", ref), ref, A, B, arm=None)
+    est_obj, _ = _closed_loop(plain, ref)
+    late = tau > 1.0
+    err, err_obj = est[late] - tau[late], est_obj[late] - tau[late]
+    # the person is the arm model exactly, so the estimate is the intent up to the path's 1 ms grid (measured 1e-6 s);
+    # the object is ahead by the robot's push (measured 0.017 s here, on an arc that moves fast everywhere)
+    assert np.sqrt(np.mean(err**2)) < 1e-3, np.sqrt(np.mean(err**2))
+    assert np.mean(err_obj) > 0.01, np.mean(err_obj)
