@@ -96,8 +96,8 @@ def run(quick: bool = False) -> list[Row]:
             rows.append(Row(f"{name}: hmm effort against time-indexed at 12 s", 100 * nominal, "%",
                             f"within +-{100 * TARGET_NOMINAL:g} %", abs(nominal) <= TARGET_NOMINAL))
     for ff in (False, True):
-        # with feed-forward the robot also moves the object ahead of the person's intent (the human
-        # feeds forward too), and the estimate follows the object: the error is measured against the intent
+        # with feed-forward the robot also moves the object ahead of a slower person's intent: the estimators
+        # take that displacement off (models.phase.RobotDisplacement), and the error is measured against the intent
         worst_phase = max(v for k, v in phase_err.items() if k[3] == "hmm" and k[2] == ff)
         rows.append(Row(f"RMS phase error, hmm, {'with' if ff else 'without'} feed-forward (worst)", worst_phase, "s",
                         f"<= {TARGET_PHASE_RMS:g} s", worst_phase <= TARGET_PHASE_RMS))
