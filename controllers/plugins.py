@@ -67,6 +67,7 @@ from assistlab.controllers.registry import get as _registry_get
 from assistlab.controllers.registry import register
 from assistlab.models.errors import InputError
 from assistlab.models.numeric import real_array
+from assistlab.models.phase import ARM_DAMPING, ARM_STIFFNESS, RobotDisplacement
 from assistlab.models.reference import Reference
 
 #: default fraction of the admissible bound that (c) and (d) use as |theta|, see the module docstring
@@ -95,6 +96,13 @@ def _positive(name: str, value) -> float:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real) \
             or not (float(value) > 0 and np.isfinite(value)):
         raise InputError(f"{name} must be a positive number, got {_show(value)}")
+    return float(value)
+
+
+def _non_negative(name: str, value) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real) \
+            or not (float(value) >= 0 and np.isfinite(value)):
+        raise InputError(f"{name} must be a non-negative number, got {_show(value)}")
     return float(value)
 
 
@@ -168,6 +176,16 @@ class RiccatiController(Controller):
         online (the reference must hold it: a task model's does), "path" by
         the nearest point of the mean path; see
         :mod:`assistlab.controllers.phase_plan`.
+    arm_stiffness, arm_damping : float, optional
+        With ``phase`` "hmm" or "path": the impedance ``K_h`` (N/m), ``B_h``
+        (Ns/m) between the person's intent and the object, through which the
+        phase estimator takes off the object's displacement by the robot's own
+        force (:class:`~assistlab.models.phase.RobotDisplacement`).  Default
+        :data:`~assistlab.models.phase.ARM_STIFFNESS`,
+        :data:`~assistlab.models.phase.ARM_DAMPING` (an assumed arm); an
+        operator's mouse acts through the virtual coupling, whose impedance is
+        known (:func:`assistlab.trials.operator.run.arm_params`).  Unused with
+        "time".
 
     Attributes (after :meth:`plan`)
     -------------------------------
@@ -199,7 +217,8 @@ class RiccatiController(Controller):
 
     def __init__(self, wp: float | None = None, wv: float | None = None, R=1.0, theta: float | None = None,
                  beta=DEFAULT_BETA, full_covariance: bool = False, feedforward: bool = False,
-                 solver: str = "auto", *, terminal: str = "dare", risk: float | None = None, phase: str = "time"):
+                 solver: str = "auto", *, terminal: str = "dare", risk: float | None = None, phase: str = "time",
+                 arm_stiffness: float | None = None, arm_damping: float | None = None):
         try:
             self._configure(wp, wv, R, theta, beta, full_covariance, feedforward, solver)
             self.risk = self._risk(risk)
@@ -209,6 +228,9 @@ class RiccatiController(Controller):
             if not (isinstance(phase, str) and phase in phase_plan.PHASES):
                 raise InputError(f"phase must be one of {', '.join(phase_plan.PHASES)}, got {_show(phase)}")
             self.phase = phase
+            # stored resolved, under the __init__ names (get_params, planned_for)
+            self.arm_stiffness = ARM_STIFFNESS if arm_stiffness is None else _positive("arm_stiffness", arm_stiffness)
+            self.arm_damping = ARM_DAMPING if arm_damping is None else _non_negative("arm_damping", arm_damping)
         except InputError as exc:
             msg = str(exc)
             raise InputError(msg if msg.startswith(self.name + " ") else f"{self.name}: {msg}") from None
@@ -408,8 +430,10 @@ class RiccatiController(Controller):
             # on phase when it has one (Reference.for_phase); a run restarts it at step 0
             pref = reference.for_phase()
             tables = phase_plan.PhaseTables(self, A, B, pref, theta=theta if pref is reference else None)
+            # the tables do not depend on the arm (not in their cache key): only the estimator's correction does
+            arm = RobotDisplacement(A, B, self.arm_stiffness, self.arm_damping)
             self.phase_force_ = phase_plan.PhaseForce(tables, phase_plan.make_estimator(self.phase, pref),
-                                                      pref, A, B)
+                                                      pref, A, B, arm=arm)
             self._phase_ref = (pref.mean[:, :2], phase_plan.phase_derivative(pref))
             self._fast_force = self.phase_force_.force
         # a reused phase-aware plan is safe too: its PhaseForce restarts the estimator at each run's step 0

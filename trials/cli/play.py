@@ -116,11 +116,13 @@ def _check(args):
         reference = default_reference()
         print("no --reference: using the built-in task model (the demo participant's)")
     target = _theta_target(args, name, reference)
-    from assistlab.trials.operator.run import plan_controller
+    from assistlab.trials.operator.run import arm_params, plan_controller
+    # with the mouse a phase-aware plan takes the coupling as the arm (a device's plans are DevicePlay's)
+    arm = {} if args.device is not None else arm_params(args.input)
     # plan the first controller and the one --theta goes to now: a bad reference or a theta
     # past breakdown exits 2 before any window opens, not at a key press
     names = [name] if target in (None, name) else [name, target]
-    planned = {n: plan_controller(n, reference, plan_params(n, args.theta, args.phase)) for n in names}
+    planned = {n: plan_controller(n, reference, plan_params(n, args.theta, args.phase), arm) for n in names}
     return name, reference, planned
 
 

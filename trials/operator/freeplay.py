@@ -73,10 +73,12 @@ class FreePlay:
 
     def controller(self, name: str):
         """The planned controller ``name`` (planned once, then reused)."""
-        from assistlab.trials.operator.run import plan_controller
+        from assistlab.trials.operator.run import arm_params, plan_controller
 
         if name not in self._planned:
-            self._planned[name] = plan_controller(name, self.reference, plan_params(name, self.theta, self.phase))
+            # with the mouse, a phase-aware plan's arm is the virtual coupling (arm_params)
+            self._planned[name] = plan_controller(name, self.reference, plan_params(name, self.theta, self.phase),
+                                                  arm_params(self.loop.input.name))
         return self._planned[name]
 
     def on_event(self, ev):

@@ -31,9 +31,45 @@ from assistlab.trials.schema import LOG_COLUMNS
 TRAIL_SECONDS = 3.0        #: s of trail behind the object
 
 
-def plan_controller(controller, reference: Reference | None, params: dict | None = None):
-    """A planned controller from a registry name (or an instance), checked against the reference."""
-    ctrl = controllers.get(controller, **(params or {})) if isinstance(controller, str) else controller
+def arm_params(input_name: str, coupling: VirtualCoupling | None = None) -> dict:
+    """The impedance between the person's intent and the object for an input, as plugin parameters.
+
+    With the mouse the person's intent is the cursor, and the virtual coupling is the impedance
+    between it and the object, known exactly: ``u_h[k] = K_c (c - x[k+1]) + B_c (c_dot - v[k])``
+    (:mod:`assistlab.app.coupling`) with ``x[k+1] = x[k] + dt v[k]`` (eq. (3), ``B``'s position rows
+    are 0), i.e. a stiffness ``K_c`` on ``x[k]`` and a damping ``B_c + K_c dt`` on ``v[k]``, the form of
+    :class:`assistlab.models.phase.RobotDisplacement`.  A gamepad or the keys are direct forces (the
+    person closes the loop by eye): ``{}``, the plugin's assumed arm.  Saturation (``force_max``) is
+    not modelled.
+
+    Parameters
+    ----------
+    input_name : str
+        ``InputDevice.name``: "mouse", "gamepad", "keyboard", "scripted", ...
+    coupling : VirtualCoupling, optional
+        The run's coupling (default: :class:`VirtualCoupling`'s, the one :class:`TrialRun` uses).
+
+    Returns
+    -------
+    dict
+        ``{"arm_stiffness": N/m, "arm_damping": Ns/m}`` for the mouse, else ``{}``.
+    """
+    if input_name != "mouse":
+        return {}
+    c = coupling or VirtualCoupling()
+    return {"arm_stiffness": c.stiffness, "arm_damping": c.damping + c.stiffness * DT}
+
+
+def plan_controller(controller, reference: Reference | None, params: dict | None = None, arm: dict | None = None):
+    """A planned controller from a registry name (or an instance), checked against the reference.
+
+    ``arm`` (:func:`arm_params`) is added to ``params`` of a phase-aware plan (``phase`` other than
+    "time"); ``arm_stiffness`` / ``arm_damping`` given in ``params`` win.
+    """
+    params = dict(params or {})
+    if arm and params.get("phase", "time") != "time":
+        params = {**arm, **params}
+    ctrl = controllers.get(controller, **params) if isinstance(controller, str) else controller
     if ctrl.needs_reference and reference is None:
         raise InputError(f"controller '{ctrl.name}' needs a reference (--reference REF.npz)")
     if reference is not None and abs(reference.dt - DT) > 1e-12:

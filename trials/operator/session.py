@@ -32,14 +32,14 @@ from assistlab.trials.loop import TrialResult
 from assistlab.trials.operator.autopilot import MouseAutopilot, ScreenAutopilot, scripted_input
 from assistlab.trials.operator.clock import FRAME_RATE, LoopStats, RecordWorker, SimulatedClock, WallClock
 from assistlab.trials.operator.frames import CAPTURE_RATE, MAX_CATCHUP, OperatorLoop
-from assistlab.trials.operator.run import TRAIL_SECONDS, TrialRun, plan_controller
+from assistlab.trials.operator.run import TRAIL_SECONDS, TrialRun, arm_params, plan_controller
 from assistlab.trials.recording.live import OPERATOR_CHUNK_STEPS, OperatorRecorder, operator_recorder
 
 __all__ = [
     "CAPTURE_RATE", "COUNTDOWN", "FRAME_RATE", "INSTRUCTIONS", "LoopStats", "MAX_CATCHUP", "MouseAutopilot",
     "OPERATOR_CHUNK_STEPS", "OPERATOR_TIME_LIMIT", "OperatorLoop", "OperatorOutcome", "OperatorRecorder",
     "RATING_QUESTION", "RecordWorker", "ScreenAutopilot", "SimulatedClock", "TRAIL_SECONDS", "TrialRun",
-    "WallClock", "open_session", "operator_recorder", "operator_trial", "plan_controller", "scripted_input",
+    "WallClock", "arm_params", "open_session", "operator_recorder", "operator_trial", "plan_controller", "scripted_input",
 ]
 
 OPERATOR_TIME_LIMIT = 60.0 #: s, default length limit of an operator trial
@@ -114,8 +114,9 @@ def operator_trial(loop: OperatorLoop, controller, *, reference: Reference | Non
     """
     pg = loop.window.pg
     track = track or loop.window.track
-    ctrl = plan_controller(controller, reference, controller_params) if isinstance(controller, str) \
-        else controller
+    # with the mouse, a phase-aware plan's arm is the virtual coupling unless the params set it (arm_params)
+    ctrl = plan_controller(controller, reference, controller_params, arm_params(loop.input.name)) \
+        if isinstance(controller, str) else controller
     loop.window.set_reference(reference)
     hint = loop.input.hint
     lines = list(INSTRUCTIONS if instructions is None else instructions)
