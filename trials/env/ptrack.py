@@ -48,8 +48,9 @@ from assistlab.trials.env.options import (
     weights,
 )
 from assistlab.trials.env.render import RENDER_FPS, release_window, scene, shared_window
-from assistlab.trials.humans import profile_params
-from assistlab.trials.humans.adaptive import make_learner
+from assistlab.trials.humans import own_params, person_params, profile_params
+from assistlab.trials.humans.adaptive import Adaptation, make_learner
+from assistlab.trials.humans.game import Player
 from assistlab.trials.loop import GOAL_RADIUS, GOAL_SPEED, LOG_COLUMNS, LogView, TrialResult, trial_person
 from assistlab.trials.metrics import trial_metrics
 from assistlab.trials.study.population import check_population, draw, population_rng
@@ -96,7 +97,8 @@ class PTrackEnv(gym.Env):
     adaptation : dict, optional
         Make the person adaptive (:mod:`assistlab.trials.humans.adaptive`, Franklin et
         al. 2008): keys of :class:`~assistlab.trials.humans.adaptive.Adaptation` (``{}``
-        for its defaults).  The person learns from each finished episode
+        for its defaults), on top of the person's own learning keys in ``human_params``
+        (human ``"adaptive"``; a key in both must have one value).  The person learns from each finished episode
         (``env.unwrapped.learner``), so an episode depends on the seed and on the
         episodes before it; ``reset(options={"forget": True})`` starts a fresh learner.
     intent : str or list of dict
@@ -195,6 +197,7 @@ class PTrackEnv(gym.Env):
             self._by_phase = (pref.mean[:, 0].tolist(), pref.mean[:, 1].tolist(),
                               dpos[:, 0].tolist(), dpos[:, 1].tolist(), [row[4:] for row in reference_rows(pref)])
         self._est = None
+        self._arm = None                      # RobotDisplacement of an episode (phase 'hmm'/'path')
         self._episodes = 0
         self._recorder = None
         self._flushed = 0
@@ -205,8 +208,19 @@ class PTrackEnv(gym.Env):
     def _new_learner(self):
         if self.adaptation is None:
             return None
+        # the person's own learning keys in human_params (human 'adaptive'), then adaptation= on top
+        own = own_params(self.human, **self.human_params)
+        given = {k: v for k, v in self.human_params.items() if own is not None and k in asdict(own)}
+        if isinstance(own, Player) and given:
+            raise InputError(f"adaptation: human '{self.human}' becomes an adaptive person; its game key(s) "
+                             f"{', '.join(sorted(given))} would not apply")
+        clash = sorted(k for k in set(given) & set(self.adaptation) if given[k] != self.adaptation[k])
+        if clash:
+            raise InputError("human_params and adaptation disagree on " + ", ".join(
+                f"{k} ({given[k]!r} vs {self.adaptation[k]!r})" for k in clash))
+        start = asdict(own) if isinstance(own, Adaptation) else {}
         return make_learner(profile_params(self.human, **self.human_params), self.track, self._learner_steps, DT,
-                            **self.adaptation)
+                            **dict(start, **self.adaptation))
 
     def _draw_params(self, seed: int) -> dict:
         """The person's parameter overrides for episode ``seed``: the fixed ones, then the population's draw."""
@@ -258,7 +272,7 @@ class PTrackEnv(gym.Env):
         self.metrics = None
         self.episode_seed = episode_seed
         self.info = {"controller": "agent", "theta": 0.0, "human": profile,
-                     "human_params": _jsonable(person.params), "seed": episode_seed, "dt": DT}
+                     "human_params": _jsonable(person_params(person)), "seed": episode_seed, "dt": DT}
         x, y, vx, vy = self._xi = self._device.state()
         self._fh = self._device.sense_human(*self._human_force(0, x, y, vx, vy))
         self._fr = (0.0, 0.0)
@@ -475,5 +489,5 @@ class PTrackEnv(gym.Env):
         super().close()
 
 
-def _jsonable(params) -> dict:
-    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(params).items()}
+def _jsonable(params: dict) -> dict:
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in params.items()}
