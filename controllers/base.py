@@ -52,6 +52,15 @@ class Controller:
         before a plan and for plugins that do not record it.
     reference_ : Reference or None
         The reference the plan was computed for.
+
+    Notes
+    -----
+    The contract of a plugin (scikit-learn's): every ``__init__`` argument is stored,
+    unchanged, as the public attribute of the same name (:meth:`get_params` reads them
+    and raises AttributeError for one that is not); learned state ends in ``_``; and
+    :meth:`plan` stores its schedule with :meth:`_set_schedule`, ends with
+    ``self._planned_on(A, B, dt, reference)`` and returns ``self``.  A plan that does
+    not end with :meth:`_planned_on` is never reused (:meth:`planned_for` is False).
     """
 
     #: registry name, e.g. ``"risk-averse"``
@@ -75,10 +84,24 @@ class Controller:
         raise NotImplementedError
 
     def get_params(self) -> dict:
-        """The plugin's parameters: the ``__init__`` arguments, read from the attributes of the same name."""
+        """The plugin's parameters: the ``__init__`` arguments, read from the attributes of the same name.
+
+        Raises
+        ------
+        AttributeError
+            An ``__init__`` argument is not stored under its own name (as scikit-learn's
+            ``get_params``): :meth:`planned_for` could not see it change.
+        """
         names = [p.name for p in inspect.signature(type(self).__init__).parameters.values()
                  if p.name != "self" and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
-        return {name: getattr(self, name, None) for name in names}
+        params = {}
+        for name in names:
+            try:
+                params[name] = getattr(self, name)
+            except AttributeError:
+                raise AttributeError(f"controller plugin '{self.name}' ({type(self).__name__}): the __init__ argument "
+                                     f"'{name}' is not stored as the attribute self.{name}") from None
+        return params
 
     def planned_for(self, A: np.ndarray, B: np.ndarray, dt: float, reference: Reference | None) -> bool:
         """Whether the current plan was computed for this plant and reference with the current parameters.
