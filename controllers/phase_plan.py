@@ -282,8 +282,16 @@ class PhaseForce:
     A, B : the plant (to recover the total force of the last step for estimators that observe it)
     arm : True, None or RobotDisplacement
         The model of the person's arm that says how far the robot's own force moved the object
-        (True: :class:`~assistlab.models.phase.RobotDisplacement` with its default impedance; None: none,
-        the estimator reads the object's position as the person's).
+        (True: :class:`~assistlab.models.phase.RobotDisplacement` with its default impedance; None or
+        False: none, the estimator reads the object's position as the person's).
+
+    Notes
+    -----
+    The displacement follows the plant tick by tick, with the robot's force held between two calls of
+    :meth:`force` (a zero-order hold, as the device and PTrack-v0 apply a force): a caller at a coarser
+    control period, or one that misses ticks (a lossy device link), still steps it once per tick.  A
+    caller that knows the force actually applied (after a device's ramp, clipping and walls) passes it
+    with :meth:`applied_force`.
     """
 
     def __init__(self, tables: PhaseTables, estimator, reference: Reference, A, B, arm=True):
@@ -299,7 +307,15 @@ class PhaseForce:
         self._a22 = (float(A[2, 2]), float(A[3, 3]))
         self._b = (float(B[2, 0]), float(B[3, 1]))
         self._pvx = self._pvy = 0.0
-        self.arm = None if arm is None else (arm if isinstance(arm, RobotDisplacement) else RobotDisplacement(A, B))
+        if arm is True:
+            arm = RobotDisplacement(A, B)
+        elif arm is False:
+            arm = None
+        if not (arm is None or isinstance(arm, RobotDisplacement)):
+            raise InputError(f"arm must be True, False, None or a RobotDisplacement, got {type(arm).__name__}")
+        self.arm = arm
+        self._arm_k = 0                  # the tick the displacement is at
+        self._arm_u = (0.0, 0.0)         # the robot's force held since the last call, N
         self._k0 = 0
         self._tau0 = 0.0
         self._rate = 1.0
@@ -316,9 +332,17 @@ class PhaseForce:
         self.est.reset()
         if self.arm is not None:
             self.arm.reset()
+        self._arm_k, self._arm_u = 0, (0.0, 0.0)
         self._pvx = self._pvy = 0.0
 
     def force(self, k: int, x: float, y: float, vx: float, vy: float) -> tuple[float, float]:
+        arm = self.arm
+        if arm is not None and self._arm_k < k:
+            # the displacement up to tick k, one plant step per tick under the force held since the last call
+            ux0, uy0 = self._arm_u
+            for _ in range(k - self._arm_k):
+                arm.step(ux0, uy0)
+            self._arm_k = k
         if k % UPDATE_EVERY == 0:
             self._update(k, x, y, vx, vy)
         self.steps = k + 1
@@ -334,9 +358,16 @@ class PhaseForce:
         g0, g1, g2, g3, g4, g5, g6, g7, f0, f1 = self._g
         ux = -(g0 * ex + g1 * ey + g2 * evx + g3 * evy) - f0
         uy = -(g4 * ex + g5 * ey + g6 * evx + g7 * evy) - f1
-        if self.arm is not None:
-            self.arm.step(ux, uy)
+        self._arm_u = (ux, uy)
         return ux, uy
+
+    def applied_force(self, ux: float, uy: float) -> None:
+        """The robot force actually applied at the tick last given to :meth:`force`, N.
+
+        The displacement is then stepped with it instead of the force :meth:`force` returned (a device
+        ramps, clips and adds its walls; its State packet says what it applied).
+        """
+        self._arm_u = (float(ux), float(uy))
 
     def _update(self, k: int, x: float, y: float, vx: float, vy: float) -> None:
         """The 100 Hz part of :meth:`force`: a new phase and rate, the gains and feed-forward read there."""

@@ -306,7 +306,7 @@ def _session(client: DeviceClient, planner: TablePlanner, ticks: _Ticks, mode: s
             ticks.put(s, stats.rtt[-1] if stats.rtt else np.nan, stats.lost, stats.late)
             if latest is not None and s.tick <= latest.tick:
                 continue       # late (reordered): logged, but the control moved on
-            f = planner.observe(s.tick, *s.pos, *s.vel)
+            f = planner.observe(s.tick, *s.pos, *s.vel, f_robot=s.f_robot)
             if f is not None:
                 force = f
             latest = s

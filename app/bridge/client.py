@@ -245,12 +245,19 @@ class TablePlanner:
         self._force = ctrl.loop_force()
         self._last_k = -1
 
-    def observe(self, k: int, x: float, y: float, vx: float, vy: float):
-        """State of tick k received (in order); returns the plugin's force for it (direct mode's command)."""
+    def observe(self, k: int, x: float, y: float, vx: float, vy: float, f_robot=None):
+        """State of tick k received (in order); returns the plugin's force for it (direct mode's command).
+
+        ``f_robot (2,)``, N: the force the device applied from k to k+1 (its State packet); a phase-aware
+        plan steps its estimate of the robot-caused displacement with it (PhaseForce.applied_force).
+        """
         if k <= self._last_k:
             return None
         self._last_k = k
-        return self._force(k, x, y, vx, vy)
+        f = self._force(k, x, y, vx, vy)
+        if f_robot is not None and self.pf is not None:
+            self.pf.applied_force(*f_robot)
+        return f
 
     def rows(self, k0: int, n: int) -> np.ndarray:
         """Rows ``(n, 14)`` for ticks ``k0 .. k0 + n - 1``."""

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import reference_builders as refs
+from scipy.signal import dlsim
 
 from assistlab import controllers
 from assistlab.controllers import phase_plan
@@ -206,3 +207,50 @@ def test_with_feedforward_the_phase_follows_the_person_not_the_object_the_robot_
     # the object is ahead by the robot's push (measured 0.017 s here, on an arc that moves fast everywhere)
     assert np.sqrt(np.mean(err**2)) < 1e-3, np.sqrt(np.mean(err**2))
     assert np.mean(err_obj) > 0.01, np.mean(err_obj)
+
+
+def _arm_closed(u, stiffness, damping):
+    """delta of eq. (3) with the arm's impedance closed around it, by scipy (delta[k]: before input k is applied)."""
+    G = np.hstack([stiffness * np.eye(2), damping * np.eye(2)])
+    return dlsim((A - B @ G, B, np.eye(4), np.zeros((4, 2)), 1.0), u)[1]
+
+
+@pytest.mark.parametrize("period", [1, 10, 7])
+def test_the_displacement_follows_the_plant_tick_by_tick_whatever_the_callers_period(period):
+    """A caller every ``period`` ticks (a Gymnasium policy at 10 ms, a link that loses ticks) holds the force between
+    calls, as the plant does: the displacement is stepped once per tick under the held force (scipy's simulation)."""
+    ref = _moving_reference()
+    pf = controllers.get("b", phase="path", feedforward=True).plan(A, B, refs.DT, ref).phase_force_
+    n = 2000
+    held = np.zeros((n, 2))
+    xi = np.concatenate([ref.mean[0, :2], ref.mean[0, 2:]])
+    states = {}
+    u = (0.0, 0.0)
+    for k in range(n):
+        if k % period == 0:
+            u = pf.force(k, *xi)
+            states[k] = pf.arm.state()
+        held[k] = u
+        xi = A @ xi + B @ (np.asarray(u) + np.array([1.0, 0.5]))     # the robot's force plus a constant push
+    want = _arm_closed(held, pf.arm.stiffness, pf.arm.damping)
+    ks = sorted(states)
+    np.testing.assert_allclose([states[k] for k in ks], want[ks], rtol=0, atol=1e-12)
+    assert np.abs(want[ks[-1]][:2]).max() > 1e-4        # the robot did move the object (the check can fail)
+
+
+def test_the_displacement_is_stepped_with_the_force_the_device_applied():
+    """A device that clips the robot's force reports what it applied (applied_force): the displacement follows that."""
+    ref = _moving_reference()
+    pf = controllers.get("b", phase="path", feedforward=True).plan(A, B, refs.DT, ref).phase_force_
+    n = 1500
+    applied = np.zeros((n, 2))
+    commanded = np.zeros((n, 2))
+    xi = np.concatenate([ref.mean[0, :2], ref.mean[0, 2:]]) + np.array([0.01, 0.0, 0.0, 0.0])
+    for k in range(n):
+        commanded[k] = pf.force(k, *xi)
+        applied[k] = np.clip(commanded[k], -0.2, 0.2)
+        pf.applied_force(*applied[k])
+        xi = A @ xi + B @ applied[k]
+    assert np.abs(commanded - applied).max() > 0.1        # the clipping mattered
+    np.testing.assert_allclose(pf.arm.state(), _arm_closed(applied, pf.arm.stiffness, pf.arm.damping)[n - 1],
+                               rtol=0, atol=1e-12)
