@@ -110,5 +110,5 @@ def test_the_person_estimates_the_robot_and_best_responds(assisted):
 def test_bad_player_parameters_are_input_errors():
     with pytest.raises(InputError, match="effort_weight must be a finite number"):
         Player(effort_weight=float("nan")).check()
-    with pytest.raises(InputError, match="must be > 0"):
+    with pytest.raises(InputError, match="replan must be a finite number > 0"):
         Player(replan=0.0).check()

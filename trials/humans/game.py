@@ -126,6 +126,10 @@ def lq_game(A, B1, B2, Q1, Q2, R1, R2, *, tol: float = 1e-11, max_iter: int = 20
     raise RuntimeError("lq_game: the best-response iteration did not converge")
 
 
+#: the Player fields that must be > 0 (the others may be 0)
+_POSITIVE = ("position_weight", "effort_weight", "replan", "memory")
+
+
 @dataclass(frozen=True)
 class Player:
     """The person's game parameters (per axis; the cost per step is these times dt).
@@ -157,11 +161,10 @@ class Player:
     def check(self, who: str = "optimal person") -> Player:
         """Self, or InputError (one line, starting with ``who``) naming the first bad value."""
         for key, value in vars(self).items():
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-                raise InputError(f"{who}: {key} must be a finite number >= 0, got {value!r}")
-        for key in ("position_weight", "effort_weight", "replan", "memory"):
-            if not getattr(self, key) > 0:
-                raise InputError(f"{who}: {key} must be > 0, got {getattr(self, key)!r}")
+            positive = key in _POSITIVE           # one message per key, whatever is wrong with the value
+            if (isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value)
+                    or not (value > 0 if positive else value >= 0)):
+                raise InputError(f"{who}: {key} must be a finite number {'>' if positive else '>='} 0, got {value!r}")
         return self
 
     def costs(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -187,10 +190,11 @@ class OptimalHuman(ScriptedHuman):
     def __init__(self, params: HumanParams, track: Track, n_steps: int, seed, player: Player | None = None,
                  dt: float = DT):
         super().__init__(params, track, n_steps, seed, dt)
-        self.player = (player or Player()).check()
+        who = "human 'optimal'"                # as the study file and --human-param checks say it
+        self.player = (player or Player()).check(who)
         self.A, self.B = discrete_model(dt=dt)
         self.Q, self.R = self.player.costs(dt)
-        L0, _ = best_response(self.A, self.B, self.Q, self.R)       # alone with the object
+        L0 = self._alone(who)
         self._L = L0
         self._Lflat = L0.ravel().tolist()
         self.gains_ = [(0, L0)]
@@ -208,6 +212,24 @@ class OptimalHuman(ScriptedHuman):
         self._prev = None              # (vx, vy, ux, uy) of the step before
         m_hat, d_hat = params.mass_estimate, params.damping_estimate
         self._m_dt, self._decay = m_hat / dt, 1.0 - d_hat * dt / m_hat
+
+    def _alone(self, who: str) -> np.ndarray:
+        """The best response alone with the object (the first gains), or InputError naming the weights.
+
+        Weights far out of scale (e.g. 1e300 or 1e-300 against ``effort_weight = 1``) leave the DARE
+        without a finite solution in floating point: that is the study file's or command line's value.
+        """
+        p = self.player
+        try:
+            with np.errstate(all="ignore"):      # SciPy's overflow warnings on such weights say nothing more
+                L0, _ = best_response(self.A, self.B, self.Q, self.R)
+        except (np.linalg.LinAlgError, ValueError):
+            L0 = None
+        if L0 is None or not np.all(np.isfinite(L0)):
+            raise InputError(f"{who}: no finite best response for position_weight={p.position_weight!r}, "
+                             f"velocity_weight={p.velocity_weight!r}, effort_weight={p.effort_weight!r} "
+                             "(weights out of scale: the default is 9e4, 0, 1)")
+        return L0
 
     def _replan(self, k: int) -> None:
         p, dt = self.player, self.dt

@@ -98,8 +98,8 @@ def test_adaptive_kappa_zero_is_the_scripted_impedance_law():
 
 @pytest.mark.parametrize("profile, overrides, fragment", [
     ("optimal", {"replann": 0.1}, "human 'optimal': unknown parameter(s) replann; known: damping,"),
-    ("optimal", {"replan": 0.0}, "human 'optimal': replan must be > 0, got 0.0"),
-    ("optimal", {"effort_weight": "high"}, "human 'optimal': effort_weight must be a finite number >= 0, got 'high'"),
+    ("optimal", {"replan": 0.0}, "human 'optimal': replan must be a finite number > 0, got 0.0"),
+    ("optimal", {"effort_weight": "high"}, "human 'optimal': effort_weight must be a finite number > 0, got 'high'"),
     ("adaptive", {"gamma": 1.5}, "human 'adaptive': gamma must be below 1, got 1.5"),
     ("typical", {"replan": 0.1}, "human 'typical': unknown parameter(s) replan; known: damping,"),
     ("leader", {"segments": 3}, "human 'leader': segments must be a list of tables (kind = ...), got 3"),
@@ -132,7 +132,7 @@ def test_study_file_with_a_bad_player_value_exits_2_with_one_line(tmp_path, caps
     path = write(tmp_path, STUDY.replace("replan = 0.1", "replan = -1.0"))
     assert main(["study", str(path), "--out", str(tmp_path / "out"), "--no-record"]) == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "replan must be a finite number >= 0, got -1.0" in err
+    assert len(err.splitlines()) == 1 and "replan must be a finite number > 0, got -1.0" in err
 
 
 def test_trial_command_takes_player_parameters(tmp_path, capsys):
