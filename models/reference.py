@@ -46,6 +46,7 @@ from assistlab.models.phase import PhaseModel
 
 _KEYS = ("t", "dt", "mean", "cov", "force_mean", "force_cov")
 _BY_PHASE = ("mean", "cov", "force_mean", "force_cov")
+_ARRAYS = ("t", "mean", "cov", "force_mean", "force_cov", "dpos")
 
 
 @dataclass(frozen=True)
@@ -53,7 +54,9 @@ class Reference:
     """Predicted desired state and force distributions at every control step.
 
     Construct it directly or with :meth:`load`; it validates itself on
-    construction, so a Reference that exists is well formed.
+    construction, so a Reference that exists is well formed.  Its arrays are
+    read-only (views of the ones given): to change one, build a new Reference
+    (``dataclasses.replace(ref, mean=...)``).
     """
 
     t: np.ndarray
@@ -77,6 +80,23 @@ class Reference:
         if self.dpos is not None:
             object.__setattr__(self, "dpos", _float_array(self.dpos, self.source, "dpos"))
         self.validate()
+        self._freeze()
+
+    def _freeze(self) -> None:
+        """Make the arrays read-only views: a Reference is not changed in place once built, which
+        :meth:`~assistlab.controllers.base.Controller.planned_for` relies on (the same object is the
+        same problem).  Views, so the caller's own arrays stay writeable (and are not copied)."""
+        for key in _ARRAYS:
+            arr = getattr(self, key)
+            if arr is not None and arr.flags.writeable:
+                arr = arr.view()
+                arr.flags.writeable = False
+                object.__setattr__(self, key, arr)
+
+    def __setstate__(self, state: dict) -> None:
+        # unpickled arrays (a study worker's copy) come back writeable: freeze them again
+        self.__dict__.update(state)
+        self._freeze()
 
     @property
     def T(self) -> int:
