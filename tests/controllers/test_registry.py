@@ -71,7 +71,7 @@ def test_unknown_controller_is_input_error():
     ("c", {"wp": 0.0}, "wp must be a positive number"),
     ("c", {"R": [[1.0, 2.0], [2.0, 1.0]]}, "R must be symmetric positive definite"),
     ("c", {"solver": "fast"}, "solver must be one of"),
-    ("c", {"bogus": 1}, r"unknown parameter\(s\) bogus; it takes: R, beta"),
+    ("c", {"bogus": 1}, r"unknown parameter\(s\) bogus; it takes: R, arm_damping, arm_stiffness, beta, feedforward"),
     ("none", {"theta": 0.1}, r"^controller 'none': unknown parameter\(s\) theta; it takes: none$"),
 ])
 def test_bad_parameters_are_input_errors(name, params, match):
