@@ -79,3 +79,27 @@ def random_reference(T: int, seed: int, *, correlation: float = 0.0, force_corre
         b = sum(rng.uniform(0.5, 1) * bump(t, rng.uniform(0, dur), rng.uniform(0.05, 0.2) * dur) for _ in range(3))
         force[:, i] = 2.0 + (force_peak - 2.0) * np.clip(b, 0, 1)
     return reference(T, pos, force, correlation=correlation, force_correlation=force_correlation)
+
+
+def arc(T: int = 3000, seed: int = 5) -> Reference:
+    """A reference whose mean moves along an arc of 0.05 m radius once in ``T`` steps, with its analytic
+    ``d pos / d tau`` (``dpos``) and the velocity mean equal to it; covariances from :func:`random_reference`."""
+    ref = random_reference(T, seed=seed)
+    t = np.arange(T) * DT
+    w = 2 * np.pi / (T * DT)
+    pos = 0.05 * np.column_stack([np.cos(w * t), np.sin(w * t)])
+    dpos = 0.05 * w * np.column_stack([-np.sin(w * t), np.cos(w * t)])
+    return Reference(t=t, dt=DT, mean=np.column_stack([pos, dpos]), cov=ref.cov, force_mean=ref.force_mean,
+                     force_cov=ref.force_cov, source="arc", dpos=dpos)
+
+
+def along_track(track, sd: float = 0.003, T: int = 13000, dt: float = DT, source: str = "track reference") -> Reference:
+    """A reference along ``track``'s minimum-jerk timing with a constant position std ``sd`` (m), velocity
+    variance 1e-4 m^2/s^2, the force mean of eq. (3) (``M a + D v``) and a 2 N force std."""
+    t = np.arange(T) * dt
+    pos, vel, acc = track.nominal_trajectory(t)
+    cov = np.zeros((T, 4, 4))
+    cov[:, 0, 0] = cov[:, 1, 1] = sd**2
+    cov[:, 2, 2] = cov[:, 3, 3] = 1e-4
+    return Reference(t=t, dt=dt, mean=np.hstack([pos, vel]), cov=cov, force_mean=M * acc + D * vel,
+                     force_cov=np.tile(4.0 * np.eye(2), (T, 1, 1)), source=source)

@@ -9,23 +9,12 @@ os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 
 import numpy as np
 import pytest
+import reference_builders as refs
 
 from assistlab.app.track import Track
 from assistlab.app.window import COLORS, SceneState, View, Window
 from assistlab.app.world import WORKSPACE
 from assistlab.models.errors import InputError
-from assistlab.models.reference import Reference
-
-
-def track_reference(track, sd=0.004, T=13000, dt=1e-3):
-    """A reference along the track with a constant position std ``sd`` (m)."""
-    t = np.arange(T) * dt
-    pos, vel, acc = track.nominal_trajectory(t)
-    cov = np.zeros((T, 4, 4))
-    cov[:, 0, 0] = cov[:, 1, 1] = sd**2
-    cov[:, 2, 2] = cov[:, 3, 3] = 1e-4
-    return Reference(t=t, dt=dt, mean=np.hstack([pos, vel]), cov=cov, force_mean=40 * acc + 90 * vel,
-                     force_cov=np.tile(4.0 * np.eye(2), (T, 1, 1)))
 
 
 @pytest.fixture
@@ -86,7 +75,7 @@ def test_start_goal_object_and_force_arrows(window):
 
 def test_reference_tube_is_blended_over_the_corridor():
     track = Track()
-    w = Window(track, track_reference(track, sd=0.004), render_mode="rgb_array")
+    w = Window(track, refs.along_track(track, sd=0.004), render_mode="rgb_array")
     try:
         w.draw(SceneState(pos=tuple(track.start)))
         s = 0.08                                  # on the stem, where the tube is straight

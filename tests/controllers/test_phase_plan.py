@@ -13,21 +13,11 @@ from assistlab.models.reference import Reference
 A, B = refs.plant()
 
 
-def _moving_reference(T=3000):
-    """A reference whose mean moves (an arc), with analytic d pos / d tau and its velocity mean = dpos."""
-    ref = refs.random_reference(T, seed=5)
-    t = np.arange(T) * refs.DT
-    w = 2 * np.pi / (T * refs.DT)
-    pos = 0.05 * np.column_stack([np.cos(w * t), np.sin(w * t)])
-    dpos = 0.05 * w * np.column_stack([-np.sin(w * t), np.cos(w * t)])
-    return Reference(t=t, dt=refs.DT, mean=np.column_stack([pos, dpos]), cov=ref.cov, force_mean=ref.force_mean,
-                     force_cov=ref.force_cov, source="arc", dpos=dpos)
-
 
 @pytest.mark.parametrize("name, params", [("b", {}), ("c", {}), ("a", {"feedforward": True})])
 def test_receding_horizon_at_nominal_pace_equals_the_full_horizon_plan(name, params):
     """Rate 1, horizon to the end (same DARE terminal): the re-plan from tau0 is the full plan from tau0 on, to 1e-9."""
-    ref = _moving_reference()
+    ref = refs.arc()
     ctrl = controllers.get(name, phase="path", **params).plan(A, B, refs.DT, ref)
     full = controllers.get(name, **params).plan(A, B, refs.DT, ref)     # the time-indexed plan of the same reference
     scale = np.abs(full.K_).max()
@@ -43,7 +33,7 @@ def test_receding_horizon_at_nominal_pace_equals_the_full_horizon_plan(name, par
 
 def test_gains_between_planned_rates_are_close_to_an_exact_replan():
     """The rate interpolation error against the exact re-plan (the benchmark reports it on a task model)."""
-    ref = _moving_reference()
+    ref = refs.arc()
     ctrl = controllers.get("b", phase="path", feedforward=True).plan(A, B, refs.DT, ref)
     tables = ctrl.phase_force_.tables
     for tau0, rate in ((0.5, 0.6), (1.2, 1.1), (2.0, 1.8)):
@@ -55,7 +45,7 @@ def test_gains_between_planned_rates_are_close_to_an_exact_replan():
 def test_velocity_reference_is_the_phase_derivative_times_the_rate():
     """In a phase-aware trial the logged velocity reference is dpos(tau) * rate, to rounding, at every step."""
     from assistlab.trials.loop import run_trial
-    ref = _moving_reference()
+    ref = refs.arc()
     res = run_trial("b", human="leader", reference=ref, seed=1, time_limit=2.0, controller_params={"phase": "path"})
     log = res.log
     i = np.clip(np.rint(log["phase"] / refs.DT).astype(int), 0, ref.T - 1)
@@ -74,7 +64,7 @@ def test_phase_hmm_needs_the_task_models_hmm():
 
 def test_a_new_run_restarts_the_estimator_and_the_last_run_stays_loggable():
     """An operator session reuses the planned controller: step 0 starts over; the last run can still be logged."""
-    ref = _moving_reference()
+    ref = refs.arc()
     ctrl = controllers.get("b", phase="path").plan(A, B, refs.DT, ref)
     force = ctrl.loop_force()
     xi = ref.mean[0]
@@ -90,7 +80,7 @@ def test_a_new_run_restarts_the_estimator_and_the_last_run_stays_loggable():
 def test_segment_is_what_the_loop_applies_until_the_next_update():
     """``PhaseForce.segment`` (the bridge's table rows): -K (xi - mean) - f equals the 1 kHz law at every tick
     up to the next estimator update, for states off the reference; with (tau, rate) given it reads the tables."""
-    ref = _moving_reference()
+    ref = refs.arc()
     ctrl = controllers.get("b", phase="path", feedforward=True).plan(A, B, refs.DT, ref)
     pf = ctrl.phase_force_
     force = ctrl.loop_force()
@@ -122,7 +112,7 @@ def test_segment_is_what_the_loop_applies_until_the_next_update():
 def test_rate_scaled_covariance_is_the_covariance_of_the_scaled_velocity():
     """Monte Carlo: [p, p'] ~ N(mean, C) at a phase sample; the velocity at rate r is p' r. The empirical covariance
     of [p, r p'] is what the time-scaled plan uses (velocity terms x r^2, position-velocity x r)."""
-    ref = _moving_reference()
+    ref = refs.arc()
     rng = np.random.default_rng(7)
     i, r = 1234, 0.6
     scaled = phase_plan._Scaled(ref, ref.dpos, r, i * refs.DT, 1)
@@ -137,7 +127,7 @@ def test_rate_scaled_covariance_is_the_covariance_of_the_scaled_velocity():
 def test_plan_at_twice_the_pace_is_the_time_indexed_plan_of_the_resampled_reference(name):
     """Independent route: resample the reference by hand at rate 2 (every other 1 ms sample, velocities and their
     covariance rescaled) and plan it with the time-indexed plugin; the phase plan's exact re-plan is the same, to 1e-9."""
-    ref = _moving_reference()
+    ref = refs.arc()
     r = 2.0
     ctrl = controllers.get(name, phase="path", feedforward=True).plan(A, B, refs.DT, ref)
     K, f = phase_plan.replan(ctrl, A, B, ref, 0.0, r)
@@ -157,7 +147,7 @@ def test_tables_of_a_risk_fraction_and_of_the_equal_explicit_theta_are_not_share
     On a reference with twice the covariance the bound is larger: the risk keeps its fraction (theta at rate 1 =
     fraction x that bound), the explicit theta stays as given.
     """
-    ref = _moving_reference(1500)
+    ref = refs.arc(1500)
     wide = Reference(t=ref.t, dt=ref.dt, mean=ref.mean, cov=2.0 * ref.cov, force_mean=ref.force_mean,
                      force_cov=ref.force_cov, source="wide", dpos=ref.dpos)
     by_risk = controllers.get("c", phase="path").plan(A, B, refs.DT, ref)
@@ -194,7 +184,7 @@ def test_with_feedforward_the_phase_follows_the_person_not_the_object_the_robot_
     """(b)+ff by phase, a person at 0.6x with the arm the estimator assumes: the object runs ahead of the intent
     under the robot's feed-forward; with the robot's displacement taken off (the default) the estimate stays on the
     intent, read from the object (``arm=None``) it runs ahead."""
-    ref = _moving_reference()
+    ref = refs.arc()
     ctrl = controllers.get("b", phase="path", feedforward=True).plan(A, B, refs.DT, ref)
     pf = ctrl.phase_force_
     assert pf.arm is not None
@@ -219,7 +209,7 @@ def _arm_closed(u, stiffness, damping):
 def test_the_displacement_follows_the_plant_tick_by_tick_whatever_the_callers_period(period):
     """A caller every ``period`` ticks (a Gymnasium policy at 10 ms, a link that loses ticks) holds the force between
     calls, as the plant does: the displacement is stepped once per tick under the held force (scipy's simulation)."""
-    ref = _moving_reference()
+    ref = refs.arc()
     pf = controllers.get("b", phase="path", feedforward=True).plan(A, B, refs.DT, ref).phase_force_
     n = 2000
     held = np.zeros((n, 2))
@@ -240,7 +230,7 @@ def test_the_displacement_follows_the_plant_tick_by_tick_whatever_the_callers_pe
 
 def test_the_displacement_is_stepped_with_the_force_the_device_applied():
     """A device that clips the robot's force reports what it applied (applied_force): the displacement follows that."""
-    ref = _moving_reference()
+    ref = refs.arc()
     pf = controllers.get("b", phase="path", feedforward=True).plan(A, B, refs.DT, ref).phase_force_
     n = 1500
     applied = np.zeros((n, 2))

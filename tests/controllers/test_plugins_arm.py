@@ -10,27 +10,16 @@ from assistlab import controllers
 from assistlab.app.track import Track
 from assistlab.models.errors import InputError
 from assistlab.models.phase import ARM_DAMPING, ARM_STIFFNESS
-from assistlab.models.reference import Reference
 from assistlab.trials.cli.main import main
 from assistlab.trials.loop import run_trial
 
 A, B = refs.plant()
 
 
-def _moving_reference(T=3000):
-    """A reference whose mean moves (an arc), with its analytic d pos / d tau."""
-    ref = refs.random_reference(T, seed=5)
-    t = np.arange(T) * refs.DT
-    w = 2 * np.pi / (T * refs.DT)
-    pos = 0.05 * np.column_stack([np.cos(w * t), np.sin(w * t)])
-    dpos = 0.05 * w * np.column_stack([-np.sin(w * t), np.cos(w * t)])
-    return Reference(t=t, dt=refs.DT, mean=np.column_stack([pos, dpos]), cov=ref.cov, force_mean=ref.force_mean,
-                     force_cov=ref.force_cov, source="arc", dpos=dpos)
-
 
 @pytest.mark.parametrize("name", ["a", "b", "c", "d"])
 def test_arm_parameters_reach_the_robot_displacement_and_not_the_tables(name):
-    ref = _moving_reference()
+    ref = refs.arc()
     ctrl = controllers.get(name, phase="path", arm_stiffness=800, arm_damping=150.0).plan(A, B, refs.DT, ref)
     arm = ctrl.phase_force_.arm
     assert (arm.stiffness, arm.damping) == (800.0, 150.0)
@@ -78,18 +67,9 @@ def test_bad_arm_value_in_a_study_condition_exits_2(tmp_path, capsys):
 
 def test_run_trial_takes_the_arm_from_controller_params():
     with pytest.raises(InputError, match="risk-neutral: arm_damping must be a non-negative number"):
-        run_trial("b", reference=_moving_reference(), time_limit=0.5,
+        run_trial("b", reference=refs.arc(), time_limit=0.5,
                   controller_params={"phase": "path", "arm_damping": -2.0})
 
-
-def _track_reference(track, T=13000, dt=1e-3, M=40.0, D=90.0):
-    t = np.arange(T) * dt
-    pos, vel, acc = track.nominal_trajectory(t)
-    cov = np.zeros((T, 4, 4))
-    cov[:, 0, 0] = cov[:, 1, 1] = 0.003**2
-    cov[:, 2, 2] = cov[:, 3, 3] = 1e-4
-    return Reference(t=t, dt=dt, mean=np.hstack([pos, vel]), cov=cov, force_mean=M * acc + D * vel,
-                     force_cov=np.tile(4.0 * np.eye(2), (T, 1, 1)), source="track reference")
 
 
 @pytest.mark.slow
@@ -103,7 +83,7 @@ def test_with_the_persons_own_impedance_the_correction_is_the_robots_true_displa
     the assumed default arm (500 N/m, 20 Ns/m) does not, and its phase estimate is the worse.
     """
     track = Track()
-    ref = _track_reference(track)
+    ref = refs.along_track(track)
     A, B = refs.plant()
     K_h, B_h = 800.0, 150.0
     person = {"stiffness": K_h, "damping": B_h, "noise_floor": 0.0, "noise_gain": 0.0, "delay": 0.0, "duration": 15.0}
@@ -119,17 +99,18 @@ def test_with_the_persons_own_impedance_the_correction_is_the_robots_true_displa
     assert n == len(alone["t"])
     true = np.hstack([log["pos"] - alone["pos"], log["vel"] - alone["vel"]])
     G = np.hstack([K_h * np.eye(2), B_h * np.eye(2)])
-    # the last row's robot force is commanded, never applied; the plugin's arm stepped with it too
+    # the last row's robot force is commanded, never applied (the zeros after it only pad dlsim's input)
     u = np.vstack([log["force_robot"], np.zeros((1, 2))])
     _, delta, _ = dlsim((A - B @ G, B, np.eye(4), np.zeros((4, 2)), 1.0), u)
     scale = np.abs(true).max()
     assert scale > 1e-3                        # the robot moved the object by millimetres
     np.testing.assert_allclose(delta[:n], true, rtol=0, atol=1e-9 * scale)     # measured 1e-15 m
-    np.testing.assert_allclose(ctrl.phase_force_.arm.state(), delta[n], rtol=0, atol=1e-9 * scale)
+    # the plugin's displacement is at the tick of the last call of its law (it steps up to a call, not past it)
+    np.testing.assert_allclose(ctrl.phase_force_.arm.state(), delta[n - 1], rtol=0, atol=1e-9 * scale)
     # with the assumed arm the correction is not the displacement (the test can tell the two apart)
     ctrl_d, log_d = res["default"]
     _, delta_d, _ = dlsim((A - B @ G, B, np.eye(4), np.zeros((4, 2)), 1.0), np.vstack([log_d["force_robot"], [[0, 0]]]))
-    assert np.abs(np.array(ctrl_d.phase_force_.arm.state()) - delta_d[n]).max() > 0.1 * scale
+    assert np.abs(np.array(ctrl_d.phase_force_.arm.state()) - delta_d[n - 1]).max() > 0.1 * scale
     # the phase against the person's own after the first second: measured 0.019 s RMS (own arm), 0.10 s (default)
     def rms(log):
         e = (log["phase"] - np.minimum(log["true_phase"], ref.t[-1]))[1000:]

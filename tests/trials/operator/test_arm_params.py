@@ -7,6 +7,7 @@ os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 
 import numpy as np
 import pytest
+import reference_builders as refs
 
 from assistlab.app.coupling import COUPLING_DAMPING, COUPLING_STIFFNESS, CoupledDevice, VirtualCoupling
 from assistlab.app.input_devices import KeyboardInput, MouseInput
@@ -14,7 +15,6 @@ from assistlab.app.track import Track
 from assistlab.app.window import Window
 from assistlab.app.world import DT, World
 from assistlab.models.phase import ARM_DAMPING, ARM_STIFFNESS, RobotDisplacement
-from assistlab.models.reference import Reference
 from assistlab.trials.cli.main import build_parser
 from assistlab.trials.cli.play import _check
 from assistlab.trials.operator.clock import SimulatedClock
@@ -25,19 +25,10 @@ from assistlab.trials.operator.run import arm_params, plan_controller
 MOUSE_ARM = (COUPLING_STIFFNESS, COUPLING_DAMPING + COUPLING_STIFFNESS * DT)
 
 
-def track_reference(track, T=13000, dt=1e-3, M=40.0, D=90.0):
-    t = np.arange(T) * dt
-    pos, vel, acc = track.nominal_trajectory(t)
-    cov = np.zeros((T, 4, 4))
-    cov[:, 0, 0] = cov[:, 1, 1] = 0.003**2
-    cov[:, 2, 2] = cov[:, 3, 3] = 1e-4
-    return Reference(t=t, dt=dt, mean=np.hstack([pos, vel]), cov=cov, force_mean=M * acc + D * vel,
-                     force_cov=np.tile(4.0 * np.eye(2), (T, 1, 1)), source="track reference")
-
 
 @pytest.fixture(scope="module")
 def ref():
-    return track_reference(Track())
+    return refs.along_track(Track())
 
 
 def _coupled_run(cursor, robot):

@@ -8,13 +8,13 @@ os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 
 import numpy as np
 import pytest
+import reference_builders as refs
 
 from assistlab.app.input_devices import KeyboardInput, MouseInput
 from assistlab.app.track import Track
 from assistlab.app.window import COLORS, Window
 from assistlab.app.world import discrete_model
 from assistlab.controllers import admissible_theta
-from assistlab.models.reference import Reference
 from assistlab.trials.cli.main import main
 from assistlab.trials.loop import run_trial
 from assistlab.trials.operator.session import (
@@ -29,15 +29,6 @@ from assistlab.trials.operator.session import (
 
 M, D, H = 40.0, 90.0, 1e-3
 
-
-def track_reference(track, T=13000, dt=1e-3):
-    t = np.arange(T) * dt
-    pos, vel, acc = track.nominal_trajectory(t)
-    cov = np.zeros((T, 4, 4))
-    cov[:, 0, 0] = cov[:, 1, 1] = 0.003**2
-    cov[:, 2, 2] = cov[:, 3, 3] = 1e-4
-    return Reference(t=t, dt=dt, mean=np.hstack([pos, vel]), cov=cov, force_mean=M * acc + D * vel,
-                     force_cov=np.tile(4.0 * np.eye(2), (T, 1, 1)), source="test reference")
 
 
 def replay_error(log):
@@ -64,7 +55,7 @@ def autopilot_loop(window, profile="leader", rating=5, **kw):
 
 def test_mouse_autopilot_trial_has_the_headless_layout_and_follows_eq3(window):
     track = window.track
-    ref = track_reference(track)
+    ref = refs.along_track(track)
     window.set_reference(ref)
     loop = autopilot_loop(window)
     run = TrialRun(plan_controller("lqr", ref), track, loop.input, time_limit=30.0, reference=ref)
@@ -211,7 +202,7 @@ def test_free_play_keys_need_a_reference_for_a_to_d(window):
     key2 = pg.event.Event(pg.KEYDOWN, key=pg.K_2, mod=0, unicode="2")
     play = FreePlay(loop, window.track, None, "none", time_limit=10.0)
     assert play.on_event(key2) is None and "needs a reference" in loop.message
-    play = FreePlay(loop, window.track, track_reference(window.track), "none", time_limit=10.0)
+    play = FreePlay(loop, window.track, refs.along_track(window.track), "none", time_limit=10.0)
     assert play.on_event(key2) == "switch" and play._switch_to == "risk-neutral"
     assert play.on_event(pg.event.Event(pg.KEYDOWN, key=pg.K_r, mod=0, unicode="r")) == "restart"
 
@@ -221,7 +212,7 @@ def test_open_session_with_a_scripted_stick_runs_the_whole_flow():
     from assistlab.trials.operator.session import open_session
     loop = open_session("gamepad", headless=True, autopilot="leader", rating=3)
     try:
-        ref = track_reference(loop.window.track)
+        ref = refs.along_track(loop.window.track)
         out = operator_trial(loop, "lqr", reference=ref, countdown=1)
     finally:
         loop.window.close()
@@ -315,7 +306,7 @@ def test_free_play_feedback_screen_switches_controller(window):
 
     loop = OperatorLoop(window, KeyboardInput(), SimulatedClock(), autopilot=PressAtFeedback())
     loop.max_frames = 100
-    play = FreePlay(loop, window.track, track_reference(window.track), "none", time_limit=0.5)
+    play = FreePlay(loop, window.track, refs.along_track(window.track), "none", time_limit=0.5)
     play.play()
     # runs end at their 0.5 s limit (~31 frames); "3" on the feedback screen switched to (c)
     assert play.finished >= 2 and play.name == "risk-averse"
@@ -325,7 +316,7 @@ def test_free_play_feedback_screen_switches_controller(window):
 @pytest.fixture
 def ref_file(tmp_path):
     path = tmp_path / "ref.npz"
-    track_reference(Track()).save(path)
+    refs.along_track(Track()).save(path)
     return path
 
 
@@ -334,7 +325,7 @@ def _keys_1_to_4(window, theta):
     from assistlab.trials.operator.freeplay import FreePlay
     pg = window.pg
     loop = OperatorLoop(window, MouseInput(), SimulatedClock())
-    play = FreePlay(loop, window.track, track_reference(window.track), "none", theta=theta, time_limit=10.0)
+    play = FreePlay(loop, window.track, refs.along_track(window.track), "none", theta=theta, time_limit=10.0)
     planned = {}
     for digit, key in ((1, pg.K_1), (2, pg.K_2), (3, pg.K_3), (4, pg.K_4)):
         assert play.on_event(pg.event.Event(pg.KEYDOWN, key=key, mod=0, unicode=str(digit))) == "switch", \
@@ -348,7 +339,7 @@ def test_play_theta_goes_to_the_controller_of_its_sign_and_every_key_still_switc
     planned = _keys_1_to_4(window, theta)
     # the other of (c), (d) keeps its default: risk 0.5 of the bisected admissible bound
     A, B = discrete_model(dt=1e-3)
-    auto = 0.5 * abs(admissible_theta(A, B, 1e-3, track_reference(window.track)))
+    auto = 0.5 * abs(admissible_theta(A, B, 1e-3, refs.along_track(window.track)))
     expected = {"lqr": 0.0, "risk-neutral": 0.0,
                 "risk-averse": theta if theta < 0 else -auto, "risk-seeking": theta if theta > 0 else auto}
     assert planned == pytest.approx(expected, rel=1e-12, abs=0)
