@@ -339,9 +339,13 @@ class PhaseForce:
         arm = self.arm
         if arm is not None and self._arm_k < k:
             # the displacement up to tick k, one plant step per tick under the force held since the last call
-            ux0, uy0 = self._arm_u
-            for _ in range(k - self._arm_k):
-                arm.step(ux0, uy0)
+            # (one step when called every tick, as the headless loop does: no loop then)
+            if k - self._arm_k == 1:
+                arm.step(*self._arm_u)
+            else:
+                ux0, uy0 = self._arm_u
+                for _ in range(k - self._arm_k):
+                    arm.step(ux0, uy0)
             self._arm_k = k
         if k % UPDATE_EVERY == 0:
             self._update(k, x, y, vx, vy)
@@ -381,7 +385,10 @@ class PhaseForce:
         # what the robot's own force moved the object by is taken out: the estimate follows the person, and the
         # feed-forward read at it does not push the object on by its own past push (RobotDisplacement)
         arm = self.arm
-        tau, rate = self.est.update(np.array((x, y, vx, vy, ux, uy)), None if arm is None else arm.state())
+        if arm is not None:        # taken off here, so that the estimator gets one array and copies nothing
+            dx, dy, dvx, dvy = arm.state()
+            x, y, vx, vy = x - dx, y - dy, vx - dvx, vy - dvy
+        tau, rate = self.est.update(np.array((x, y, vx, vy, ux, uy)))
         row = self.tables.lookup_row(tau, rate)
         self._k0, self._tau0, self._rate = k, tau, rate
         self._g = row.tolist()

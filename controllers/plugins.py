@@ -436,7 +436,8 @@ class RiccatiController(Controller):
                                                       pref, A, B, arm=arm)
             self._phase_ref = (pref.mean[:, :2], phase_plan.phase_derivative(pref))
             self._fast_force = self.phase_force_.force
-        # a reused phase-aware plan is safe too: its PhaseForce restarts the estimator at each run's step 0
+        # a reused phase-aware plan restarts its PhaseForce (estimator, displacement) at each run's step 0; it is
+        # one run at a time (mutable state), which is why the study's plan cache does not share phase-aware plans
         self._planned_on(A, B, dt, reference)
         return self
 

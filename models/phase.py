@@ -453,7 +453,8 @@ class ForwardPhase:
         ``displacement (4,)``, m and m/s: what the robot moved the object's position and velocity by
         (:meth:`RobotDisplacement.state`), taken off first, so that the estimate follows the person's intent.
         """
-        o = np.array(o, dtype=float)
+        # a copy only when the displacement is taken off here (the caller's array is not changed)
+        o = np.asarray(o, dtype=float) if displacement is None else np.array(o, dtype=float)
         if displacement is not None:
             d = displacement
             o[0] -= d[0]
@@ -542,7 +543,8 @@ class PathPhase:
         """Update with ``o = [x, y, vx, vy, ...]`` (and ``displacement``, as :meth:`ForwardPhase.update`); returns ``(tau, rate)``."""
         x, y, vx, vy = float(o[0]), float(o[1]), float(o[2]), float(o[3])
         if displacement is not None:
-            x, y, vx, vy = (a - float(b) for a, b in zip((x, y, vx, vy), displacement))
+            dx, dy, dvx, dvy = displacement
+            x, y, vx, vy = x - float(dx), y - float(dy), vx - float(dvx), vy - float(dvy)
         j0 = self._j
         seg = self._pos[j0:j0 + self._w + 1]
         d = (seg[:, 0] - x) ** 2 + (seg[:, 1] - y) ** 2

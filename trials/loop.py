@@ -154,7 +154,7 @@ def run_trial(controller="none", *, human="leader", reference: Reference | None 
     person, profile, n_max = trial_person(human, track, seed, dt, human_params, time_limit)
 
     info = dict(info or {}, controller=ctrl.name, theta=getattr(ctrl, "theta_", 0.0), human=profile,
-                human_params=_jsonable(person_params(person)), seed=seed, dt=dt)
+                human_params=person_params(person), seed=seed, dt=dt)
     buf = np.empty((n_max, len(LOG_COLUMNS)))
     log_view = LogView(buf, track)
     if record is not None:
@@ -328,7 +328,3 @@ class Rows(dict):
             raise KeyError(key)
         self["lateral"] = lateral = self._view.lateral(self._n)
         return lateral
-
-
-def _jsonable(params: dict) -> dict:
-    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in params.items()}

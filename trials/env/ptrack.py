@@ -272,7 +272,7 @@ class PTrackEnv(gym.Env):
         self.metrics = None
         self.episode_seed = episode_seed
         self.info = {"controller": "agent", "theta": 0.0, "human": profile,
-                     "human_params": _jsonable(person_params(person)), "seed": episode_seed, "dt": DT}
+                     "human_params": person_params(person), "seed": episode_seed, "dt": DT}
         x, y, vx, vy = self._xi = self._device.state()
         self._fh = self._device.sense_human(*self._human_force(0, x, y, vx, vy))
         self._fr = (0.0, 0.0)
@@ -487,7 +487,3 @@ class PTrackEnv(gym.Env):
         self._end_recording(complete=False)
         release_window(self)
         super().close()
-
-
-def _jsonable(params: dict) -> dict:
-    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in params.items()}

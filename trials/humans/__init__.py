@@ -76,12 +76,13 @@ def own_params(name: str, **overrides) -> Player | Adaptation | None:
 
 def person_params(person: ScriptedHuman) -> dict:
     """A person's parameters as one table of study-file keys: its HumanParams and, for the optimal and
-    adaptive people, its own (``player``, ``adaptation``); what a trial's ``info`` records."""
+    adaptive people, its own (``player``, ``adaptation``); what a trial's ``info`` records (JSON-ready:
+    tuples as lists)."""
     out = asdict(person.params)
     own = getattr(person, "player", None) or getattr(person, "adaptation", None)
     if own is not None:
         out.update(asdict(own))
-    return out
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in out.items()}
 
 
 def make_human(profile: str, track: Track, n_steps: int, seed, dt: float = DT, **overrides) -> ScriptedHuman:
