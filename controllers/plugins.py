@@ -92,17 +92,11 @@ def _show(value, limit: int = 60) -> str:
     return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
-def _positive(name: str, value) -> float:
+def _positive(name: str, value, *, zero: bool = False) -> float:
+    """``value`` as a float if it is a finite real number > 0 (>= 0 with ``zero``), else a one-line InputError."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real) \
-            or not (float(value) > 0 and np.isfinite(value)):
-        raise InputError(f"{name} must be a positive number, got {_show(value)}")
-    return float(value)
-
-
-def _non_negative(name: str, value) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real) \
-            or not (float(value) >= 0 and np.isfinite(value)):
-        raise InputError(f"{name} must be a non-negative number, got {_show(value)}")
+            or not ((float(value) >= 0 if zero else float(value) > 0) and np.isfinite(value)):
+        raise InputError(f"{name} must be a {'non-negative' if zero else 'positive'} number, got {_show(value)}")
     return float(value)
 
 
@@ -230,7 +224,7 @@ class RiccatiController(Controller):
             self.phase = phase
             # stored resolved, under the __init__ names (get_params, planned_for)
             self.arm_stiffness = ARM_STIFFNESS if arm_stiffness is None else _positive("arm_stiffness", arm_stiffness)
-            self.arm_damping = ARM_DAMPING if arm_damping is None else _non_negative("arm_damping", arm_damping)
+            self.arm_damping = ARM_DAMPING if arm_damping is None else _positive("arm_damping", arm_damping, zero=True)
         except InputError as exc:
             msg = str(exc)
             raise InputError(msg if msg.startswith(self.name + " ") else f"{self.name}: {msg}") from None
