@@ -44,11 +44,13 @@ class BatchWorld:
     def _build(self, states: np.ndarray) -> None:
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
+        self._bodies = []
         for x, y, vx, vy in states.tolist():
             body = pymunk.Body(self.mass, float("inf"))
             self.space.add(body)
             body.position = (x, y)
             body.velocity = (vx, vy)
+            self._bodies.append(body)
         self.space.step(0.0)       # pymunk's checks of the new bodies, once (a zero step moves nothing)
         self._cp_space = self.space._space
         self.n = len(states)
@@ -83,6 +85,19 @@ class BatchWorld:
         pmb.lib.cpSpaceEachBody(self._cp_space, self._get_fn, self._get)
         if pmb.ffi.cast("uintptr_t", self._out._float_arr.arr) != self._where:
             raise RuntimeError("pymunk moved its batch output array: the state view is stale")
+
+    def place(self, idx, states) -> None:
+        """Put the bodies ``idx`` (indices) at ``states (len(idx), 4)`` (m, m/s); the others keep theirs.
+
+        As a new space built at those states (a body's step reads only its own position and
+        velocity), without rebuilding the space: an episode's restart in a batch.
+        """
+        states = np.asarray(states, dtype=float).reshape(-1, 4)
+        for i, (x, y, vx, vy) in zip(np.asarray(idx).tolist(), states.tolist()):
+            body = self._bodies[i]
+            body.position = (x, y)
+            body.velocity = (vx, vy)
+            self._state[i] = (x, y, vx, vy)
 
     @staticmethod
     def _batched(fields, buffer):
@@ -137,31 +152,45 @@ class BatchDevice:
 
     def sense_human(self, f: np.ndarray) -> np.ndarray:
         """The forces the sensors read when the people push with ``f (n, 2)`` N (in place, returned)."""
-        return self._clip(f, self.human_force_max, 0)
+        return clip_rows(f, self.human_force_max, self.counts[:, 0], self.rows)
 
     def command_robot(self, f: np.ndarray) -> np.ndarray:
         """The robot forces rendered for the commands ``f (n, 2)`` N: saturated, plus the wall (in place)."""
-        self._clip(f, self.robot_force_max, 1)
-        s = self.world.state()
-        p = s[:, 0:2]
-        if np.count_nonzero(p < self._lo) or np.count_nonzero(p > self._hi):
-            box = (self.x_min, self.x_max), (self.y_min, self.y_max)
-            out = ((p < self._lo) | (p > self._hi)).any(axis=1)
-            for j in np.flatnonzero(out).tolist():
-                f[j] = wall_push(float(f[j, 0]), float(f[j, 1]), *s[j].tolist(), box[0], box[1])
-                self.counts[self.rows[j], 2] += 1
-        return f
-
-    def _clip(self, f: np.ndarray, fmax: float, which: int) -> np.ndarray:
-        fx, fy = f[:, 0], f[:, 1]
-        # NaN, the infinities and squares that overflow fail the comparison: they take the single device's path
-        over = ~(fx * fx + fy * fy <= fmax * fmax)
-        if np.count_nonzero(over):
-            for j in np.flatnonzero(over).tolist():
-                f[j] = clip_norm(float(fx[j]), float(fy[j]), fmax)[:2]
-                self.counts[self.rows[j], which] += 1
-        return f
+        clip_rows(f, self.robot_force_max, self.counts[:, 1], self.rows)
+        return wall_rows(f, self.world.state(), (self._lo, self._hi), self.counts[:, 2], self.rows)
 
     def step(self, h: np.ndarray, r: np.ndarray) -> None:
         """Render one period with the sensed human forces ``h`` and the rendered robot forces ``r`` ((n, 2), N)."""
         self.world.step(h + r)
+
+
+def clip_rows(f: np.ndarray, fmax: float, counts: np.ndarray, rows) -> np.ndarray:
+    """Saturate each row of ``f (n, 2)`` (N) to the norm ``fmax``, in place, as :func:`~assistlab.app.device.clip_norm`.
+
+    ``counts[rows[j]] += 1`` for each row ``j`` saturated (``counts``: a view of a count column).
+    """
+    fx, fy = f[:, 0], f[:, 1]
+    # NaN, the infinities and squares that overflow fail the comparison: they take the single device's path
+    over = ~(fx * fx + fy * fy <= fmax * fmax)
+    if np.count_nonzero(over):
+        for j in np.flatnonzero(over).tolist():
+            f[j] = clip_norm(float(fx[j]), float(fy[j]), fmax)[:2]
+            counts[rows[j]] += 1
+    return f
+
+
+def wall_rows(f: np.ndarray, states: np.ndarray, box, counts: np.ndarray, rows) -> np.ndarray:
+    """Add the workspace wall's push to the forces ``f (n, 2)`` (N) of the handles at ``states (n, 4)``, in place.
+
+    ``box``: the arrays ``(lo, hi)`` of the workspace corners, m; ``counts[rows[j]] += 1`` for
+    each handle ``j`` outside it (:func:`~assistlab.app.device.wall_push` gives its force).
+    """
+    lo, hi = box
+    p = states[:, 0:2]
+    if np.count_nonzero(p < lo) or np.count_nonzero(p > hi):
+        out = ((p < lo) | (p > hi)).any(axis=1)
+        xs, ys = (float(lo[0]), float(hi[0])), (float(lo[1]), float(hi[1]))
+        for j in np.flatnonzero(out).tolist():
+            f[j] = wall_push(float(f[j, 0]), float(f[j, 1]), *states[j].tolist(), xs, ys)
+            counts[rows[j]] += 1
+    return f

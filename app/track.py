@@ -204,7 +204,8 @@ class Track:
 
         ``v = sdot t(s)`` and ``a = sddot t(s) + sdot^2 kappa(s) n(s)``.
         """
-        tan, nrm = self.tangent(s), self.normal(s)
+        tan = self.tangent(s)
+        nrm = np.stack([-tan[..., 1], tan[..., 0]], axis=-1)      # normal(s), without a second tangent
         kappa = self.curvature(s)
         sdot = np.asarray(sdot)[..., None]
         sddot = np.asarray(sddot)[..., None]

@@ -255,6 +255,10 @@ class AdaptiveRisk(RiccatiController):
         self.theta_now_ = float(new)
         self._log.append((k, ramp, stat, blk, mean))
 
+    def rows_carry_law(self) -> bool:
+        """True: :meth:`segment` gives the rows at the theta the measured force set."""
+        return True
+
     def segment(self, k0: int, n: int):
         """The plan the 1 kHz law applies at ticks ``k0 .. k0 + n - 1`` if theta stays where it is.
 

@@ -97,6 +97,8 @@ class Controller:
     #: whether the loop's law reads the measured human force: ``(k, x, y, vx, vy, hx, hy)``
     reads_human = False
 
+    #: the plan's phase-aware law (:class:`~assistlab.controllers.phase_plan.PhaseForce`); None for a law by time
+    phase_force_ = None
     #: what the plan was computed for; set by :meth:`_planned_on` at the end of a plugin's plan
     plant_ = None
     reference_ = None
@@ -280,14 +282,52 @@ class Controller:
         return fast
 
     def law_is_stateless(self) -> bool:
-        """Whether :meth:`loop_force` is a function of ``(k, state)`` only.
+        """Whether :meth:`loop_force` is a function of ``(k, state)`` only (it has a :meth:`time_law`).
 
         True for the time-indexed eq. (7) paths of a stored schedule and for no
         force: a caller may answer several trials with one plan.  False for a law
         with state between steps (a phase estimate, a third-party plugin's own).
         """
-        fn = getattr(self.loop_force(), "__func__", None)
-        return fn in (Controller._force_diag, Controller._force_rows, Controller._force_ff)
+        return self.time_law() is not None
+
+    def rows_carry_law(self) -> bool:
+        """Whether :meth:`segment`'s rows (gains, reference, feed-forward) carry the loop's law; planned or not.
+
+        The device bridge's table mode sends them.  True for state feedback (by default,
+        a law that does not read the human force); a plugin whose plan moves with the
+        measured force says so and gives its rows in :meth:`segment` (adaptive-risk, a phase
+        read from the intent observer).  A force proportional to the human force (the power
+        assist) is not carried.
+        """
+        return not self.reads_human
+
+    def segment(self, k0: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The plan the 1 kHz law applies at ticks ``k0 .. k0 + n - 1``, from the schedule.
+
+        Eq. (7)'s terms: ``K_hold_`` past the horizon, the reference held at its last
+        row (zero without one), no feed-forward past its end.  A plan that moves while
+        the trial runs (a phase estimate, adaptive-risk) gives its own.
+
+        Returns
+        -------
+        K : ndarray (n, 2, 4)
+            Feedback gains, N/m and N s/m.
+        mean : ndarray (n, 4)
+            Reference, m and m/s.
+        f : ndarray (n, 2)
+            Feed-forward, N.
+        """
+        k = np.arange(k0, k0 + n)
+        T = self.K_.shape[0]
+        K = np.empty((n, 2, 4))
+        inside = k < T
+        K[inside] = self.K_[k[inside]]
+        K[~inside] = self.K_hold_
+        mean = self.mean_[np.minimum(k, self.mean_.shape[0] - 1)] if self.mean_.shape[0] else np.zeros((n, 4))
+        f = np.zeros((n, 2))
+        inside = k < self.ff_.shape[0]
+        f[inside] = self.ff_[k[inside]]
+        return K, mean, f
 
     def time_law(self) -> TimeLaw | None:
         """The plan's 1 kHz law as tables indexed by the tick alone, for a batch of trials; None for a law with state.
@@ -402,8 +442,6 @@ class NoAssist(Controller):
     def force(self, k, x, y, vx, vy):
         return (0.0, 0.0)
 
-    def law_is_stateless(self) -> bool:
-        return True
 
 
 def _same(a, b) -> bool:

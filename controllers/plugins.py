@@ -326,9 +326,20 @@ class RiccatiController(Controller):
 
     def applied(self, n: int) -> dict:
         """As :meth:`Controller.applied`; by phase, also ``phase (n,)`` and ``phase_rate (n,)``."""
-        if getattr(self, "phase_force_", None) is None:
+        if self.phase_force_ is None:
             return super().applied(n)
         return self.phase_force_.applied(n, *self._phase_ref)
+
+    def rows_carry_law(self) -> bool:
+        """As :meth:`Controller.rows_carry_law`; a law by phase is carried too (its rows follow the estimate)."""
+        return self.phase != "time" or super().rows_carry_law()
+
+    def segment(self, k0: int, n: int):
+        """As :meth:`Controller.segment`; by phase, :meth:`PhaseForce.segment <assistlab.controllers.phase_plan.PhaseForce.segment>`
+        (from the estimator's last update)."""
+        if self.phase_force_ is None:
+            return super().segment(k0, n)
+        return self.phase_force_.segment(k0, n)
 
     @property
     def Pi_(self) -> np.ndarray:

@@ -22,6 +22,25 @@ os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 
+@pytest.fixture
+def viewer_port(tmp_path_factory):
+    """Hold the Rerun viewer's port 9876 for this test, across the parallel run's workers.
+
+    The README's test command runs the suite in pytest-xdist workers; the tests whose outcome
+    depends on what listens on 9876 (a viewer started there, ``--live`` refused without one)
+    take this lock on a file that all workers of the run share, so they never overlap.
+    """
+    import fcntl
+
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent              # the workers' folders lie side by side in the run's folder
+    with open(root / "viewer-port.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        yield
+        fcntl.flock(lock, fcntl.LOCK_UN)
+
+
 def vulkan_drivers() -> list[str]:
     """The Vulkan driver manifests the Vulkan loader would find here (GPU or Mesa's lavapipe).
 

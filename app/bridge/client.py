@@ -291,39 +291,23 @@ class TablePlanner:
     def __init__(self, ctrl, dt: float = DT):
         self.ctrl = ctrl
         self.dt = float(dt)
-        self.pf = getattr(ctrl, "phase_force_", None)
-        # a plan that moves while the trial runs gives its rows itself: the phase-aware law, adaptive-risk
-        self._segment = self.pf.segment if self.pf is not None else getattr(ctrl, "segment", None)
-        K = np.asarray(ctrl.K_, dtype=float)
-        hold = getattr(ctrl, "K_hold_", None)
-        hold = np.zeros((2, 4)) if hold is None else np.asarray(hold, dtype=float)
-        self._K = np.concatenate([K, hold[None]]).reshape(-1, 8)
-        mean = np.asarray(ctrl.mean_, dtype=float)
-        self._mean = mean if mean.shape[0] else np.zeros((1, 4))
-        self._ff = np.asarray(getattr(ctrl, "ff_", np.zeros((0, 2))), dtype=float)
+        #: the phase-aware law whose rows these are (None for a law by time)
+        self.pf = ctrl.phase_force_
 
     @staticmethod
     def carries(ctrl) -> bool:
-        """Whether the table's rows (gains, reference, feed-forward) can carry ``ctrl``'s law.
-
-        A law of state feedback can, one that moves with the measured human force too when it
-        gives its rows (``segment``: adaptive-risk; ``phase_force_.segment``: a phase estimate read
-        from the intent observer, a plugin whose ``phase`` is not ``"time"``); a force proportional
-        to the human force (the power assist) cannot.  Planned or not.
-        """
-        return not ctrl.reads_human or callable(getattr(ctrl, "segment", None)) or \
-            getattr(ctrl, "phase_force_", None) is not None or getattr(ctrl, "phase", "time") != "time"
+        """Whether the table's rows (gains, reference, feed-forward) can carry ``ctrl``'s law, planned or not
+        (:meth:`Controller.rows_carry_law <assistlab.controllers.Controller.rows_carry_law>`)."""
+        return ctrl.rows_carry_law()
 
     def rows(self, k0: int, n: int) -> np.ndarray:
-        """Rows ``(n, 14)`` for ticks ``k0 .. k0 + n - 1``."""
-        k = np.arange(k0, k0 + n)
-        out = np.zeros((n, P.ROW_FLOATS))
-        if self._segment is None:
-            out[:, :8] = self._K[np.minimum(k, self._K.shape[0] - 1)]
-            out[:, 8:12] = self._mean[np.minimum(k, self._mean.shape[0] - 1)]
-            inside = k < self._ff.shape[0]
-            out[inside, 12:14] = self._ff[k[inside]]
-            return out
+        """Rows ``(n, 14)`` for ticks ``k0 .. k0 + n - 1`` (:meth:`Controller.segment <assistlab.controllers.Controller.segment>`)."""
+        K, mean, ff = self.ctrl.segment(k0, n)
+        out = np.empty((n, P.ROW_FLOATS))
+        out[:, :8] = K.reshape(n, 8)
+        out[:, 8:12] = mean
+        out[:, 12:14] = ff
+        return out
         K, mean, ff = self._segment(k0, n)
         out[:, :8] = K.reshape(n, 8)
         out[:, 8:12] = mean

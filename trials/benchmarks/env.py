@@ -78,10 +78,39 @@ def _vector_rate(num_envs: int, steps: int, reference, mode: str = "async") -> f
         zero = np.zeros((num_envs, 2))
         for _ in range(20 if num_envs < 64 else 2):          # workers warm (first steps, first metrics paths)
             envs.step(zero)
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            envs.step(zero)
-        return num_envs * steps / (time.perf_counter() - t0)
+        return _timed(envs, steps)
+    finally:
+        envs.close()
+
+
+def _timed(envs, steps: int) -> float:
+    """Env steps per second of ``steps`` zero-action steps of the vector environment ``envs``."""
+    zero = np.zeros((envs.num_envs, 2))
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        envs.step(zero)
+    return envs.num_envs * steps / (time.perf_counter() - t0)
+
+
+def _autoreset_rate(num_envs: int, steps: int, reference, episode: float = 0.2, groups: int = 5) -> float:
+    """Env steps per second of the native vector environment whose episodes end every few steps.
+
+    Episodes of ``episode`` s (0.2 s: 20 steps at 10 ms), their starts staggered over
+    ``groups`` groups, so that one step in ``episode / (groups * 10 ms)`` autoresets a group
+    of sub-environments (the first-episode rate above never meets an autoreset).
+    """
+    envs = gym.make_vec(ENV_ID, num_envs=num_envs, vectorization_mode="vector_entry_point", reference=reference,
+                        time_limit=episode)
+    try:
+        envs.reset(seed=0)
+        zero = np.zeros((num_envs, 2))
+        group = np.arange(num_envs) % groups
+        per = int(round(episode / 0.01)) // groups
+        for g in range(1, groups):
+            for _ in range(per):
+                envs.step(zero)
+            envs.reset(options={"reset_mask": group == g})
+        return _timed(envs, steps)
     finally:
         envs.close()
 
@@ -101,6 +130,10 @@ def _vector_rows(reference, quick: bool) -> list[Row]:
                                 f">= {TARGET_VECTOR:g}", rate >= TARGET_VECTOR))
             else:
                 rows.append(Row(f"vector env, {name}, N = {n}, 10 ms, zero action", rate, "steps/s"))
+    n = VECTOR_SIZES[1] if quick else VECTOR_SIZES[-1]
+    for episode in (0.2, 2.0):           # every episode's person and metrics cost ~2-20 ms, whatever N
+        rate = _autoreset_rate(n, (40 if quick else 100) * int(episode / 0.2), reference, episode)
+        rows.append(Row(f"vector env, native, N = {n}, {episode:g} s episodes ending staggered (autoresets)", rate, "steps/s"))
     return rows
 
 

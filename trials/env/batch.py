@@ -6,8 +6,10 @@ kind (:func:`batchable`: phase ``"time"``, the error to the intent, plain script
 no adaptation): every tick of a control period is the stepping kernel's tick
 (:mod:`assistlab.trials.kernel`; the same order and the same arithmetic per episode), with
 the bodies in one :class:`~assistlab.app.batch.BatchWorld`, the people's impedance law
-(:class:`~assistlab.trials.humans.scripted.ScriptedHuman`) evaluated over the batch with each
-episode at its own tick, and the devices' limits on arrays.  Each episode's rows, reward,
+(:class:`~assistlab.trials.humans.batch.ScriptedPeople`, the trial batch's) evaluated over the
+batch with each episode at its own tick, and the devices' limits on arrays
+(:func:`~assistlab.app.batch.clip_rows`, :func:`~assistlab.app.batch.wall_rows`).  An
+autoreset places its own episodes' bodies and people; the rest of the batch stays as it is.  Each episode's rows, reward,
 observation and metrics are the single environment's for its seed and actions
 (``tests/trials/env/test_env_native_vector.py``, to 1e-12: ``numpy.hypot`` and
 ``math.hypot`` may differ in the last bit).
@@ -18,14 +20,14 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from assistlab.app.batch import BatchWorld
-from assistlab.app.device import HUMAN_FORCE_MAX, ROBOT_FORCE_MAX, LimitCounts, clip_norm, wall_push
+from assistlab.app.batch import BatchWorld, clip_rows, wall_rows
+from assistlab.app.device import HUMAN_FORCE_MAX, ROBOT_FORCE_MAX, LimitCounts
 from assistlab.app.track import GOAL_RADIUS, GOAL_SPEED, at_goal
 from assistlab.models.basics.errors import InputError
 from assistlab.models.plant import DT, WORKSPACE
 from assistlab.trials.env.options import reference_rows
 from assistlab.trials.humans import person_params
-from assistlab.trials.humans.scripted import ScriptedHuman
+from assistlab.trials.humans.batch import ScriptedPeople, vectorised
 from assistlab.trials.loop import LogView
 from assistlab.trials.metrics import trial_metrics
 from assistlab.trials.schema import LOG_COLUMNS
@@ -36,7 +38,7 @@ def batchable(env) -> bool:
     if env.phase != "time" or env.error_to != "intent" or env.learner is not None:
         return False
     _, person, _, _ = env.episode_person(0)
-    return type(person) is ScriptedHuman
+    return vectorised(person)
 
 
 class BatchEpisodes:
@@ -71,73 +73,24 @@ class BatchEpisodes:
         self.views = [None] * n
         self.people = [None] * n
         self.infos = [None] * n
-        self._world = None
-        self.stale = True                                       # the world must be rebuilt from xi
+        self._box = tuple(np.array(c, dtype=float) for c in zip(*WORKSPACE))     # (lo, hi) corners, m
+        self._world = None                                      # BatchWorld, built at the first begin
+        self._people = None                                     # ScriptedPeople, likewise
+        self.stale = True                                       # episodes were reset: begin() must place them
 
-    # -- the people's law (ScriptedHuman.force) over the batch ------------------------
-    def _tables(self) -> None:
-        people = self.people
-        lengths = np.array([len(p.tables) for p in people])
-        self._tab = np.concatenate([p.tables for p in people])              # (sum n, 8)
-        self._ofs = np.concatenate([[0], np.cumsum(lengths)[:-1]])
-        self._last = lengths - 1
-        self._delay = np.array([p.delay_steps for p in people])
-        g = np.array([[p.params.stiffness, p.params.damping, p.params.noise_floor, p.params.noise_gain]
-                      for p in people], dtype=float)
-        self._kh, self._bh, self._s0, self._c = (g[:, i:i + 1].copy() for i in range(4))
-        old = getattr(self, "_ring", None)
-        L = int(self._delay.max()) + 1
-        ring = np.zeros((L, self.n, 4))
-        if old is not None:      # the errors the running people saw, moved into the new ring's slots
-            L0 = old.shape[0]
-            ar = np.arange(self.n)
-            for lag in range(min(L0, L)):
-                kk = self.k - lag
-                ok = kk >= 0
-                ring[kk[ok] % L, ar[ok]] = old[kk[ok] % L0, ar[ok]]
-        self._ring = ring
-
+    # -- the people (ScriptedPeople, each episode at its own tick) and the devices -------
     def _human(self, idx, ids: np.ndarray, T: np.ndarray | None = None) -> np.ndarray:
         """The forces of the people ``idx`` (a slice or indices; ``ids`` as indices) at their ticks, through the sensor (N).
 
         ``T``: their table rows at their ticks, when the caller has them.
         """
-        k, xi = self.k[idx], self.xi[idx]
-        if T is None:
-            T = self._tab[self._ofs[idx] + np.minimum(k, self._last[idx])]   # px py pvx pvy fx fy nx ny
-        e = T[:, 0:4] - xi
-        L = self._ring.shape[0]
-        if L > 1:
-            self._ring[k % L, ids] = e
-            d = self._delay[idx]
-            e = self._ring[(k - d) % L, ids]
-            early = k < d
-            if np.count_nonzero(early):
-                e[early] = 0.0
-        u = T[:, 4:6] + self._kh[idx] * e[:, 0:2] + self._bh[idx] * e[:, 2:4]
-        u = u + T[:, 6:8] * (self._s0[idx] + self._c[idx] * np.abs(u))
-        return self._clip(u, ids, HUMAN_FORCE_MAX, 0)
-
-    # -- the devices ------------------------------------------------------------------
-    def _clip(self, f: np.ndarray, idx: np.ndarray, fmax: float, which: int) -> np.ndarray:
-        over = ~(f[:, 0] * f[:, 0] + f[:, 1] * f[:, 1] <= fmax * fmax)
-        if np.count_nonzero(over):
-            for p in np.flatnonzero(over).tolist():
-                f[p] = clip_norm(float(f[p, 0]), float(f[p, 1]), fmax)[:2]
-                self.counts[idx[p], which] += 1
-        return f
+        u = self._people.force_at(self.k[idx], self.xi[idx], idx, T)
+        return clip_rows(u, HUMAN_FORCE_MAX, self.counts[:, 0], ids)
 
     def _command(self, f: np.ndarray, idx, ids: np.ndarray) -> np.ndarray:
         """The robot forces rendered for the commands ``f`` to the devices ``idx`` (saturated, plus the wall), N."""
-        f = self._clip(f.copy(), ids, ROBOT_FORCE_MAX, 1)
-        (x0, x1), (y0, y1) = WORKSPACE
-        p = self.xi[idx, 0:2]
-        out = (p[:, 0] < x0) | (p[:, 0] > x1) | (p[:, 1] < y0) | (p[:, 1] > y1)
-        if np.count_nonzero(out):
-            for j in np.flatnonzero(out).tolist():
-                f[j] = wall_push(float(f[j, 0]), float(f[j, 1]), *self.xi[ids[j]].tolist(), (x0, x1), (y0, y1))
-                self.counts[ids[j], 2] += 1
-        return f
+        f = clip_rows(f.copy(), ROBOT_FORCE_MAX, self.counts[:, 1], ids)
+        return wall_rows(f, self.xi[idx], self._box, self.counts[:, 2], ids)
 
     # -- episodes ---------------------------------------------------------------------
     def reset(self, i: int, seed: int | None) -> dict:
@@ -156,9 +109,17 @@ class BatchEpisodes:
         return dict(self.infos[i])
 
     def begin(self, fresh: np.ndarray) -> None:
-        """After resets: the world rebuilt, and tick 0's person force of the ``fresh`` episodes sensed."""
-        self._tables()
-        self._world = BatchWorld(self.xi, dt=DT)
+        """After resets: the ``fresh`` episodes' bodies and people in place, and their tick 0's person force sensed.
+
+        The first begin builds the world and the people; later ones touch only the fresh
+        episodes (an autoreset costs its own episodes, not the batch).
+        """
+        if self._world is None:
+            self._world = BatchWorld(self.xi, dt=DT)
+            self._people = ScriptedPeople(self.people)
+        elif len(fresh):
+            self._world.place(fresh, self.xi[fresh])
+            self._people.replace(fresh, [self.people[i] for i in fresh.tolist()], self.k)
         self.stale = False
         if len(fresh):
             self.hum[fresh] = self._human(fresh, fresh)
@@ -229,7 +190,7 @@ class BatchEpisodes:
             self._world.step(u)               # eq. (3) for every body (the others have no force; theirs is never read)
             self.k[j] = k = k + 1
             self.xi[j] = self._world.state()[j]
-            T = self._tab[self._ofs[j] + np.minimum(k, self._last[j])]      # the people's rows at k
+            T = self._people.rows(k, j)                                       # the people's rows at k
             dp = self.xi[j, 0:2] - T[:, 0:2]                                  # to the intended position at k
             err[rs] += np.hypot(dp[:, 0], dp[:, 1])
             if truncating:                    # some episode meets its time limit in this period

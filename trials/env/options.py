@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import weakref
 from pathlib import Path
 
 import numpy as np
@@ -83,10 +84,25 @@ def load_reference(reference) -> Reference | None:
     return reference
 
 
+#: the last reference's rows (a weak reference to it, the rows): a vector environment's N sub-environments
+#: share one reference, and its rows take ~30 ms to build (8 s at N = 256 without this)
+_last_rows: tuple = (None, None)
+
+
 def reference_rows(reference: Reference | None) -> list[tuple]:
-    """Per reference step the 10 observation values ``ref_mean, ref_var_pos, ref_var_vel, ref_var_force``."""
+    """Per reference step the 10 observation values ``ref_mean, ref_var_pos, ref_var_vel, ref_var_force``.
+
+    The list is shared by the callers of one reference (read it, do not change it); a
+    reference is a fitted model, not changed in place.
+    """
+    global _last_rows
     if reference is None:
         return [(0.0,) * 10]
+    ref, rows = _last_rows
+    if ref is not None and ref() is reference:
+        return rows
     var = np.diagonal(reference.cov, axis1=1, axis2=2)
     fvar = np.diagonal(reference.force_cov, axis1=1, axis2=2)
-    return [tuple(row) for row in np.hstack([reference.mean, var, fvar]).tolist()]
+    rows = [tuple(row) for row in np.hstack([reference.mean, var, fvar]).tolist()]
+    _last_rows = (weakref.ref(reference), rows)
+    return rows

@@ -23,6 +23,7 @@ noise; :data:`TYPICAL` gives the sources).
 from __future__ import annotations
 
 import difflib
+import functools
 import math
 from dataclasses import asdict, dataclass, field, fields, replace
 
@@ -335,17 +336,26 @@ class ScriptedHuman:
         # at their own ``duration``, warped time tw is where the demonstrations were at tw * 12 / duration
         self.true_phase = warped_time(params, n_steps, dt)[0] * (NOMINAL_DURATION / params.duration)
         self.intended_vel = vel
-        # one flat list of Python floats per column, indexed once per step by the 1 kHz loop;
-        # not a list of rows: 27,000 row lists a trial would each be tracked by the cyclic
-        # garbage collector and trigger ~35 collections a trial (~10 ms, measured)
         self.tables = np.hstack([pos, vel, ff, noise])
-        self._cols = tuple(col.tolist() for col in self.tables.T)
-        self._n = len(self._cols[0])
-        # the errors the delayed human sees, by step (written as the trial runs)
-        self._err = tuple([0.0] * (n_steps + 1) for _ in range(4))
+        self._n = len(self.tables)
         # plain floats, read once per step: K_h, B_h, sigma_0, c
         self._gains = (float(params.stiffness), float(params.damping), float(params.noise_floor),
                        float(params.noise_gain))
+
+    # The 1 kHz loop's lists, made at the first force() (a batch of trials reads the tables and never
+    # needs them: ~5 ms a 13 s person).  A cached_property leaves a plain instance attribute behind,
+    # so later steps pay nothing for the laziness.
+    @functools.cached_property
+    def _cols(self) -> tuple[list, ...]:
+        # one flat list of Python floats per column, indexed once per step; not a list of rows:
+        # 27,000 row lists a trial would each be tracked by the cyclic garbage collector and
+        # trigger ~35 collections a trial (~10 ms, measured)
+        return tuple(col.tolist() for col in self.tables.T)
+
+    @functools.cached_property
+    def _err(self) -> tuple[list, ...]:
+        # the errors the delayed human sees, by step (written as the trial runs)
+        return tuple([0.0] * (self._n + 1) for _ in range(4))
 
     def force(self, k: int, x: float, y: float, vx: float, vy: float) -> tuple[float, float]:
         """Force on the handle at step ``k`` given the handle state, N."""

@@ -49,7 +49,7 @@ def test_no_record_writes_no_rrd(tmp_path):
     assert (tmp_path / "trial.npz").is_file() and not (tmp_path / "trial.rrd").exists()
 
 
-def test_live_without_display_is_refused_before_writing(tmp_path, no_display, capsys):
+def test_live_without_display_is_refused_before_writing(tmp_path, no_display, viewer_port, capsys):
     out = tmp_path / "live"
     if viewer_listening():
         pytest.skip("a Rerun viewer listens on port 9876 here: --live would stream to it")

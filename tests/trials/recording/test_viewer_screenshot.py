@@ -92,7 +92,7 @@ def test_screenshot_takes_one_recording_not_a_folder(recorded, capsys):
 
 @pytest.mark.slow
 @pytest.mark.viewer
-def test_live_streams_a_trial_into_a_running_viewer(viewer, tmp_path):
+def test_live_streams_a_trial_into_a_running_viewer(viewer, viewer_port, tmp_path):
     """`--live` without a display: the trial streams to the (headless) viewer on port 9876,
     which then holds the recording with both timelines, up to the trial's last step."""
     from rerun.experimental import ViewerClient
