@@ -142,25 +142,21 @@ class AdaptiveHuman(PhysiologicalHuman):
         self.adaptation = adaptation
         self.feedforward = np.asarray(feedforward, float)[:n]
         self.stiffness = np.asarray(stiffness, float)[:n]
-        self.tables[:, 4:6] = self.feedforward                 # the arm's feed-forward view (_ff) reads it
+        self.tables[:, 4:6] = self.feedforward                 # the learned feed-forward in the tables too
         a = self.arm
         damping = a.intrinsic_damping * np.sqrt(self.stiffness / max(a.intrinsic_stiffness, 1e-12))
-        # the intrinsic gains (K_x, K_y, B_x, B_y) of each tick, with a trial axis
-        self._learned = np.concatenate([self.stiffness, damping], axis=1).reshape(n, 1, 4)
         self._a = math.exp(-dt / adaptation.within_tau)
         self._delta = float(adaptation.delta)
         self._kappa = float(adaptation.kappa)
-        self._lp = np.zeros((1, 2))                            # the low-passed |eps| the person has seen
-        self._seen = np.zeros((1, 2))
-        self._stiffen = np.zeros((1, 4))                       # kappa |eps|~ on the stiffness, none on the damping
-        # the one-trial path (force) in plain floats: the learned columns, the low-pass state
+        # the law in plain floats: the learned feed-forward and intrinsic gains (K_x, K_y, B_x, B_y) by tick,
+        # the low-passed |eps| the person has seen
         px, py, pvx, pvy, _, _, nx, ny = self._cols
         self._cols = (px, py, pvx, pvy, *self.feedforward.T.tolist(), nx, ny)
-        self._learned_cols = tuple(self._learned[:, 0, j].tolist() for j in range(4))
+        self._learned_cols = (*self.stiffness.T.tolist(), *damping.T.tolist())
         self._lp_f = [0.0, 0.0]
 
     def force(self, k: int, x: float, y: float, vx: float, vy: float) -> tuple[float, float]:
-        """:meth:`step` for one trial in plain floats (the same operations in the same order), N."""
+        """Force on the handle at tick ``k`` given the handle state, N (the arm's law with the learned gains)."""
         i = k if k < self._n else self._n - 1
         kx, ky, bx, by = self._learned_cols
         lp, kappa = self._lp_f, self._kappa
@@ -174,22 +170,6 @@ class AdaptiveHuman(PhysiologicalHuman):
         a, delta = self._a, self._delta
         lp[0] = lp[0] * a + abs(evx * delta + ex) * (1.0 - a)
         lp[1] = lp[1] * a + abs(evy * delta + ey) * (1.0 - a)
-        return u
-
-    def step(self, k: int, state: np.ndarray) -> np.ndarray:
-        """The arm's force of tick ``k`` (:meth:`PhysiologicalHuman.step`) with this tick's learned intrinsic gains."""
-        i = k if k < self._n else self._n - 1
-        np.add(self._learned[i], self._stiffen, out=self._gi)  # K_i[k] + kappa |eps|~, B_i[k]
-        u = super().step(k, state)
-        seen = self._slots[(k - self.delay_steps) % len(self._slots)]     # (e, de) as the voluntary loop sees them
-        w, lp = self._seen, self._lp
-        np.multiply(seen[:, 2:4], self._delta, out=w)
-        np.add(w, seen[:, 0:2], out=w)
-        np.abs(w, out=w)                                       # |e + delta de|
-        np.multiply(lp, self._a, out=lp)
-        np.multiply(w, 1.0 - self._a, out=w)
-        np.add(lp, w, out=lp)
-        np.multiply(lp, self._kappa, out=self._stiffen[:, 0:2])   # the next tick's within-trial stiffening
         return u
 
 

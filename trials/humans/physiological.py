@@ -25,20 +25,16 @@ loops.  Published ranges (docs/explanation/humans.md#the-physiological-arm-physi
 * voluntary, visually guided corrections after 150-250 ms (Franklin and Wolpert 2011, Neuron
   72:425-442; Kurtzer et al. 2008: voluntary responses after 100 ms and more).
 
-Per tick the arm keeps its state in small NumPy arrays with a leading trial axis (here one
-trial): the errors of the last ``max(d_r, d_v) + 1`` ticks in a ring buffer, and the forces in
-buffers written in place (:meth:`PhysiologicalHuman.step`), so that a batch of arms steps as
-one arm does.  One trial's :meth:`PhysiologicalHuman.force` does the same operations in plain
-floats (a NumPy call costs about a microsecond, a float operation some 30 ns), with the same
-numbers bit for bit.
+Per tick the arm reads its tables and the errors it has seen in plain Python floats
+(:meth:`PhysiologicalHuman.force`; a NumPy call costs about a microsecond, a float operation
+some 30 ns).  ``tests/trials/humans/test_adaptive_arm.py`` holds a second implementation, the
+equations over a whole trial's ticks at once in NumPy, and checks the two bit for bit.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-
-import numpy as np
 
 from assistlab.app.track import Track
 from assistlab.models.basics.errors import InputError
@@ -104,9 +100,9 @@ class PhysiologicalHuman(ScriptedHuman):
 
     Attributes
     ----------
-    ring : ndarray, shape (L, 1, 4)
-        The errors ``(e_x, e_y, de_x, de_y)`` of the last ``L = max(d_r, d_v) + 1`` ticks (one trial);
-        tick k in slot ``k % L``.
+    arm : Arm
+    reflex_steps : int
+        The reflex delay ``d_r`` in ticks (``delay_steps`` is the voluntary loop's ``d_v``).
     """
 
     def __init__(self, params: HumanParams, track: Track, n_steps: int, seed, arm: Arm | None = None,
@@ -115,69 +111,20 @@ class PhysiologicalHuman(ScriptedHuman):
         self.arm = (arm or Arm()).check("human 'physiological'")
         a = self.arm
         self.reflex_steps = ticks(a.reflex_delay, dt)
-        n = self._n
-        # the tables with a trial axis, views of ScriptedHuman.tables: intended (x, y, vx, vy) (n, 1, 4),
-        # feed-forward (n, 1, 2), unit noise (n, 1, 2)
-        t = self.tables.reshape(n, 1, 8)
-        self._intended, self._ff, self._noise = t[:, :, 0:4], t[:, :, 4:6], t[:, :, 6:8]
-        L = max(self.reflex_steps, self.delay_steps) + 1
-        self.ring = np.zeros((L, 1, 4))
-        self._slots = list(self.ring)                 # one view per slot, made once
         p = self.params
-        # gains per error component (e_x, e_y, de_x, de_y), one row per trial of a batch
-        self._gi = np.array([[a.intrinsic_stiffness] * 2 + [a.intrinsic_damping] * 2], float)
-        self._gr = np.array([[a.reflex_stiffness] * 2 + [a.reflex_damping] * 2], float)
-        self._gv = np.array([[p.stiffness] * 2 + [p.damping] * 2], float)
-        self._s0 = np.full((1, 2), float(p.noise_floor))
-        self._c = np.full((1, 2), float(p.noise_gain))
-        # work buffers, written in place every tick, and their halves (views made once)
-        self._state = np.zeros((1, 4))
-        self._u, self._uv, self._w = np.zeros((1, 2)), np.zeros((1, 2)), np.zeros((1, 2))
-        self._fast, self._slow = np.zeros((1, 4)), np.zeros((1, 4))
-        self._halves = (self._fast[:, 0:2], self._fast[:, 2:4], self._slow[:, 0:2], self._slow[:, 2:4])
-        # the one-trial path (force): the same gains as plain floats
+        # the gains as plain floats
         self._intrinsic = (float(a.intrinsic_stiffness),) * 2 + (float(a.intrinsic_damping),) * 2
         self._float_gains = (float(a.reflex_stiffness), float(a.reflex_damping), float(p.stiffness),
                              float(p.damping), float(p.noise_floor), float(p.noise_gain))
 
-    def step(self, k: int, state: np.ndarray) -> np.ndarray:
-        """The force of tick ``k`` for handle states ``state`` ((N, 4): x, y, vx, vy), N, as (N, 2).
-
-        Writes the errors of tick k into the ring and returns the force buffer (overwritten
-        by the next call).  Each line is a term of the module docstring's equations.
-        """
-        i = k if k < self._n else self._n - 1
-        slots, L = self._slots, len(self._slots)
-        now = slots[k % L]
-        # before a loop's first delay has passed its slot is still zero: no error seen yet
-        reflex, voluntary = slots[(k - self.reflex_steps) % L], slots[(k - self.delay_steps) % L]
-        u, uv, w, fast, slow = self._u, self._uv, self._w, self._fast, self._slow
-        fast_e, fast_de, slow_e, slow_de = self._halves
-        np.subtract(self._intended[i], state, out=now)        # (e, de)[k]
-        np.multiply(self._gv, voluntary, out=slow)            # (K_v e, B_v de)[k - d_v]
-        np.add(self._ff[i], slow_e, out=uv)
-        np.add(uv, slow_de, out=uv)                           # u_v = ff + K_v e[k-d_v] + B_v de[k-d_v]
-        np.multiply(self._gi, now, out=fast)                  # (K_i e, B_i de)[k]
-        np.multiply(self._gr, reflex, out=slow)               # (K_r e, B_r de)[k - d_r]
-        np.add(fast, slow, out=fast)
-        np.add(fast_e, fast_de, out=u)                        # u_i + u_r
-        np.add(u, uv, out=u)                                  # + u_v
-        np.abs(uv, out=w)
-        np.multiply(self._c, w, out=w)
-        np.add(self._s0, w, out=w)
-        np.multiply(self._noise[i], w, out=w)
-        np.add(u, w, out=u)                                   # + n (sigma_0 + c |u_v|)
-        return u
-
     def force(self, k: int, x: float, y: float, vx: float, vy: float) -> tuple[float, float]:
-        """Force on the handle at tick ``k`` given the handle state, N: :meth:`step` for one trial, in
-        plain floats (the same operations in the same order, so the same numbers, bit for bit)."""
+        """Force on the handle at tick ``k`` given the handle state, N (the module docstring's ``u_h[k]``)."""
         i = k if k < self._n else self._n - 1
         return self._arm_force(k, i, x, y, vx, vy, *self._intrinsic)
 
     def _arm_force(self, k: int, i: int, x: float, y: float, vx: float, vy: float,
                    kix: float, kiy: float, bix: float, biy: float) -> tuple[float, float]:
-        """The law of :meth:`step` for one trial with the intrinsic gains ``K_i``, ``B_i`` per axis of this tick."""
+        """The arm's law at tick ``k`` (table row ``i``) with the intrinsic gains ``K_i``, ``B_i`` per axis of this tick."""
         px, py, pvx, pvy, fx, fy, nx, ny = self._cols
         dx, dy, dvx, dvy = self._err
         ex, ey, evx, evy = px[i] - x, py[i] - y, pvx[i] - vx, pvy[i] - vy

@@ -5,6 +5,7 @@ import pytest
 
 from assistlab.app.track import Track
 from assistlab.models.basics.errors import InputError
+from assistlab.models.plant import DT
 from assistlab.trials.humans import arm_params, make_human, own_params, profile_params
 from assistlab.trials.humans.adaptive import Adaptation, AdaptiveLearner, learned_arms
 from assistlab.trials.humans.physiological import arm_loops
@@ -14,14 +15,62 @@ TRACK = Track()
 N = 1500
 
 
+def arm_law(person, states: np.ndarray) -> np.ndarray:
+    """The physiological arm's force over a whole trial at once (module docstring of
+    ``assistlab.trials.humans.physiological``), in NumPy over the ticks: a second implementation of
+    ``force``, which steps one tick at a time in plain floats.  ``states (n, 4)``; returns (n, 2), N.
+
+    For the adaptive person the intrinsic stiffness is ``K_i[k] + kappa |eps|~[k]``, the low-pass of
+    ``|e + delta de|`` of the error the voluntary loop saw (``adaptive.AdaptiveHuman``)."""
+    arm, p = person.arm, person.params
+    n = len(states)
+    T = person.tables[np.minimum(np.arange(n), len(person.tables) - 1)]
+    e = T[:, 0:4] - states                                     # (e_x, e_y, de_x, de_y)[k]
+
+    def delayed(d):                                            # e[k - d], zero before the loop has seen any
+        out = np.zeros_like(e)
+        out[d:] = e[:n - d]
+        return out
+
+    er, ev = delayed(person.reflex_steps), delayed(person.delay_steps)
+    if hasattr(person, "stiffness"):                           # the adaptive person's learned intrinsic gains
+        ad = person.adaptation
+        K = person.stiffness[:n]
+        B = arm.intrinsic_damping * np.sqrt(K / max(arm.intrinsic_stiffness, 1e-12))
+        a = np.exp(-DT / ad.within_tau)
+        seen = np.abs(ev[:, 2:4] * ad.delta + ev[:, 0:2])
+        lp = np.zeros((n, 2))                                  # |eps|~ before tick k's update
+        for k in range(1, n):
+            lp[k] = lp[k - 1] * a + seen[k - 1] * (1.0 - a)
+        K = K + lp * ad.kappa
+    else:
+        K, B = arm.intrinsic_stiffness, arm.intrinsic_damping
+    uv = (T[:, 4:6] + p.stiffness * ev[:, 0:2]) + p.damping * ev[:, 2:4]           # voluntary
+    u = ((K * e[:, 0:2] + arm.reflex_stiffness * er[:, 0:2])
+         + (B * e[:, 2:4] + arm.reflex_damping * er[:, 2:4])) + uv                  # intrinsic + reflex + voluntary
+    return u + T[:, 6:8] * (p.noise_floor + p.noise_gain * np.abs(uv))               # + n (sigma_0 + c |u_v|)
+
+
 @pytest.mark.parametrize("profile", ["physiological", "adaptive"])
-def test_one_trials_float_law_is_the_batch_law_bit_for_bit(profile):
-    """``force`` (plain floats, one trial) and ``step`` (arrays with a trial axis) on the same states."""
+def test_the_float_law_is_the_arm_equations_over_the_trial_bit_for_bit(profile):
+    """``force`` (one tick at a time, plain floats) against the equations over the whole trial in NumPy."""
     a, b = (make_human(profile, TRACK, N, np.random.SeedSequence(3), path_sd=0.003) for _ in range(2))
     states = np.random.default_rng(0).normal(0.0, 0.01, (N - 1, 4)) + [0.05, 0.1, 0.0, 0.0]
     one = np.array([a.force(k, *s) for k, s in enumerate(states)])
-    batch = np.array([b.step(k, s[None]).copy()[0] for k, s in enumerate(states)])
-    np.testing.assert_array_equal(one, batch)
+    assert a.reflex_steps > 0 and a.delay_steps > a.reflex_steps
+    np.testing.assert_array_equal(one, arm_law(b, states))
+
+
+def test_an_adaptive_persons_within_trial_stiffening_is_in_both_laws():
+    """With a strong within-trial stiffening (kappa) both implementations still agree bit for bit, and
+    the stiffening moves the force (so the equality above is not that of a term that stays zero)."""
+    def person(kappa):
+        return make_human("adaptive", TRACK, N, np.random.SeedSequence(3), kappa=kappa)
+
+    states = np.random.default_rng(1).normal(0.0, 0.01, (N - 1, 4)) + [0.05, 0.1, 0.0, 0.0]
+    strong, none = (np.array([p.force(k, *s) for k, s in enumerate(states)]) for p in (person(4000.0), person(0.0)))
+    np.testing.assert_array_equal(strong, arm_law(person(4000.0), states))
+    assert np.abs(strong - none).max() > 0.1         # N
 
 
 def test_the_learned_stiffness_acts_in_the_same_tick():
