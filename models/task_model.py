@@ -48,6 +48,11 @@ is one no motion can follow); the GMR mean ``m_v`` of the warped velocities is n
 apart on the demo model), so the velocity covariance is the second moment about the reference used,
 ``C_vv + (m_v - dp)(m_v - dp)'`` (:func:`moments_about`: the mean squared deviation from a point is
 the variance plus the squared bias).
+GMR on phase is evaluated within the span of the states' phase means and held outside it
+(:meth:`TaskModel.phase_span`): below the first state's mean the Gaussian tails decide the
+responsibilities, and a broad late state's tail outweighs a narrow first state's there (seen on a
+person who demonstrated the track in 3-4 s: at ``tau = 0``, 7 standard deviations below the first
+state, the mean was a point of the bowl 0.3 m from the start, moving at 2-6 m/s).
 The time-conditioned moments (``phase = "time"``, the paper's) do not change.
 
 State durations.  Each state's duration mean and variance over its runs on the
@@ -337,7 +342,7 @@ class TaskModel:
         Parameters
         ----------
         tau : array_like (T,)
-            Phase (s of nominal time, module docstring "Phase"); clipped to ``[0, duration]``.
+            Phase (s of nominal time, module docstring "Phase"); clipped to :meth:`phase_span`.
 
         Returns
         -------
@@ -348,11 +353,20 @@ class TaskModel:
         """
         if not self.has_phase:
             raise InputError("this task model has no phase-aligned Gaussians (fitted before them): refit it")
-        tau = np.clip(np.atleast_1d(np.asarray(tau, dtype=float)), 0.0, self.duration)
+        tau = np.clip(np.atleast_1d(np.asarray(tau, dtype=float)), *self.phase_span())
         s = (tau - self.scaler_mean_[0]) / self.scaler_std_[0]
         z_mean, z_cov = condition_on_input(self.priors_, self.phase_means_, self.phase_covars_, s)
         std, mu = self.scaler_std_[1:], self.scaler_mean_[1:]
         return z_mean * std + mu, z_cov * np.outer(std, std)
+
+    def phase_span(self) -> tuple[float, float]:
+        """The phases where GMR on phase is evaluated, s: the states' phase means within ``[0, duration]``.
+
+        Outside it :meth:`predict_phase` holds the value at the nearer end (module docstring, "Phase").
+        """
+        taus = self.phase_means_[:, 0] * self.scaler_std_[0] + self.scaler_mean_[0]
+        lo, hi = max(0.0, float(taus.min())), min(self.duration, float(taus.max()))
+        return (lo, hi) if lo < hi else (0.0, self.duration)
 
     @_one_blas_thread
     def phase_derivative(self, tau) -> np.ndarray:
@@ -361,7 +375,8 @@ class TaskModel:
         s = (tau - self.scaler_mean_[0]) / self.scaler_std_[0]
         dz = gmr_input_derivative(self.priors_, self.phase_means_, self.phase_covars_, s)
         d = dz[:, :2] * self.scaler_std_[1:3] / self.scaler_std_[0]
-        return d * ((tau >= 0.0) & (tau <= self.duration))[:, None]
+        lo, hi = self.phase_span()
+        return d * ((tau >= lo) & (tau <= hi))[:, None]
 
     @_one_blas_thread
     def reference(self, T: int | None = None, dt: float = 1e-3) -> Reference:

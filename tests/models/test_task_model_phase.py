@@ -14,6 +14,8 @@ the peak; bound 10 %) of the analytic derivative of the position mean (the time
 GMR of the issue's demo: 10 %).  The fits take ~10 s on a loaded machine: slow.
 """
 
+import copy
+
 import numpy as np
 import pytest
 
@@ -145,3 +147,46 @@ def test_reference_by_phase_round_trips_and_for_phase_carries_the_hmm(warped_mod
     # the phase model's time column is the phase of the aligned demonstrations
     np.testing.assert_allclose(view.phase_model.means[:, 0],
                                warped_model.phase_means_[:, 0] * warped_model.scaler_std_[0] + warped_model.scaler_mean_[0])
+
+
+def test_gmr_on_phase_is_held_outside_the_states_phase_span(warped_model):
+    """Below the first state's phase mean the Gaussian tails, not the nearest states, would decide GMR's
+    responsibilities: the prediction is held at the span's ends, and its derivative is zero there."""
+    lo, hi = warped_model.phase_span()
+    taus = warped_model.phase_means_[:, 0] * warped_model.scaler_std_[0] + warped_model.scaler_mean_[0]
+    assert lo == max(0.0, taus.min()) and hi == min(warped_model.duration, taus.max()) and 0.0 < lo < hi
+    before = np.linspace(0.0, lo, 7)
+    mean, cov = warped_model.predict_phase(before)
+    at_lo, cov_lo = warped_model.predict_phase([lo])
+    np.testing.assert_allclose(mean, np.repeat(at_lo, 7, axis=0), rtol=1e-12, atol=0)      # (batched BLAS: last bits)
+    np.testing.assert_allclose(cov, np.repeat(cov_lo, 7, axis=0), rtol=1e-12, atol=1e-20)
+    assert not warped_model.phase_derivative(before[:-1]).any() and warped_model.phase_derivative([lo]).any()
+
+
+def test_a_broad_late_state_does_not_pull_the_start_of_the_phase_reference(warped_model):
+    """A model whose first state is narrow in phase and whose last is broad: unheld, GMR at tau = 0 is the
+    far state's (its tail outweighs the first state's 7 sd away); held, the reference starts where the
+    first state is, at rest."""
+    model = copy.deepcopy(warped_model)
+    order = np.argsort(model.phase_means_[:, 0])
+    first, last = order[0], order[-1]
+    std0 = model.scaler_std_[0]
+    model.phase_means_[first, 0] = (0.125 - model.scaler_mean_[0]) / std0        # the first state at 0.125 s
+    for k in order[:-1]:                                                          # every state but the last 18 ms wide
+        c = model.phase_covars_[k]
+        scale = (0.018 / std0) / np.sqrt(c[0, 0])
+        c[0, :] *= scale
+        c[:, 0] *= scale                                                          # (correlations kept: still a covariance)
+    c = model.phase_covars_[last]
+    scale = (3.0 / std0) / np.sqrt(c[0, 0])                                       # the last 3 s wide
+    c[0, :] *= scale
+    c[:, 0] *= scale
+    ref = model.reference(dt=0.01).by_phase
+    first_pos = model.phase_means_[first, 1:3] * model.scaler_std_[1:3] + model.scaler_mean_[1:3]
+    np.testing.assert_allclose(ref.mean[0, :2], first_pos, atol=1e-3)
+    assert not ref.mean[0, 2:].any()
+    unheld = model.phase_span
+    model.phase_span = lambda: (0.0, model.duration)
+    far = model.reference(dt=0.01).by_phase.mean[0, :2]
+    model.phase_span = unheld
+    assert np.linalg.norm(far - first_pos) > 0.05      # m: what the hold prevents

@@ -60,10 +60,12 @@ def one_blas_thread(fn):
     return wrapper
 
 
-#: planned controllers in this process: (reference key, controller, its parameters as JSON) -> Controller
+#: planned controllers in this process, least recently used first: (reference key, controller, its parameters
+#: as JSON) -> Controller
 _PLANS: dict = {}
-#: plans kept: a participant's four assisted controllers, for the two participants a worker may alternate between
-PLAN_CACHE = 8
+#: plans kept: a participant's time-indexed conditions (11 in the built-in study) for the two participants a
+#: worker may alternate between, with room to spare; a plan of a 15 s reference holds ~1-3 MB
+PLAN_CACHE = 32
 
 
 def planned_controller(name: str, params: dict, reference: Reference, reference_key):
@@ -81,11 +83,13 @@ def planned_controller(name: str, params: dict, reference: Reference, reference_
     if name == "none":
         return name
     key = (reference_key, name, json.dumps(params, sort_keys=True, default=str))
-    ctrl = _PLANS.get(key)
-    if ctrl is None:
+    ctrl = _PLANS.pop(key, None)
+    if ctrl is not None:
+        _PLANS[key] = ctrl                  # now the most recently used
+    else:
         A, B = discrete_model(dt=reference.dt)
         ctrl = controllers.get(name, **params).plan(A, B, reference.dt, reference)
-        if getattr(ctrl, "phase_force_", None) is not None:
+        if ctrl.phase_force_ is not None:
             return ctrl
         if len(_PLANS) >= PLAN_CACHE:
             _PLANS.pop(next(iter(_PLANS)))

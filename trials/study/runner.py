@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from assistlab.app.track import Track
+from assistlab.controllers.phase_plan import make_estimator
 from assistlab.models.basics.errors import InputError
 from assistlab.models.basics.fileio import atomic_savez, atomic_write_text, ensure_writable_dir, load_npz
 from assistlab.models.demonstrations import Demonstration
@@ -429,17 +430,36 @@ def check_conditions(study: Study, index: int, out: Path) -> None:
     A theta past breakdown can only be found once the model exists: say which
     condition and participant, so that the study file can be fixed (the
     acquisition is kept, see :func:`prepare_output`).  Conditions that differ
-    only in intent share a plan, planned once (:func:`planned_controller`).
+    only in intent share a plan, planned once (:func:`planned_controller`); a
+    condition by phase is checked without its tables (:func:`_check_phase_plan`).
     """
     pid = study.participants[index].id
     path = participant_dir(out, pid) / "reference.npz"
     reference = load_reference(path)
     for i, c in enumerate(study.conditions):
+        params = c.controller_params()
         try:
-            planned_controller(c.controller, c.controller_params(), reference, reference_key(path))
+            if params.get("phase", "time") == "time":
+                planned_controller(c.controller, params, reference, reference_key(path))
+            else:
+                _check_phase_plan(c.controller, params, reference, reference_key(path))
         except InputError as exc:
             raise InputError(f"{study.source}: conditions[{i}] ({c.name}) on participant {pid}'s model: {exc}; "
                              "fix the study file and run the same command (the acquisition is kept)") from None
+
+
+def _check_phase_plan(name: str, params: dict, reference, key) -> None:
+    """Check a plan by phase without its tables: what can refuse it, at a fraction of its cost.
+
+    A phase-aware plan is its time-indexed plan (where a theta past breakdown is refused), then
+    tables over rate and phase, which take no theta past breakdown (each rate falls back to its
+    own bound, :func:`assistlab.controllers.phase_tables.rate_plan`), and its estimator.  The
+    tables (~2 CPU-s a participant and condition) are built where the trial runs: built here as
+    well, they were built twice whenever the evaluation ran in other processes than the check.
+    """
+    time_params = {k: v for k, v in params.items() if k not in ("phase", "intent", "person_delay", "person_feedforward")}
+    planned_controller(name, dict(time_params, phase="time"), reference, key)
+    make_estimator(params["phase"], reference.for_phase())
 
 
 def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = None, restart: bool = False,

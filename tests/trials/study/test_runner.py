@@ -74,3 +74,15 @@ def test_theta_past_breakdown_is_named_and_fixing_it_keeps_the_acquisition(tmp_p
     assert (out / acquired[0]["path"] / "trial.npz").read_bytes() == run1
 
 
+
+
+@pytest.mark.slow
+def test_a_phase_aware_condition_past_breakdown_is_refused_before_any_evaluation(tmp_path, capsys):
+    """The check plans a condition by phase as its time-indexed plan (its tables are built where the trial
+    runs): a theta past breakdown is still named before the first evaluation trial."""
+    bad = write(tmp_path, STUDY.replace("theta = -0.001", 'theta = -1e9\nparams = { phase = "hmm", feedforward = true }'))
+    out = tmp_path / "out"
+    assert main(["study", str(bad), "--out", str(out), "--no-record"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "study.toml: conditions[1] (c) on participant S01's model: theta=-1e+09 breaks down" in err
+    assert {r["stage"] for r in rows(out)} == {"acquisition"}
