@@ -48,11 +48,13 @@ is one no motion can follow); the GMR mean ``m_v`` of the warped velocities is n
 apart on the demo model), so the velocity covariance is the second moment about the reference used,
 ``C_vv + (m_v - dp)(m_v - dp)'`` (:func:`moments_about`: the mean squared deviation from a point is
 the variance plus the squared bias).
-GMR on phase is evaluated within the span of the states' phase means and held outside it
-(:meth:`TaskModel.phase_span`): below the first state's mean the Gaussian tails decide the
-responsibilities, and a broad late state's tail outweighs a narrow first state's there (seen on a
+GMR on phase is evaluated within two standard deviations of the first and the last state's
+phase means and held outside (:meth:`TaskModel.phase_span`): further out the Gaussian tails decide
+the responsibilities, and a broad late state's tail outweighs a narrow first state's (seen on a
 person who demonstrated the track in 3-4 s: at ``tau = 0``, 7 standard deviations below the first
-state, the mean was a point of the bowl 0.3 m from the start, moving at 2-6 m/s).
+state, the mean was a point of the bowl 0.3 m from the start, moving at 2-6 m/s).  Within two
+standard deviations the nearest state's density still dominates (its ``1 / sigma`` outweighs a
+broad state's), and models whose first state reaches ``tau = 0`` are not changed.
 The time-conditioned moments (``phase = "time"``, the paper's) do not change.
 
 State durations.  Each state's duration mean and variance over its runs on the
@@ -151,6 +153,11 @@ def fit_frames(demo: Demonstration, fit_rate: float | None, n_states: int) -> np
         return X
     grid = np.linspace(0.0, demo.duration, n)
     return np.column_stack([grid] + [np.interp(grid, X[:, 0], X[:, j]) for j in range(1, X.shape[1])])
+
+
+#: GMR on phase is evaluated within this many standard deviations of the outermost states' phase means
+#: (:meth:`TaskModel.phase_span`)
+PHASE_SPAN_SD = 2.0
 
 
 class TaskModel:
@@ -360,12 +367,16 @@ class TaskModel:
         return z_mean * std + mu, z_cov * np.outer(std, std)
 
     def phase_span(self) -> tuple[float, float]:
-        """The phases where GMR on phase is evaluated, s: the states' phase means within ``[0, duration]``.
+        """The phases where GMR on phase is evaluated, s: within :data:`PHASE_SPAN_SD` standard deviations of
+        the first and the last state's phase means, and within ``[0, duration]``.
 
         Outside it :meth:`predict_phase` holds the value at the nearer end (module docstring, "Phase").
         """
         taus = self.phase_means_[:, 0] * self.scaler_std_[0] + self.scaler_mean_[0]
-        lo, hi = max(0.0, float(taus.min())), min(self.duration, float(taus.max()))
+        sds = np.sqrt(self.phase_covars_[:, 0, 0]) * self.scaler_std_[0]
+        first, last = int(np.argmin(taus)), int(np.argmax(taus))
+        lo = max(0.0, float(taus[first] - PHASE_SPAN_SD * sds[first]))
+        hi = min(self.duration, float(taus[last] + PHASE_SPAN_SD * sds[last]))
         return (lo, hi) if lo < hi else (0.0, self.duration)
 
     @_one_blas_thread

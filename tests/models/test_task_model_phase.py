@@ -23,6 +23,7 @@ from assistlab.models import fit_task_model, load_task_model
 from assistlab.models.basics.errors import InputError
 from assistlab.models.demonstrations import Demonstration
 from assistlab.models.reference import Reference
+from assistlab.models.task_model import PHASE_SPAN_SD
 
 pytestmark = pytest.mark.slow
 
@@ -150,11 +151,19 @@ def test_reference_by_phase_round_trips_and_for_phase_carries_the_hmm(warped_mod
 
 
 def test_gmr_on_phase_is_held_outside_the_states_phase_span(warped_model):
-    """Below the first state's phase mean the Gaussian tails, not the nearest states, would decide GMR's
-    responsibilities: the prediction is held at the span's ends, and its derivative is zero there."""
-    lo, hi = warped_model.phase_span()
-    taus = warped_model.phase_means_[:, 0] * warped_model.scaler_std_[0] + warped_model.scaler_mean_[0]
-    assert lo == max(0.0, taus.min()) and hi == min(warped_model.duration, taus.max()) and 0.0 < lo < hi
+    """Far below the first state's phase mean the Gaussian tails, not the nearest states, would decide GMR's
+    responsibilities: the prediction is held at the span's ends (two standard deviations out), and its
+    derivative is zero there."""
+    model = copy.deepcopy(warped_model)
+    first = np.argmin(model.phase_means_[:, 0])
+    model.phase_covars_[first, 0, 0] /= 100.0          # the first state narrower: the span then starts after tau = 0
+    lo, hi = model.phase_span()
+    taus = model.phase_means_[:, 0] * model.scaler_std_[0] + model.scaler_mean_[0]
+    sds = np.sqrt(model.phase_covars_[:, 0, 0]) * model.scaler_std_[0]
+    last = np.argmax(taus)
+    assert lo == max(0.0, taus[first] - PHASE_SPAN_SD * sds[first]) and 0.0 < lo < hi
+    assert hi == min(model.duration, taus[last] + PHASE_SPAN_SD * sds[last])
+    warped_model = model
     before = np.linspace(0.0, lo, 7)
     mean, cov = warped_model.predict_phase(before)
     at_lo, cov_lo = warped_model.predict_phase([lo])
@@ -165,8 +174,8 @@ def test_gmr_on_phase_is_held_outside_the_states_phase_span(warped_model):
 
 def test_a_broad_late_state_does_not_pull_the_start_of_the_phase_reference(warped_model):
     """A model whose first state is narrow in phase and whose last is broad: unheld, GMR at tau = 0 is the
-    far state's (its tail outweighs the first state's 7 sd away); held, the reference starts where the
-    first state is, at rest."""
+    far state's (its tail outweighs the first state's 7 sd away); held two standard deviations before the
+    first state, the reference starts near where the first state is, at rest."""
     model = copy.deepcopy(warped_model)
     order = np.argsort(model.phase_means_[:, 0])
     first, last = order[0], order[-1]
@@ -183,7 +192,7 @@ def test_a_broad_late_state_does_not_pull_the_start_of_the_phase_reference(warpe
     c[:, 0] *= scale
     ref = model.reference(dt=0.01).by_phase
     first_pos = model.phase_means_[first, 1:3] * model.scaler_std_[1:3] + model.scaler_mean_[1:3]
-    np.testing.assert_allclose(ref.mean[0, :2], first_pos, atol=1e-3)
+    np.testing.assert_allclose(ref.mean[0, :2], first_pos, atol=3e-3)     # m: the first state's own trend over 2 sd
     assert not ref.mean[0, 2:].any()
     unheld = model.phase_span
     model.phase_span = lambda: (0.0, model.duration)
