@@ -7,7 +7,10 @@ the trial ended:
 
 * **table mode**: sends the rows of the plan for the next ``PLAN_ROWS`` ticks
   from the newest tick it has seen (``PLAN_SEGMENTS`` Table packets), at the
-  start and then every ``1 / rate`` s (default ``TABLE_RATE``);
+  start and then every ``1 / rate`` s (default ``TABLE_RATE``); a plan that moves
+  while the trial runs (a phase estimate, adaptive-risk) right after each of its
+  law's updates instead (the first state of each ``UPDATE_EVERY``-tick block), and
+  after ``HOLD_RESEND`` periods without one;
 * **direct mode**: answers each newest state with the plugin's force for it.
 
 The device runs the ticks (state, the person's force through its sensor, the
@@ -59,6 +62,7 @@ from assistlab.app.bridge.client import DeviceClient, TablePlanner
 from assistlab.app.bridge.safety import WATCHDOG_TIMEOUT
 from assistlab.app.device import LimitCounts
 from assistlab.app.track import Track
+from assistlab.controllers.phase_plan import UPDATE_EVERY
 from assistlab.models.basics.errors import InputError
 from assistlab.models.basics.fileio import atomic_savez, atomic_write_text
 from assistlab.models.plant import DT, discrete_model
@@ -67,6 +71,8 @@ from assistlab.trials.kernel import Kernel
 from assistlab.trials.metrics import trial_metrics
 
 TABLE_RATE = 100.0      #: Hz, table re-sends
+#: a moving plan's fallback re-send, in table periods without an update (its 132-tick rows outlast 10 ms by far)
+HOLD_RESEND = 5
 SILENCE = 1.0           #: s without a state packet: the device is gone, the trial is interrupted
 #: exit code of ``assistlab device trial`` for a trial interrupted by the link (the device fell silent, or closed
 #: the session while this host was paused past its session timeout): what arrived is kept, marked interrupted
@@ -311,6 +317,7 @@ def _session(client: DeviceClient, planner: TablePlanner, kernel: Kernel, ticks:
     table = mode == "table"
     H = P.PLAN_ROWS
     stats = client.stats
+    sent_block = 0                # the law's update block (UPDATE_EVERY ticks) of the last table sent
     if table:
         client.send_plan(0, planner.rows(0, H))
     t0 = t_sent = t_heard = clock()
@@ -373,9 +380,14 @@ def _session(client: DeviceClient, planner: TablePlanner, kernel: Kernel, ticks:
         if latest is None:
             continue
         if table:
-            if now - t_sent >= period:
+            block = latest.tick // UPDATE_EVERY
+            if planner.moves:      # right after the law's update: only the link's latency between plan and rows
+                due = block != sent_block or now - t_sent >= HOLD_RESEND * period
+            else:
+                due = now - t_sent >= period
+            if due:
                 client.send_plan(latest.tick, planner.rows(latest.tick, H))
-                t_sent = now
+                t_sent, sent_block = now, block
         elif force is not None:
             client.send_force(latest.tick, force)
     rtt = np.array(stats.rtt) if stats.rtt else np.array([np.nan])

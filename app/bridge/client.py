@@ -293,6 +293,9 @@ class TablePlanner:
         self.dt = float(dt)
         #: the phase-aware law whose rows these are (None for a law by time)
         self.pf = ctrl.phase_force_
+        #: whether the rows move while the trial runs (a phase estimate, a law reading the human force):
+        #: they are then re-sent right after each of the law's 10 ms updates
+        self.moves = self.pf is not None or bool(ctrl.reads_human)
 
     @staticmethod
     def carries(ctrl) -> bool:

@@ -156,7 +156,8 @@ def test_adaptive_risk_in_table_mode_reads_the_force_each_state_carries(emulator
     assert acting.mean() > 0.9
     assert np.max(np.abs(result.log["force_robot"] - u)[acting]) < 0.02 * np.sqrt(np.mean(u**2)) + 1e-3
     print(f"theta against in process: max {np.max(np.abs(theta - expected)) / np.ptp(expected):.2e} of its range; "
-          f"watchdog trips {trips}")
+          f"watchdog trips {trips}; the device's force against the law's: max "
+          f"{np.max(np.abs(result.log['force_robot'] - u)[acting]) * 1e3:.2f} mN of {np.sqrt(np.mean(u**2)):.2f} N RMS")
     if trips == 0:      # nothing stalled: the host's law saw the states the in-process loop saw, to rounding
         np.testing.assert_allclose(theta, expected, rtol=0, atol=1e-3 * np.ptp(expected))
 
