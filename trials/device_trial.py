@@ -382,7 +382,9 @@ def _session(client: DeviceClient, planner: TablePlanner, kernel: Kernel, ticks:
         if table:
             block = latest.tick // UPDATE_EVERY
             if planner.moves:      # right after the law's update: only the link's latency between plan and rows
-                due = block != sent_block or now - t_sent >= HOLD_RESEND * period
+                # (a device still waiting for its first plan, which may have been lost, gets it on the table clock)
+                hold = period if latest.status & P.STATUS_WAITING else HOLD_RESEND * period
+                due = block != sent_block or now - t_sent >= hold
             else:
                 due = now - t_sent >= period
             if due:

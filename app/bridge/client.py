@@ -311,8 +311,3 @@ class TablePlanner:
         out[:, 8:12] = mean
         out[:, 12:14] = ff
         return out
-        K, mean, ff = self._segment(k0, n)
-        out[:, :8] = K.reshape(n, 8)
-        out[:, 8:12] = mean
-        out[:, 12:14] = ff
-        return out

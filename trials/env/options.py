@@ -84,9 +84,9 @@ def load_reference(reference) -> Reference | None:
     return reference
 
 
-#: the last reference's rows (a weak reference to it, the rows): a vector environment's N sub-environments
-#: share one reference, and its rows take ~30 ms to build (8 s at N = 256 without this)
-_last_rows: tuple = (None, None)
+#: the last two references' rows ((weak reference, rows), ...): a vector environment's N sub-environments
+#: share one reference (and, by phase, its reference by phase), and its rows take ~30 ms to build
+_last_rows: list = []
 
 
 def reference_rows(reference: Reference | None) -> list[tuple]:
@@ -95,14 +95,13 @@ def reference_rows(reference: Reference | None) -> list[tuple]:
     The list is shared by the callers of one reference (read it, do not change it); a
     reference is a fitted model, not changed in place.
     """
-    global _last_rows
     if reference is None:
         return [(0.0,) * 10]
-    ref, rows = _last_rows
-    if ref is not None and ref() is reference:
-        return rows
+    for ref, rows in _last_rows:
+        if ref() is reference:
+            return rows
     var = np.diagonal(reference.cov, axis1=1, axis2=2)
     fvar = np.diagonal(reference.force_cov, axis1=1, axis2=2)
     rows = [tuple(row) for row in np.hstack([reference.mean, var, fvar]).tolist()]
-    _last_rows = (weakref.ref(reference), rows)
+    _last_rows[:] = [(weakref.ref(reference), rows), *_last_rows[:1]]
     return rows

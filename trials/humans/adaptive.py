@@ -148,10 +148,8 @@ class AdaptiveHuman(PhysiologicalHuman):
         self._a = math.exp(-dt / adaptation.within_tau)
         self._delta = float(adaptation.delta)
         self._kappa = float(adaptation.kappa)
-        # the law in plain floats: the learned feed-forward and intrinsic gains (K_x, K_y, B_x, B_y) by tick,
-        # the low-passed |eps| the person has seen
-        px, py, pvx, pvy, _, _, nx, ny = self._cols
-        self._cols = (px, py, pvx, pvy, *self.feedforward.T.tolist(), nx, ny)
+        # the law in plain floats (the tables' lists, with the learned feed-forward, are made at the first force):
+        # the learned intrinsic gains (K_x, K_y, B_x, B_y) by tick, the low-passed |eps| the person has seen
         self._learned_cols = (*self.stiffness.T.tolist(), *damping.T.tolist())
         self._lp_f = [0.0, 0.0]
 
@@ -218,7 +216,7 @@ class AdaptiveLearner:
         probe = ScriptedHuman(params, track, self.n_steps, 0, dt, own)
         self.intended_pos = probe.intended_pos
         self.intended_vel = probe.intended_vel
-        ff = np.column_stack([probe._cols[4], probe._cols[5]])
+        ff = probe.tables[:, 4:6].copy()
         self.feedforward_ = ff.copy()
         ad = self.adaptation
         k0 = min(max(self.arm.intrinsic_stiffness, ad.stiffness_min), ad.stiffness_max)

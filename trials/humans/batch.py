@@ -87,6 +87,8 @@ class ScriptedPeople:
         if not all(vectorised(p) for p in people):
             raise ValueError("ScriptedPeople takes plain ScriptedHuman people only")
         members = np.asarray(members, dtype=np.int64)
+        if not len(members):
+            return
         for i, person in zip(members.tolist(), people):
             self._people[i] = person
         lengths = np.array([len(p.tables) for p in people], dtype=np.int64)

@@ -63,7 +63,7 @@ def one_blas_thread(fn):
 #: planned controllers in this process, least recently used first: (reference key, controller, its parameters
 #: as JSON) -> Controller
 _PLANS: dict = {}
-#: plans kept: a participant's time-indexed conditions (11 in the built-in study) for the two participants a
+#: plans kept: a participant's time-indexed conditions (10 in the built-in study) for the two participants a
 #: worker may alternate between, with room to spare; a plan of a 15 s reference holds ~1-3 MB
 PLAN_CACHE = 32
 

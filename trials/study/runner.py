@@ -457,8 +457,9 @@ def _check_phase_plan(name: str, params: dict, reference, key) -> None:
     tables (~2 CPU-s a participant and condition) are built where the trial runs: built here as
     well, they were built twice whenever the evaluation ran in other processes than the check.
     """
+    # the time-indexed condition's own parameters (its plan, and its cache entry, are that condition's)
     time_params = {k: v for k, v in params.items() if k not in ("phase", "intent", "person_delay", "person_feedforward")}
-    planned_controller(name, dict(time_params, phase="time"), reference, key)
+    planned_controller(name, time_params, reference, key)
     make_estimator(params["phase"], reference.for_phase())
 
 
