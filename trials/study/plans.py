@@ -9,6 +9,7 @@ one thread (:func:`one_blas_thread`).
 
 from __future__ import annotations
 
+import copy
 import functools
 import json
 from pathlib import Path
@@ -76,9 +77,12 @@ def planned_controller(name: str, params: dict, reference: Reference, reference_
     participant's 36 assisted trials planned it again (~0.1 CPU-s, a tenth of
     a trial).  The cached instance is planned for the trial loop's plant and
     this reference (:meth:`~assistlab.controllers.base.Controller.planned_for`),
-    so ``run_trial`` uses its plan as it is.  Only plans indexed by time are
-    kept: a phase-aware plan carries its phase estimator and is planned
-    afresh for each trial.
+    so ``run_trial`` uses its plan as it is.  A phase-aware plan carries its
+    phase estimator and is planned afresh for each trial; a law with state of
+    its own between ticks (no :meth:`~assistlab.controllers.base.Controller.time_law`:
+    adaptive-risk) is kept, and each caller gets a copy of it (~0.08 s against
+    ~0.7 s for its plan), so that two trials in one process (a Dask worker's
+    threads) never share a running law.
     """
     if name == "none":
         return name
@@ -94,4 +98,4 @@ def planned_controller(name: str, params: dict, reference: Reference, reference_
         if len(_PLANS) >= PLAN_CACHE:
             _PLANS.pop(next(iter(_PLANS)))
         _PLANS[key] = ctrl
-    return ctrl
+    return ctrl if ctrl.time_law() is not None else copy.deepcopy(ctrl)

@@ -28,3 +28,19 @@ def test_phase_aware_plans_are_not_cached():
     a = plans.planned_controller("b", {"phase": "path"}, ref, key)
     assert a.phase_force_ is not None
     assert plans.planned_controller("b", {"phase": "path"}, ref, key) is not a
+
+
+def test_a_law_with_state_of_its_own_is_handed_out_as_a_copy_of_its_plan():
+    """adaptive-risk keeps its statistic and theta between ticks: each caller gets its own copy of the one
+    plan (two threads of a Dask worker never share a running law), and a copy's trial is the fresh plan's."""
+    ref = leader_reference(5.0)
+    key = ("leader-5s", 3, 3)
+    a = plans.planned_controller("adaptive-risk", {}, ref, key)
+    b = plans.planned_controller("adaptive-risk", {}, ref, key)
+    assert a is not b and a.time_law() is None
+    assert b.K_ is not a.K_ and np.array_equal(b.K_, a.K_)
+    run_trial(a, reference=ref, seed=1, time_limit=2.0)                      # a runs: b is not touched
+    res = run_trial(b, reference=ref, seed=1, time_limit=2.0)
+    fresh = run_trial("adaptive-risk", reference=ref, seed=1, time_limit=2.0)
+    for k in fresh.log:
+        np.testing.assert_array_equal(res.log[k], fresh.log[k], err_msg=k)
