@@ -268,16 +268,9 @@ class AdaptiveRisk(RiccatiController):
         interpolates them.  The device bridge's table mode sends them
         (:class:`assistlab.app.bridge.client.TablePlanner`): between two tables the device
         holds the theta of the last update, at most one slew step (``switch_time``) from what
-        the law's next update applies.
-
-        Returns
-        -------
-        K : ndarray (n, 2, 4)
-            Feedback gains, N/m and N s/m.
-        mean : ndarray (n, 4)
-            Reference, m and m/s.
-        f : ndarray (n, 2)
-            Feed-forward, N (the force is ``-K (xi - mean) - f``).
+        the law's next update applies.  Returns ``K (n, 2, 4)``, ``mean (n, 4)`` and ``f (n, 2)``
+        as :meth:`TimeLaw.segment <assistlab.controllers.base.TimeLaw.segment>` (the force is
+        ``-K (xi - mean) - f``).
         """
         k = np.arange(k0, k0 + n)
         th = self.thetas_

@@ -53,6 +53,28 @@ class TimeLaw:
     mean: np.ndarray
     ff: np.ndarray
 
+    def segment(self, k0: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The law's terms at ticks ``k0 .. k0 + n - 1``, read as the attributes say.
+
+        Returns
+        -------
+        K : ndarray (n, 2, 4)
+            Feedback gains, N/m and N s/m.
+        mean : ndarray (n, 4)
+            Reference, m and m/s.
+        f : ndarray (n, 2)
+            Feed-forward, N (zero where the law subtracts none).
+        """
+        k = np.arange(k0, k0 + n)
+        nK = len(self.K)
+        K = self.K[np.minimum(k, nK - 1)].reshape(n, 2, 4)
+        mean = self.mean[np.minimum(k, len(self.mean) - 1)]
+        f = np.zeros((n, 2))
+        if self.kind == "ff":
+            inside = k < min(nK - 1, len(self.ff))
+            f[inside] = self.ff[k[inside]]
+        return K, mean, f
+
 
 class Controller:
     """Base class of every assistive controller plugin.
@@ -302,32 +324,17 @@ class Controller:
         return not self.reads_human
 
     def segment(self, k0: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The plan the 1 kHz law applies at ticks ``k0 .. k0 + n - 1``, from the schedule.
+        """The plan the 1 kHz law applies at ticks ``k0 .. k0 + n - 1``: ``K (n, 2, 4)``, ``mean (n, 4)``, ``f (n, 2)``.
 
-        Eq. (7)'s terms: ``K_hold_`` past the horizon, the reference held at its last
-        row (zero without one), no feed-forward past its end.  A plan that moves while
-        the trial runs (a phase estimate, adaptive-risk) gives its own.
-
-        Returns
-        -------
-        K : ndarray (n, 2, 4)
-            Feedback gains, N/m and N s/m.
-        mean : ndarray (n, 4)
-            Reference, m and m/s.
-        f : ndarray (n, 2)
-            Feed-forward, N.
+        A law by the tick alone gives its :meth:`time_law`'s rows (``K_hold_`` past the
+        horizon, the reference held at its last row, no feed-forward past its end); a plan
+        that moves while the trial runs (a phase estimate, adaptive-risk) gives its own.
         """
-        k = np.arange(k0, k0 + n)
-        T = self.K_.shape[0]
-        K = np.empty((n, 2, 4))
-        inside = k < T
-        K[inside] = self.K_[k[inside]]
-        K[~inside] = self.K_hold_
-        mean = self.mean_[np.minimum(k, self.mean_.shape[0] - 1)] if self.mean_.shape[0] else np.zeros((n, 4))
-        f = np.zeros((n, 2))
-        inside = k < self.ff_.shape[0]
-        f[inside] = self.ff_[k[inside]]
-        return K, mean, f
+        law = self.time_law()
+        if law is None:
+            raise NotImplementedError(f"{self.name}: its law has state or reads the human force, and it gives no "
+                                      "rows of its own (rows_carry_law() is False)")
+        return law.segment(k0, n)
 
     def time_law(self) -> TimeLaw | None:
         """The plan's 1 kHz law as tables indexed by the tick alone, for a batch of trials; None for a law with state.

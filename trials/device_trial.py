@@ -245,7 +245,7 @@ def run_device_trial(controller="none", *, address, reference: Reference | None 
     if reference is not None and abs(reference.dt - dt) > 1e-12:
         raise InputError(f"{reference.source}: dt={reference.dt} s, but the device runs at dt={dt} s")
     ctrl.plan(A, B, dt, reference)
-    if mode == "table" and not TablePlanner.carries(ctrl):
+    if mode == "table" and not ctrl.rows_carry_law():
         # the host's law reads each state's human force, but the device applies table rows of state feedback
         raise InputError(f"controller '{ctrl.name}' applies a force in proportion to the human force the device "
                          "measures each tick, which table rows (gains, reference, feed-forward) cannot carry: "

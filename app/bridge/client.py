@@ -293,19 +293,16 @@ class TablePlanner:
         self.dt = float(dt)
         #: the phase-aware law whose rows these are (None for a law by time)
         self.pf = ctrl.phase_force_
-        #: whether the rows move while the trial runs (a phase estimate, a law reading the human force):
+        law = ctrl.time_law()
+        #: whether the rows move while the trial runs (a law with state: a phase estimate, adaptive-risk):
         #: they are then re-sent right after each of the law's 10 ms updates
-        self.moves = self.pf is not None or bool(ctrl.reads_human)
-
-    @staticmethod
-    def carries(ctrl) -> bool:
-        """Whether the table's rows (gains, reference, feed-forward) can carry ``ctrl``'s law, planned or not
-        (:meth:`Controller.rows_carry_law <assistlab.controllers.Controller.rows_carry_law>`)."""
-        return ctrl.rows_carry_law()
+        self.moves = law is None
+        # a law by the tick alone: its tables, made once; one that moves gives its rows as they stand
+        self._segment = ctrl.segment if law is None else law.segment
 
     def rows(self, k0: int, n: int) -> np.ndarray:
         """Rows ``(n, 14)`` for ticks ``k0 .. k0 + n - 1`` (:meth:`Controller.segment <assistlab.controllers.Controller.segment>`)."""
-        K, mean, ff = self.ctrl.segment(k0, n)
+        K, mean, ff = self._segment(k0, n)
         out = np.empty((n, P.ROW_FLOATS))
         out[:, :8] = K.reshape(n, 8)
         out[:, 8:12] = mean

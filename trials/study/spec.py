@@ -18,7 +18,7 @@ from pathlib import Path
 
 from assistlab import controllers
 from assistlab.app.bridge.auth import load_key, require_loopback_without_key
-from assistlab.app.bridge.client import TablePlanner, parse_address
+from assistlab.app.bridge.client import parse_address
 from assistlab.models.basics.errors import InputError
 from assistlab.trials.analysis.hypotheses import KEYS as HYPOTHESIS_KEYS
 from assistlab.trials.analysis.hypotheses import AnalysisPlan, parse_plan
@@ -436,7 +436,7 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "", base=None) -> S
         except InputError as exc:
             _fail(src, where, str(exc))
         at_device = [q for q in participants if q.device is not None]
-        if at_device and not TablePlanner.carries(plugin):
+        if at_device and not plugin.rows_carry_law():
             # a device participant's trials run in table mode: refused here, not at that trial of the session
             _fail(src, f"{where}.controller", f"'{ctrl}' applies a force in proportion to the measured human force, "
                   f"which a device's table cannot carry, and {at_device[0].id} is at a device")
