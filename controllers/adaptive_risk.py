@@ -48,7 +48,7 @@ from assistlab.controllers.phase_plan import UPDATE_EVERY
 from assistlab.controllers.plugins import RiccatiController
 from assistlab.controllers.registry import register
 from assistlab.models.basics.errors import InputError
-from assistlab.models.disagreement import Disagreement
+from assistlab.models.disagreement import Calibration, Disagreement
 
 #: the risk-averse limit's largest fraction of the admissible bound: a level on the bound has no plan (its gains
 #: grow without limit); at 0.95 the first level's largest gain is 4.5x the risk-neutral plan's (149 against 33,
@@ -70,6 +70,7 @@ class AdaptiveParams:
     window: float
     alarm: float
     switch_time: float
+    calibration: Calibration | None
 
 
 class AdaptiveRisk(RiccatiController):
@@ -93,6 +94,12 @@ class AdaptiveRisk(RiccatiController):
         the risk-seeking limit (default 0.99).
     switch_time : float
         s for theta to cross from one limit to the other (default 1; 0 jumps, not bumpless).
+    baseline, alarm_level : float, optional
+        The person's own calibration of the statistic (both or neither): where theta is at the
+        risk-averse and at the risk-seeking limit, in place of the model's mean 2 and the
+        ``alarm`` quantile of the time-averaged test (``assistlab calibrate`` reads them off
+        practice trials, :func:`assistlab.models.disagreement.calibrate`;
+        docs/explanation/phase.md#calibrated-on-the-person).
 
     Attributes (after :meth:`plan`)
     -------------------------------
@@ -104,7 +111,9 @@ class AdaptiveRisk(RiccatiController):
         Their feed-forward, N (zeros without; zero past the horizon).
     adaptive_ : AdaptiveParams
     alarm_level_ : float
-        The smoothed statistic's alarm level (2.49 at the defaults).
+        The smoothed statistic's alarm level (2.49 at the defaults; ``alarm_level`` when calibrated).
+    baseline_ : float
+        Its level of agreement (2, or ``baseline``).
     theta_now_ : float
         The theta of the last update, N^-2 (the operator window's HUD reads it as the trial runs).
     """
@@ -117,7 +126,7 @@ class AdaptiveRisk(RiccatiController):
     def __init__(self, wp: float | None = None, wv: float | None = None, R=1.0, full_covariance: bool = False,
                  feedforward: bool = False, solver: str = "auto", *, terminal: str = "dare", averse: float = 0.0,
                  seeking: float = 0.75, levels: int = 9, window: float = 0.5, alarm: float = 0.99,
-                 switch_time: float = 1.0):
+                 switch_time: float = 1.0, baseline: float | None = None, alarm_level: float | None = None):
         # not the base's __init__: theta, risk, phase and the arm are not this plugin's parameters
         self.wp = wp
         self.wv = wv
@@ -132,6 +141,8 @@ class AdaptiveRisk(RiccatiController):
         self.window = window
         self.alarm = alarm
         self.switch_time = switch_time
+        self.baseline = baseline
+        self.alarm_level = alarm_level
 
     def check_params(self):
         """The Riccati parameters (:func:`~assistlab.controllers.params.resolve`), this plugin's checked too."""
@@ -174,8 +185,10 @@ class AdaptiveRisk(RiccatiController):
         self._set_schedule(sols[0].K, reference.mean, thetas[0], sols[0].f if p.feedforward else None,
                            hold=sols[0].K_hold)
         # the full force covariance, whatever the plan uses (full_covariance): the statistic is a test of the model
-        self._stat = Disagreement(reference.force_mean, reference.force_cov, UPDATE_EVERY * dt, ap.window, ap.alarm)
+        self._stat = Disagreement(reference.force_mean, reference.force_cov, UPDATE_EVERY * dt, ap.window, ap.alarm,
+                                  calibration=ap.calibration)
         self.alarm_level_ = self._stat.alarm_level
+        self.baseline_ = self._stat.baseline
         span = thetas[-1] - thetas[0]
         self._max_step = span if ap.switch_time == 0 else span * UPDATE_EVERY * dt / ap.switch_time
         self._index = np.arange(ap.levels, dtype=float)
@@ -334,7 +347,20 @@ def _resolve(ctrl) -> AdaptiveParams:
     switch = positive("switch_time", ctrl.switch_time, zero=True)
     if window > 60 or switch > 60:
         raise InputError(f"window and switch_time are at most 60 s, got {window:g}, {switch:g}")
-    return AdaptiveParams(fractions[0], fractions[1], int(levels), window, float(alarm), switch)
+    return AdaptiveParams(fractions[0], fractions[1], int(levels), window, float(alarm), switch, _calibration(ctrl))
+
+
+def _calibration(ctrl) -> Calibration | None:
+    """``baseline`` and ``alarm_level`` as a calibration (both or neither)."""
+    given = [v is not None for v in (ctrl.baseline, ctrl.alarm_level)]
+    if not any(given):
+        return None
+    if not all(given):
+        raise InputError("baseline and alarm_level come together (assistlab calibrate prints both), got "
+                         f"baseline={show(ctrl.baseline)}, alarm_level={show(ctrl.alarm_level)}")
+    if isinstance(ctrl.baseline, bool) or isinstance(ctrl.alarm_level, bool):
+        raise InputError(f"baseline and alarm_level are numbers, got {show(ctrl.baseline)}, {show(ctrl.alarm_level)}")
+    return Calibration(ctrl.baseline, ctrl.alarm_level, ctrl.alarm)
 
 
 register(AdaptiveRisk)

@@ -168,6 +168,23 @@ class Controller:
                                      f"'{name}' is not stored as the attribute self.{name}") from None
         return params
 
+    def json_params(self) -> dict:
+        """:meth:`get_params` as JSON-ready values (what a trial's ``info`` records): arrays as lists,
+        NumPy scalars as Python numbers, anything else not JSON-native as its ``repr``."""
+        def ready(v):
+            if isinstance(v, np.ndarray):
+                return v.tolist()
+            if isinstance(v, np.generic):
+                return v.item()
+            if v is None or isinstance(v, (bool, int, float, str)):
+                return v
+            if isinstance(v, (list, tuple)):
+                return [ready(x) for x in v]
+            if isinstance(v, dict):
+                return {str(k): ready(x) for k, x in v.items()}
+            return repr(v)
+        return {k: ready(v) for k, v in self.get_params().items()}
+
     def planned_for(self, A: np.ndarray, B: np.ndarray, dt: float, reference: Reference | None) -> bool:
         """Whether the current plan was computed for this plant and reference with the current parameters.
 

@@ -28,14 +28,22 @@ variance for white input, ``N_eff = (2 - a) / a`` (``Var s = a / (2 - a) Var e``
 A moment match, not exact (an exponential window of chi-square is not chi-square): forces
 drawn from the model exceed it on 1.0-1.3 % of the updates at ``alarm`` 0.99 (windows 2 s to
 50 ms; tested).  :meth:`Disagreement.level` maps ``s`` onto [0, 1] between the mean, 2, and
-the alarm level: 0 agreement, 1 a departure.  The person's forces are autocorrelated and the
-model's covariance is the demonstrator's, so the false-alarm rate on people is measured, not
-this one (docs/explanation/phase.md#risk-set-online).
+the alarm level: 0 agreement, 1 a departure.
+
+Calibrated on the person.  A person's forces are autocorrelated and noisier than the
+demonstrations the model's covariance comes from, so on people the levels above alarm most of
+every trial (docs/explanation/phase.md#risk-set-online).  :func:`calibrate` takes both numbers
+from the person's own practice trials instead: the baseline is the mean of ``s`` there and the
+alarm level its ``alarm`` quantile (an empirical quantile: no distribution assumed), so that
+the person as practised exceeds it on ``1 - alarm`` of the time by construction; the rate on a
+trial not used for the calibration is measured, not assumed.
 """
 
 from __future__ import annotations
 
 import math
+import numbers
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.stats import chi2
@@ -79,17 +87,25 @@ class Disagreement:
     alarm : float
         The quantile in (0.5, 1) at which :meth:`level` reaches 1.
 
+    calibration : Calibration, optional
+        The person's own baseline and alarm level (:func:`calibrate`), in place of the model's
+        mean 2 and the time-averaged test's quantile.
+
     Attributes
     ----------
     effective_updates : float
         ``N_eff``, the smoothing's effective window in updates.
+    baseline : float
+        Where :meth:`level` is 0: the statistic's mean under the model, 2, or the calibration's.
     alarm_level : float
-        The time-averaged NIS test's ``alarm`` quantile, ``chi2(2 N_eff) / N_eff``.
+        Where :meth:`level` is 1: the time-averaged NIS test's ``alarm`` quantile, ``chi2(2 N_eff) / N_eff``,
+        or the calibration's.
     statistic, nis : float
         The smoothed statistic ``s`` and the last update's ``e``.
     """
 
-    def __init__(self, force_mean, force_cov, period: float, window: float = 0.5, alarm: float = 0.99):
+    def __init__(self, force_mean, force_cov, period: float, window: float = 0.5, alarm: float = 0.99,
+                 calibration: Calibration | None = None):
         mean = np.asarray(force_mean, dtype=float)
         cov = np.asarray(force_cov, dtype=float)
         if mean.ndim != 2 or mean.shape[1] != 2 or cov.shape != (mean.shape[0], 2, 2):
@@ -108,14 +124,17 @@ class Disagreement:
         self._ixy = (-0.5 * (cov[:, 0, 1] + cov[:, 1, 0]) / det).tolist()
         self._T = mean.shape[0]
         self.effective_updates = effective_updates(period, window)
-        self.alarm_level = averaged_quantile(alarm, self.effective_updates)
+        if calibration is None:
+            self.baseline, self.alarm_level = float(DOF), averaged_quantile(alarm, self.effective_updates)
+        else:
+            self.baseline, self.alarm_level = calibration.baseline, calibration.alarm_level
         self._a = 1.0 - math.exp(-period / window)
         self.reset()
 
     def reset(self) -> None:
-        """Before the first update: the statistic at its mean under the model."""
-        self.statistic = float(DOF)
-        self.nis = float(DOF)
+        """Before the first update: the statistic at its baseline (the mean under the model, or the person's)."""
+        self.statistic = self.baseline
+        self.nis = self.baseline
 
     def update(self, i: int, ux: float, uy: float) -> float:
         """One update with the force ``(ux, uy)`` (N) at phase sample ``i``; returns the smoothed statistic."""
@@ -126,6 +145,86 @@ class Disagreement:
         return self.statistic
 
     def level(self) -> float:
-        """The statistic on [0, 1]: 0 at or below its mean under the model, 1 at or above the alarm quantile."""
-        s = (self.statistic - DOF) / (self.alarm_level - DOF)
+        """The statistic on [0, 1]: 0 at or below :attr:`baseline`, 1 at or above :attr:`alarm_level`."""
+        s = (self.statistic - self.baseline) / (self.alarm_level - self.baseline)
         return 0.0 if s < 0 else (1.0 if s > 1 else s)
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """A person's baseline and alarm level of the smoothed statistic (:func:`calibrate`).
+
+    Attributes
+    ----------
+    baseline : float
+        The mean of ``s`` over the practice, dimensionless (2 under the model).
+    alarm_level : float
+        Its ``alarm`` quantile there (> baseline).
+    alarm : float
+        That quantile's probability.
+    samples : int
+        Steps the two were taken from.
+    """
+
+    baseline: float
+    alarm_level: float
+    alarm: float = 0.99
+    samples: int = 0
+
+    def __post_init__(self):
+        b, a = self.baseline, self.alarm_level
+        if not (isinstance(b, numbers.Real) and isinstance(a, numbers.Real) and math.isfinite(b)
+                and math.isfinite(a) and 0.0 < b < a):
+            raise InputError(f"disagreement: a calibration needs 0 < baseline < alarm_level, got {b!r} and {a!r}")
+        object.__setattr__(self, "baseline", float(b))
+        object.__setattr__(self, "alarm_level", float(a))
+
+
+#: s of a practice trial's start left out of a calibration: the smoothing starts at 2 and takes ~3 windows to forget it
+SETTLE = 1.5
+
+
+def calibrate(statistics, alarm: float = 0.99, *, dt: float = 0.001, settle: float = SETTLE) -> Calibration:
+    """The baseline and alarm level of the smoothed statistic on a person's practice trials.
+
+    Parameters
+    ----------
+    statistics : sequence of ndarray (n_i,)
+        The statistic ``s`` per step of each practice trial (``disagreement`` in a trial's log,
+        docs/reference/file-formats.md), trials of the person with the plan it is to serve.
+    alarm : float
+        The quantile in (0.5, 1) that becomes the alarm level.
+    dt : float
+        s per step of the series.
+    settle : float
+        s at each trial's start left out (the smoothing's start value, not the person).
+
+    Returns
+    -------
+    Calibration
+        ``baseline = mean(s)``, ``alarm_level = quantile(s, alarm)`` (NumPy's default, linear),
+        over the steps kept of all trials together.
+
+    Raises
+    ------
+    InputError
+        No trial, a value that is not finite, fewer than one second of steps kept, or a series
+        without spread (no alarm level above its mean).
+    """
+    if isinstance(alarm, bool) or not isinstance(alarm, numbers.Real) or not 0.5 < alarm < 1:
+        raise InputError(f"disagreement: alarm must be a quantile in (0.5, 1), got {alarm!r}")
+    skip = int(round(settle / dt))
+    kept = [np.asarray(s, dtype=float).ravel()[skip:] for s in statistics]
+    if not kept:
+        raise InputError("disagreement: a calibration needs at least one practice trial")
+    s = np.concatenate(kept)
+    if not np.all(np.isfinite(s)):
+        raise InputError("disagreement: the practice statistic has values that are not finite")
+    if s.size * dt < 1.0:
+        raise InputError(f"disagreement: {s.size * dt:.2f} s of practice after the first {settle:g} s of each "
+                         "trial; a calibration needs at least 1 s")
+    baseline, level = float(np.mean(s)), float(np.quantile(s, alarm))
+    if not (0.0 < baseline < level):
+        raise InputError(f"disagreement: the practice statistic has no spread (mean {baseline:.4g}, "
+                         f"{alarm:g} quantile {level:.4g}): nothing to calibrate an alarm on")
+    return Calibration(baseline, level, float(alarm), int(s.size))

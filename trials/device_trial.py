@@ -257,8 +257,9 @@ def run_device_trial(controller="none", *, address, reference: Reference | None 
                           max_tick=int(2 * max_seconds / dt) + P.PLAN_ROWS if math.isfinite(max_seconds) else P.MAX_TICK)
     ticks = _Ticks(track)
     table = mode == "table"
-    info = dict(info or {}, controller=ctrl.name, theta=getattr(ctrl, "theta_", 0.0), human="device", mode=mode,
-                dt=dt, device=f"udp://{address[0]}:{address[1]}", table_rate=rate, session=f"{client.token:08x}")
+    info = dict(info or {}, controller=ctrl.name, controller_params=ctrl.json_params(),
+                theta=getattr(ctrl, "theta_", 0.0), human="device", mode=mode, dt=dt,
+                device=f"udp://{address[0]}:{address[1]}", table_rate=rate, session=f"{client.token:08x}")
     try:
         if record is not None:
             # before the handshake: opening a recording takes up to a second, and a device whose

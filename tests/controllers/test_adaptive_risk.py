@@ -182,7 +182,10 @@ def test_a_trial_logs_theta_and_the_statistic(reference):
 @pytest.mark.parametrize("params, match", [({"seeking": 1.5}, "seeking"), ({"averse": 1.0}, "averse .*0.95"),
                                            ({"levels": 1}, "levels"),
                                            ({"alarm": 1.0}, "alarm"), ({"averse": 0, "seeking": 0}, "nowhere"),
-                                           ({"switch_time": -1}, "switch_time")])
+                                           ({"switch_time": -1}, "switch_time"),
+                                           ({"baseline": 3.0}, "come together"), ({"alarm_level": 3.0}, "come together"),
+                                           ({"baseline": 5.0, "alarm_level": 4.0}, "0 < baseline < alarm_level"),
+                                           ({"baseline": True, "alarm_level": 4.0}, "numbers")])
 def test_bad_parameters_are_one_line(params, match):
     with pytest.raises(InputError, match=match):
         controllers.get("adaptive-risk", **params)
@@ -219,3 +222,23 @@ def test_the_force_rate_at_a_theta_switch_against_the_same_law_held(ff):
     moving = np.diff(th) != 0
     assert moving.sum() > 300                      # theta did switch, over a good part of the trial
     assert rate[moving].max() < 1.15 * held.max()
+
+
+def test_a_calibrated_plan_follows_the_person_s_baseline_and_alarm_level(reference):
+    """baseline and alarm_level replace the model's 2 and 2.49.  On the same forces (the person's NIS is ~0.1 on
+    this reference: the model's statistic falls from its start at 2 towards 1.8 in the first second), a
+    calibration above them holds theta at the risk-averse limit, as the model's own level does (at or below 2:
+    agreement), and one below them sends theta towards the risk-seeking limit at the slew rate."""
+    high = controllers.get("adaptive-risk", baseline=30.0, alarm_level=60.0).plan(A, B, DT, reference)
+    low = controllers.get("adaptive-risk", baseline=0.01, alarm_level=0.02).plan(A, B, DT, reference)
+    assert (high.baseline_, high.alarm_level_) == (30.0, 60.0)
+    runs = {name: run_trial(ctrl, human="typical", seed=1, reference=reference, time_limit=1.0)
+            for name, ctrl in (("high", high), ("low", low), ("model", "adaptive-risk"))}
+    np.testing.assert_array_equal(runs["high"].log["theta"], high.thetas_[0])
+    np.testing.assert_array_equal(runs["model"].log["theta"], high.thetas_[0])
+    # level 1 once the person's statistic passes 0.02 (by 0.3 s): theta then climbs by the slew step,
+    # (seeking - averse) dt / switch_time a tick (switch_time 1 s)
+    theta = runs["low"].log["theta"]
+    span = low.thetas_[-1] - low.thetas_[0]
+    assert np.min(runs["low"].log["disagreement"][300:]) > 0.02
+    np.testing.assert_allclose(np.diff(theta[400:]), span * DT, rtol=1e-9)

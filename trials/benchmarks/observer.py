@@ -16,6 +16,10 @@ On the built-in task model (the demo participant's, learned at the 12 s pace), s
   signed: negative risk-averse): the interactive force while the person departs (the ``disagreeing``
   segments, worn by the ``leader`` and ``typical``) and the human effort while they agree (as
   demonstrated), each the mean over the two people.  Target: no fixed risk better on both.
+  adaptive-risk calibrated on each person's practice trials is a second point.
+* The statistic's false-alarm rate on the people as demonstrated, with the model's alarm level
+  and calibrated on two rounds of two practice trials (:mod:`assistlab.trials.practice`), and the
+  share of a departing trial (the ``disagreeing`` segments) above it.
 """
 
 from __future__ import annotations
@@ -31,9 +35,10 @@ from assistlab.models.intent_observer import IntentObserver, ObserverParams
 from assistlab.models.plant import DT, discrete_model
 from assistlab.trials.benchmarks import Row
 from assistlab.trials.figures.output import save_png
-from assistlab.trials.figures.pareto import pareto_figure
+from assistlab.trials.figures.pareto import CALIBRATED, pareto_figure
 from assistlab.trials.humans import DISAGREEMENT, profile_params
 from assistlab.trials.loop import run_trial
+from assistlab.trials.practice import practice_calibration
 from assistlab.trials.study.default_model import default_reference
 from assistlab.trials.table import grid
 
@@ -48,6 +53,10 @@ PAUSE = {"duration": 12.0, "segments": [{"kind": "pause", "t": 5.0, "duration": 
 #: N/m; 800 N/m with the typical person's 150 ms delay is an unstable loop (the people's stability check refuses it)
 STIFFNESSES = (200.0, 300.0, 500.0, 700.0)
 RISKS = (-0.75, -0.5, -0.25, 0.0, 0.25, 0.5, 0.75)
+#: the people whose false-alarm rate is measured (the scripted profiles but `disagreeing`, which departs on purpose)
+ALARM_PEOPLE = ("leader", "typical", "delayed", "physiological", "optimal", "adaptive")
+#: held-out seeds of the calibrated false-alarm rate (the practice runs on trials.practice.PRACTICE_SEED and up)
+HELD_OUT = (3, 4, 5)
 TARGET_PHASE, TARGET_NOMINAL, TARGET_STIFFNESS, TARGET_UPDATE_MS, TARGET_TRIAL = 0.10, 0.05, 0.20, 0.1, 2.0
 
 
@@ -69,6 +78,7 @@ def run(quick: bool = False, figures: Path | None = None) -> list[Row]:
     rows += _stiffness(ref, quick)
     rows += _costs(ref, quick)
     rows += pareto(ref, quick, figures)
+    rows += false_alarms(ref, quick)
     return rows
 
 
@@ -197,16 +207,55 @@ def pareto_points(ref, ff: bool, people=("leader", "typical"), risks=RISKS, seed
     for r in risks:
         name = "b" if r == 0 else ("c" if r < 0 else "d")
         plans[f"{r:+g}"] = get_controller(name, feedforward=ff, **({} if r == 0 else {"risk": abs(r)})).plan(A, B, DT, ref)
+    # adaptive-risk calibrated on each person's own practice: one plan per person
+    calibrated = [_calibrated_plan(ref, ff, p) for p in people]
     points, alarms = {}, []
-    for label, ctrl in plans.items():
-        runs = [run_trial(ctrl, human=p, reference=ref, seed=seed) for p in people]
+    for label, ctrl in list(plans.items()) + [(CALIBRATED, None)]:
+        ctrls = calibrated if ctrl is None else [ctrl] * len(people)
+        runs = [run_trial(c, human=p, reference=ref, seed=seed) for c, p in zip(ctrls, people)]
         agree = [r.metrics["human_effort_mean"] for r in runs]
         if label == "adaptive-risk":   # the person as demonstrated: where the statistic says "departing" is a false alarm
             alarms = [float(np.mean(r.log["disagreement"] > ctrl.alarm_level_)) for r in runs]
-        depart = [run_trial(ctrl, human=p, reference=ref, seed=seed, human_params={"segments": list(DISAGREEMENT)})
-                  .metrics["interactive_force"] for p in people]
+        depart = [run_trial(c, human=p, reference=ref, seed=seed, human_params={"segments": list(DISAGREEMENT)})
+                  .metrics["interactive_force"] for c, p in zip(ctrls, people)]
         points[label] = (float(np.mean(depart)), float(np.mean(agree)))
     return points, alarms
+
+
+def _calibrated_plan(ref, ff: bool, person: str):
+    """adaptive-risk planned with the person's calibration (two rounds of two practice trials)."""
+    cal = practice_calibration(person, ref, {"feedforward": ff})
+    A, B = discrete_model()
+    return get_controller("adaptive-risk", feedforward=ff, baseline=cal.baseline,
+                          alarm_level=cal.alarm_level).plan(A, B, DT, ref)
+
+
+def false_alarms(ref, quick: bool = False) -> list[Row]:
+    """The statistic's share of time above its alarm level, the model's and the calibrated one (module docstring)."""
+    people = ("typical",) if quick else ALARM_PEOPLE
+    held_out = HELD_OUT[:1] if quick else HELD_OUT
+    A, B = discrete_model()
+    table, worst = [], {}
+    for ff in (False, True):
+        model_plan = get_controller("adaptive-risk", feedforward=ff).plan(A, B, DT, ref)
+        for person in people:
+            cells = []
+            for ctrl in (model_plan, _calibrated_plan(ref, ff, person)):
+                agree = [float(np.mean(run_trial(ctrl, human=person, reference=ref, seed=s).log["disagreement"]
+                                       > ctrl.alarm_level_)) for s in held_out]
+                depart = float(np.mean(run_trial(ctrl, human=person, reference=ref, seed=held_out[0],
+                                                 human_params={"segments": list(DISAGREEMENT)}).log["disagreement"]
+                                       > ctrl.alarm_level_))
+                cells.append((float(np.mean(agree)), max(agree), depart))
+            key = "with" if ff else "without"
+            worst[key, "model"] = max(worst.get((key, "model"), 0.0), cells[0][1])
+            worst[key, "calibrated"] = max(worst.get((key, "calibrated"), 0.0), cells[1][1])
+            table.append([person, "yes" if ff else "no"] + [f"{100 * a:.1f} % / {100 * d:.1f} %" for a, _, d in cells])
+    print(f"share of the trial above the alarm level, as demonstrated (mean over seeds {', '.join(map(str, held_out))}) "
+          "/ departing (the disagreeing segments), model's alarm level and calibrated on two rounds of practice:")
+    print(grid(["person", "feed-forward", "model's level", "calibrated"], table))
+    return [Row(f"false-alarm rate {ff} feed-forward, {kind} alarm level, worst trial", 100 * worst[ff, kind], "%")
+            for ff in ("without", "with") for kind in ("model", "calibrated")]
 
 
 def _pareto_rows(points, alarms, people, ff: bool) -> list[Row]:
@@ -215,13 +264,15 @@ def _pareto_rows(points, alarms, people, ff: bool) -> list[Row]:
     print(f"{tag}: interactive force while departing (N) / human effort while agreeing (N), mean over "
           f"{', '.join(people)} (risk: signed fraction of the admissible bound, negative risk-averse):")
     print(grid(["plan", "interactive force, departing", "human effort, agreeing"], table))
-    a = points["adaptive-risk"]
-    dominating = [k for k, v in points.items() if k != "adaptive-risk" and v[0] <= a[0] and v[1] <= a[1]
-                  and (v[0] < a[0] or v[1] < a[1])]
     print(f"false alarms on the people as demonstrated ({tag}): " + ", ".join(
         f"{p} {100 * a:.1f} % of the time above the alarm level" for p, a in zip(people, alarms)))
-    return [Row(f"adaptive-risk {tag}: false-alarm rate on the people as demonstrated, worst", 100 * max(alarms), "%"),
-            Row(f"adaptive-risk {tag}: fixed risks that dominate it (interactive force departing, effort agreeing)",
-                len(dominating), "", "0", not dominating)] + \
-        [Row(f"  dominated by {k}: {points[k][0]:.3f} N / {points[k][1]:.3f} N (adaptive {a[0]:.3f} / {a[1]:.3f})",
-             0.0, "") for k in dominating]
+    rows = [Row(f"adaptive-risk {tag}: false-alarm rate on the people as demonstrated, worst", 100 * max(alarms), "%")]
+    for label in ("adaptive-risk", CALIBRATED):
+        a = points[label]
+        dominating = [k for k, v in points.items() if k not in ("adaptive-risk", CALIBRATED)
+                      and v[0] <= a[0] and v[1] <= a[1] and (v[0] < a[0] or v[1] < a[1])]
+        rows.append(Row(f"{label} {tag}: fixed risks that dominate it (interactive force departing, effort agreeing)",
+                        len(dominating), "", "0", not dominating))
+        rows += [Row(f"  dominated by {k}: {points[k][0]:.3f} N / {points[k][1]:.3f} N ({label} {a[0]:.3f} / "
+                     f"{a[1]:.3f})", 0.0, "") for k in dominating]
+    return rows

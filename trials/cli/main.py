@@ -26,6 +26,7 @@ VERBS = {
     "model": "model",
     "gains": "gains",
     "verify": "verify",
+    "calibrate": "calibrate",
     "study": "study",
     "report": "report",
     "play": "play",

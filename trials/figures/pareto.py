@@ -3,8 +3,9 @@
 Each fixed risk (a signed fraction of the admissible bound, negative risk-averse) is a point of
 (interactive force while the person departs, human effort while they agree); the points join in
 order of risk, the non-dominated ones (the Pareto front of the fixed risks, both costs lower is
-better) are filled, and adaptive-risk is the star. A fixed risk dominates adaptive-risk where it
-lies below and to the left of the star (the shaded quadrant).
+better) are filled, adaptive-risk is the star and adaptive-risk calibrated on the person's
+practice (when measured) the diamond. A fixed risk dominates adaptive-risk where it lies below
+and to the left of the star (the shaded quadrant).
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ from assistlab.trials.figures.style import CONTROLLER_COLORS
 
 #: the label of adaptive-risk's point in ``points``
 ADAPTIVE = "adaptive-risk"
+#: the label of adaptive-risk calibrated on each person's practice trials (optional in ``points``)
+CALIBRATED = "adaptive-risk, calibrated"
 
 
 def front(points: dict[str, tuple[float, float]]) -> list[str]:
@@ -28,13 +31,13 @@ def front(points: dict[str, tuple[float, float]]) -> list[str]:
 def pareto_figure(panels: dict[str, dict[str, tuple[float, float]]], people: str = "") -> Figure:
     """The figure: one panel per entry of ``panels`` (title -> {label: (force N, effort N)}).
 
-    Each panel's ``points`` hold ``ADAPTIVE`` and the fixed risks labelled as signed fractions
-    ("-0.75" ... "+0.75", "+0" for risk-neutral).
+    Each panel's ``points`` hold ``ADAPTIVE``, optionally ``CALIBRATED``, and the fixed risks
+    labelled as signed fractions ("-0.75" ... "+0.75", "+0" for risk-neutral).
     """
     fig = Figure(figsize=(5.2 * len(panels), 4.4))
     for i, (title, points) in enumerate(panels.items()):
         ax = fig.add_subplot(1, len(panels), i + 1)
-        fixed = {k: v for k, v in points.items() if k != ADAPTIVE}
+        fixed = {k: v for k, v in points.items() if k not in (ADAPTIVE, CALIBRATED)}
         order = sorted(fixed, key=float)
         xy = np.array([fixed[k] for k in order])
         on_front = set(front(fixed))
@@ -47,6 +50,9 @@ def pareto_figure(panels: dict[str, dict[str, tuple[float, float]]], people: str
             ax.annotate(f"{r:+.2f}" if r else "0 (b)", (x, y), textcoords="offset points", xytext=(5, 4), fontsize=8)
         ax_, ay_ = points[ADAPTIVE]
         ax.scatter([ax_], [ay_], marker="*", s=180, color="#ff7f0e", edgecolor="black", zorder=4, label=ADAPTIVE)
+        if CALIBRATED in points:
+            cx, cy = points[CALIBRATED]
+            ax.scatter([cx], [cy], marker="D", s=60, color="#2ca02c", edgecolor="black", zorder=4, label=CALIBRATED)
         ax.margins(x=0.12, y=0.08)        # room for the labels of the outermost points
         x0, x1 = ax.get_xlim()
         y0, y1 = ax.get_ylim()

@@ -1,0 +1,60 @@
+"""``assistlab calibrate`` on practice trials written by ``assistlab trial``, and ``--controller-param``."""
+
+import json
+import re
+
+import numpy as np
+import pytest
+
+from assistlab.models.disagreement import calibrate
+from assistlab.trials.cli.main import main
+
+
+def _trial(tmp_path, name, *extra):
+    out = tmp_path / name
+    args = ["trial", "--controller", "adaptive-risk", "--human", "typical", "--time-limit", "4", "--no-record",
+            "--out", str(out), *extra]
+    assert main(args) == 0
+    return out
+
+
+def one_line(capsys):
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    return err[0]
+
+
+def test_the_printed_calibration_is_calibrate_s_on_the_trials_and_a_trial_takes_it_back(tmp_path, capsys):
+    practice = [_trial(tmp_path, f"p{s}", "--seed", str(s)) for s in (1001, 1002)]
+    capsys.readouterr()
+    assert main(["calibrate", *map(str, practice)]) == 0
+    text = capsys.readouterr().out
+    base, level = (float(v) for v in re.search(r"baseline=(\S+) --controller-param alarm_level=(\S+)", text).groups())
+    series = [np.load(p / "trial.npz")["disagreement"] for p in practice]
+    expected = calibrate(series, 0.99, dt=0.001, settle=1.5)
+    assert base == pytest.approx(expected.baseline, rel=1e-5)
+    assert level == pytest.approx(expected.alarm_level, rel=1e-5)
+    assert "study file: params = { baseline = " in text and "feedforward=False" in text
+    # the printed options give the plan its calibration: the trial's info records them
+    held = _trial(tmp_path, "held", "--seed", "3", "--controller-param", f"baseline={base:.6g}",
+                  "--controller-param", f"alarm_level={level:.6g}")
+    info = json.loads(str(np.load(held / "trial.npz")["info"]))
+    assert info["controller_params"]["baseline"] == pytest.approx(base, rel=1e-12)
+    assert info["controller_params"]["alarm_level"] == pytest.approx(level, rel=1e-12)
+
+
+def test_practice_that_cannot_calibrate_is_one_line(tmp_path, capsys):
+    plain = tmp_path / "plain"
+    assert main(["trial", "--controller", "none", "--time-limit", "3", "--no-record", "--out", str(plain)]) == 0
+    ada = _trial(tmp_path, "ada")
+    ff = _trial(tmp_path, "ff", "--feedforward")
+    capsys.readouterr()
+    assert main(["calibrate", str(plain)]) == 2
+    assert "no disagreement series: the trial ran 'none', not adaptive-risk" in one_line(capsys)
+    assert main(["calibrate", str(ada), str(ff)]) == 2
+    assert "differs from" in one_line(capsys)
+    assert main(["calibrate", str(tmp_path / "missing")]) == 2
+    assert "no trial.npz there" in one_line(capsys)
+    assert main(["trial", "--controller", "b", "--theta", "0", "--controller-param", "theta=1", "--no-record",
+                 "--out", str(tmp_path / "x")]) == 2
+    assert "repeats a value" in one_line(capsys) and not (tmp_path / "x").exists()
