@@ -74,5 +74,6 @@ def run(args) -> int:
               + " (the plan practised with)")
     print(f"assistlab trial: --controller-param baseline={cal.baseline:.6g} "
           f"--controller-param alarm_level={cal.alarm_level:.6g}")
-    print(f"study file: params = {{ baseline = {cal.baseline:.6g}, alarm_level = {cal.alarm_level:.6g} }}")
+    print(f"study file, the participant's entry: condition_params = {{ CONDITION = {{ baseline = {cal.baseline:.6g}, "
+          f"alarm_level = {cal.alarm_level:.6g} }} }}")
     return 0

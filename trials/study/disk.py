@@ -86,7 +86,8 @@ def logs_plan(study: Study, spec) -> bool:
     if spec.controller == "none":
         return False
     cond = next((c for c in study.conditions if c.name == spec.condition), None)
-    params = cond.controller_params() if cond is not None and spec.stage != "acquisition" else {}
+    params = cond.controller_params(study.participants[spec.participant_index]) \
+        if cond is not None and spec.stage != "acquisition" else {}
     return controllers.get(spec.controller, **params).needs_reference
 
 

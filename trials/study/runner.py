@@ -126,9 +126,9 @@ def human_params(study: Study, spec: TrialSpec) -> dict:
 
 
 def controller_params(study: Study, spec: TrialSpec) -> dict:
-    """The plugin parameters of the trial's condition (none in acquisition)."""
+    """The plugin parameters of the trial's condition, the participant's own over them (none in acquisition)."""
     cond = _condition(study, spec)
-    return cond.controller_params() if cond is not None else {}
+    return cond.controller_params(study.participants[spec.participant_index]) if cond is not None else {}
 
 
 def fresh_folder(out, spec: TrialSpec) -> Path:
@@ -437,7 +437,7 @@ def check_conditions(study: Study, index: int, out: Path) -> None:
     path = participant_dir(out, pid) / "reference.npz"
     reference = load_reference(path)
     for i, c in enumerate(study.conditions):
-        params = c.controller_params()
+        params = c.controller_params(study.participants[index])
         try:
             if params.get("phase", "time") == "time":
                 planned_controller(c.controller, params, reference, reference_key(path))

@@ -13,7 +13,7 @@ import hashlib
 import math
 import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from assistlab import controllers
@@ -52,7 +52,7 @@ NAME_MAX = 255            #: bytes of a file name (Linux, macOS)
 
 _SECTIONS = {
     "study": {"name", "seed", "description"},
-    "participants": {"id", "group", "n", "human", "params", "disagreement", "device", "device_key"},
+    "participants": {"id", "group", "n", "human", "params", "disagreement", "device", "device_key", "condition_params"},
     "acquisition": {"states"},
     "conditions": {"name", "controller", "theta", "params", "risk", "intent", "deviation"},
     "evaluation": {"repetitions", "order", "practice", "time_limit", "intent"},
@@ -88,6 +88,9 @@ class Participant:
     #: the link's pre-shared key file (:func:`assistlab.app.bridge.auth.load_key`), relative paths from the
     #: study file's folder; None: unauthenticated, a device on loopback only
     device_key: str | None = None
+    #: condition name -> plugin parameters of this participant's own, over the condition's (e.g. adaptive-risk's
+    #: ``baseline`` and ``alarm_level`` calibrated on the participant's practice)
+    condition_params: dict = field(default_factory=dict)
 
     @property
     def scripted(self) -> bool:
@@ -108,12 +111,16 @@ class Condition:
     #: the segments a "novel" intent adds to the participant's own (None: NOVEL_DEVIATION)
     deviation: tuple | None = None
 
-    def controller_params(self) -> dict:
+    def controller_params(self, participant: Participant | None = None) -> dict:
+        """The plugin's parameters: ``params``, ``theta`` and ``risk``, and the participant's own for this
+        condition (:attr:`Participant.condition_params`) over them."""
         p = dict(self.params)
         if self.theta is not None:
             p["theta"] = self.theta
         if self.risk is not None:
             p["risk"] = self.risk
+        if participant is not None:
+            p.update(participant.condition_params.get(self.name, {}))
         return p
 
     def deviation_segments(self) -> list[dict]:
@@ -275,6 +282,35 @@ def _population(src, where, p, study_seed, index, earlier) -> list[Participant]:
     return members
 
 
+def _with_condition_params(src, plist, participants, entries, conditions) -> list[Participant]:
+    """Each participant with its entry's ``condition_params`` (``entries``: the index in ``plist`` each came
+    from; a group's apply to every member), checked: a condition of the file, a table, no second ``theta``
+    or ``risk``, parameters the plugin takes."""
+    by_name = {c.name: c for c in conditions}
+    own = []
+    for i, p in enumerate(plist):
+        where = f"participants[{i}].condition_params"
+        table = _table(src, where, p.get("condition_params", {}))
+        checked = {}
+        for name, params in table.items():
+            cond = by_name.get(name)
+            if cond is None:
+                close = difflib.get_close_matches(str(name), list(by_name), n=1)
+                hint = f" (did you mean '{close[0]}'?)" if close else ""
+                _fail(src, f"{where}.{name}", f"no condition named {name!r}{hint}")
+            params = _table(src, f"{where}.{name}", params)
+            for key in ("theta", "risk"):
+                if key in params and getattr(cond, key) is not None:
+                    _fail(src, f"{where}.{name}.{key}", f"{key} is given twice: the condition sets it already")
+            try:
+                controllers.get(cond.controller, **dict(cond.controller_params(), **params))
+            except InputError as exc:
+                _fail(src, f"{where}.{name}", str(exc))
+            checked[name] = dict(params)
+        own.append(checked)
+    return [replace(q, condition_params=own[i]) if own[i] else q for q, i in zip(participants, entries)]
+
+
 def _check_lengths(src, participants, origins, conditions, time_limit):
     """Refuse a scripted participant whose longest trial, without ``evaluation.time_limit``, would pass
     :data:`~assistlab.trials.loop.MAX_TIME_LIMIT` (a trial's log is preallocated): in its own way, its
@@ -332,6 +368,7 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "", base=None) -> S
     seed = _int(src, "study.seed", study["seed"], 0)
 
     participants = []
+    entries = []         # the index in [[participants]] each participant came from
     origins = {}         # participant id -> where in the file
     plist = _tables(src, "participants", doc["participants"], "[[participants]]")
     for i, p in enumerate(plist):
@@ -355,6 +392,7 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "", base=None) -> S
             members = _population(src, where, p, seed, i, participants)
             origins.update((q.id, f"{where} member {q.id}") for q in members)
             participants.extend(members)
+            entries.extend([i] * len(members))
             continue
         if "n" in p:
             _fail(src, f"{where}.n", "needs group = \"NAME\": n participants are drawn as members of a group")
@@ -388,6 +426,7 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "", base=None) -> S
         if pid in {q.id for q in participants}:
             _fail(src, f"{where}.id", f"duplicate participant id '{pid}'")
         origins[pid] = where
+        entries.append(i)
         participants.append(Participant(pid, human, dict(params),
                                         None if disagreement is None else tuple(dict(s) for s in disagreement),
                                         device=device, device_key=None if device_key is None else
@@ -443,6 +482,7 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "", base=None) -> S
         if cname in {q.name for q in conditions}:
             _fail(src, f"{where}.name", f"duplicate condition name '{cname}'")
         conditions.append(cond)
+    participants = _with_condition_params(src, plist, participants, entries, conditions)
 
     _unknown_keys(src, "evaluation", ev, _SECTIONS["evaluation"])
     repetitions = _int(src, "evaluation.repetitions", ev.get("repetitions", 1), 1, MAX_REPETITIONS)

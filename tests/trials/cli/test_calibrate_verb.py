@@ -34,7 +34,7 @@ def test_the_printed_calibration_is_calibrate_s_on_the_trials_and_a_trial_takes_
     expected = calibrate(series, 0.99, dt=0.001, settle=1.5)
     assert base == pytest.approx(expected.baseline, rel=1e-5)
     assert level == pytest.approx(expected.alarm_level, rel=1e-5)
-    assert "study file: params = { baseline = " in text and "feedforward=False" in text
+    assert "condition_params = { CONDITION = { baseline = " in text and "feedforward=False" in text
     # the printed options give the plan its calibration: the trial's info records them
     held = _trial(tmp_path, "held", "--seed", "3", "--controller-param", f"baseline={base:.6g}",
                   "--controller-param", f"alarm_level={level:.6g}")
