@@ -55,6 +55,9 @@ from assistlab.models.disagreement import Calibration, Disagreement
 #: a track reference)
 MAX_AVERSE = 0.95
 
+#: the default quantile of the time-averaged test at which theta reaches the risk-seeking limit (model's level)
+ALARM = 0.99
+
 #: the Riccati plugins' parameters this one does not take: theta is set online, the plan indexed by time
 _NOT_TAKEN = {"theta": None, "beta": None, "risk": None, "phase": "time", "arm_stiffness": None, "arm_damping": None,
               "intent": "arm", "person_delay": None, "person_feedforward": None}
@@ -125,7 +128,7 @@ class AdaptiveRisk(RiccatiController):
 
     def __init__(self, wp: float | None = None, wv: float | None = None, R=1.0, full_covariance: bool = False,
                  feedforward: bool = False, solver: str = "auto", *, terminal: str = "dare", averse: float = 0.0,
-                 seeking: float = 0.75, levels: int = 9, window: float = 0.5, alarm: float = 0.99,
+                 seeking: float = 0.75, levels: int = 9, window: float = 0.5, alarm: float = ALARM,
                  switch_time: float = 1.0, baseline: float | None = None, alarm_level: float | None = None):
         # not the base's __init__: theta, risk, phase and the arm are not this plugin's parameters
         self.wp = wp
@@ -360,7 +363,10 @@ def _calibration(ctrl) -> Calibration | None:
                          f"baseline={show(ctrl.baseline)}, alarm_level={show(ctrl.alarm_level)}")
     if isinstance(ctrl.baseline, bool) or isinstance(ctrl.alarm_level, bool):
         raise InputError(f"baseline and alarm_level are numbers, got {show(ctrl.baseline)}, {show(ctrl.alarm_level)}")
-    return Calibration(ctrl.baseline, ctrl.alarm_level, ctrl.alarm)
+    if ctrl.alarm != ALARM:
+        raise InputError(f"alarm={show(ctrl.alarm)} has no effect with a calibration (alarm_level is the practice's "
+                         "quantile: assistlab calibrate --alarm sets which)")
+    return Calibration(ctrl.baseline, ctrl.alarm_level)
 
 
 register(AdaptiveRisk)

@@ -160,15 +160,15 @@ class Calibration:
         The mean of ``s`` over the practice, dimensionless (2 under the model).
     alarm_level : float
         Its ``alarm`` quantile there (> baseline).
-    alarm : float
-        That quantile's probability.
+    alarm : float or None
+        That quantile's probability (None: given, not computed here).
     samples : int
-        Steps the two were taken from.
+        Steps the two were taken from (0: given).
     """
 
     baseline: float
     alarm_level: float
-    alarm: float = 0.99
+    alarm: float | None = None
     samples: int = 0
 
     def __post_init__(self):
@@ -213,6 +213,9 @@ def calibrate(statistics, alarm: float = 0.99, *, dt: float = 0.001, settle: flo
     """
     if isinstance(alarm, bool) or not isinstance(alarm, numbers.Real) or not 0.5 < alarm < 1:
         raise InputError(f"disagreement: alarm must be a quantile in (0.5, 1), got {alarm!r}")
+    if not (math.isfinite(dt) and dt > 0 and math.isfinite(settle) and settle >= 0):
+        raise InputError(f"disagreement: dt must be a positive and settle a non-negative number of seconds, got "
+                         f"{dt!r} and {settle!r}")
     skip = int(round(settle / dt))
     kept = [np.asarray(s, dtype=float).ravel()[skip:] for s in statistics]
     if not kept:
@@ -225,6 +228,7 @@ def calibrate(statistics, alarm: float = 0.99, *, dt: float = 0.001, settle: flo
                          "trial; a calibration needs at least 1 s")
     baseline, level = float(np.mean(s)), float(np.quantile(s, alarm))
     if not (0.0 < baseline < level):
-        raise InputError(f"disagreement: the practice statistic has no spread (mean {baseline:.4g}, "
-                         f"{alarm:g} quantile {level:.4g}): nothing to calibrate an alarm on")
+        raise InputError(f"disagreement: the practice statistic's {alarm:g} quantile ({level:.4g}) is not above its "
+                         f"mean ({baseline:.4g}): no alarm level to calibrate (a constant series, or a quantile "
+                         "too low for its skew)")
     return Calibration(baseline, level, float(alarm), int(s.size))

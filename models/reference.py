@@ -34,7 +34,9 @@ itself (a file written before ``by_phase``: the time-conditioned moments).
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, replace
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -231,6 +233,16 @@ class Reference:
             except InputError as exc:
                 raise InputError(f"{path}: {exc}") from None
         return ref
+
+    @cached_property
+    def sha256(self) -> str:
+        """A content hash (hex) of what a plan reads: ``dt``, the time grid, the means and the covariances
+        (computed once; what a trial's ``info`` records as ``reference_sha256``)."""
+        h = hashlib.sha256(repr(float(self.dt)).encode())
+        for a in (self.t, self.mean, self.cov, self.force_mean, self.force_cov):
+            h.update(repr(a.shape).encode())
+            h.update(np.ascontiguousarray(a, dtype=float).tobytes())
+        return h.hexdigest()
 
     def for_phase(self) -> Reference:
         """The reference phase-aware plugins plan on (module docstring): ``by_phase`` with this

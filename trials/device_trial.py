@@ -258,6 +258,7 @@ def run_device_trial(controller="none", *, address, reference: Reference | None 
     ticks = _Ticks(track)
     table = mode == "table"
     info = dict(info or {}, controller=ctrl.name, controller_params=ctrl.json_params(),
+                reference_sha256=None if reference is None else reference.sha256,
                 theta=getattr(ctrl, "theta_", 0.0), human="device", mode=mode, dt=dt,
                 device=f"udp://{address[0]}:{address[1]}", table_rate=rate, session=f"{client.token:08x}")
     try:

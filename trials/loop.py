@@ -202,6 +202,7 @@ def prepare_trial(controller="none", *, human="leader", reference: Reference | N
     person, profile, n_max = trial_person(human, track, seed, dt, human_params, time_limit)
 
     info = dict(info or {}, controller=ctrl.name, controller_params=ctrl.json_params(),
+                reference_sha256=None if reference is None else reference.sha256,
                 theta=getattr(ctrl, "theta_", 0.0), human=profile, human_params=person_params(person),
                 **intent_info(person), seed=seed, dt=dt)
     return PreparedTrial(ctrl, person, n_max, info, track, reference, record, dt, t_start)

@@ -185,7 +185,8 @@ def test_a_trial_logs_theta_and_the_statistic(reference):
                                            ({"switch_time": -1}, "switch_time"),
                                            ({"baseline": 3.0}, "come together"), ({"alarm_level": 3.0}, "come together"),
                                            ({"baseline": 5.0, "alarm_level": 4.0}, "0 < baseline < alarm_level"),
-                                           ({"baseline": True, "alarm_level": 4.0}, "numbers")])
+                                           ({"baseline": True, "alarm_level": 4.0}, "numbers"),
+                                           ({"baseline": 1.0, "alarm_level": 4.0, "alarm": 0.9}, "no effect")])
 def test_bad_parameters_are_one_line(params, match):
     with pytest.raises(InputError, match=match):
         controllers.get("adaptive-risk", **params)

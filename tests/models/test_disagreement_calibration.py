@@ -66,13 +66,17 @@ def test_a_calibrated_level_runs_from_the_baseline_to_the_alarm_level_and_starts
 @pytest.mark.parametrize("trials, kwargs, match", [
     ([], {}, "at least one"),
     ([np.r_[np.ones(2000), np.nan]], {}, "not finite"),
-    ([np.ones(3000)], {}, "no spread"),
+    ([np.ones(3000)], {}, "is not above its mean"),
     ([np.arange(2000.0)], {}, "at least 1 s"),
     ([np.arange(5000.0)], {"alarm": 1.0}, "quantile"),
+    ([np.arange(5000.0)], {"settle": float("inf")}, "settle a non-negative"),
+    ([np.arange(5000.0)], {"settle": -1.0}, "settle a non-negative"),
 ])
 def test_bad_practice_is_one_line(trials, kwargs, match):
     with pytest.raises(InputError, match=match):
         calibrate(trials, dt=0.001, **kwargs)
+    with pytest.raises(InputError, match="dt must be a positive"):
+        calibrate([np.arange(5000.0)], dt=0.0)
 
 
 @pytest.mark.parametrize("baseline, level", [(5.0, 5.0), (0.0, 3.0), (float("nan"), 3.0), (2.0, float("inf"))])

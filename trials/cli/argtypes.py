@@ -83,3 +83,22 @@ def key_value(text: str) -> tuple[str, object]:
         parsed = value
     return key.strip(), parsed
 
+
+
+def add_controller_param(p: argparse.ArgumentParser, whose: str = "the controller") -> None:
+    """The repeatable ``--controller-param KEY=VALUE`` option (:func:`with_controller_params` merges it)."""
+    p.add_argument("--controller-param", type=key_value, action="append", default=[], metavar="KEY=VALUE",
+                   help=f"a parameter of {whose} beyond the options above, e.g. seeking=0.5 or, from "
+                        "assistlab calibrate, baseline=3.1 and alarm_level=7.2 for adaptive-risk (repeatable)")
+
+
+def with_controller_params(params: dict, pairs) -> dict:
+    """``params`` with the ``--controller-param`` pairs added; one line if a pair repeats a key another option set."""
+    from assistlab.models.basics.errors import InputError
+
+    out = dict(params)
+    for key, value in pairs:
+        if key in out:
+            raise InputError(f"--controller-param {key}=... repeats a value another option set ({key}={out[key]!r})")
+        out[key] = value
+    return out

@@ -39,7 +39,14 @@ from assistlab.models.basics.errors import InputError
 from assistlab.models.basics.fileio import output_dir
 from assistlab.models.plant import DT
 from assistlab.models.reference import Reference
-from assistlab.trials.cli.argtypes import key_value, positive_int, positive_seconds, seed_type
+from assistlab.trials.cli.argtypes import (
+    add_controller_param,
+    key_value,
+    positive_int,
+    positive_seconds,
+    seed_type,
+    with_controller_params,
+)
 from assistlab.trials.cli.outdir import add_force, add_record, check_out, claimed, lsl_outlets, record_of
 from assistlab.trials.device_trial import INTERRUPTED_EXIT, TABLE_RATE, run_device_trial
 from assistlab.trials.humans import PROFILES, profile_params
@@ -94,6 +101,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     t.add_argument("--reference", type=Path, help="reference.npz (a-d; default: the built-in demo participant's model)")
     t.add_argument("--phase", choices=("time", "hmm", "path"), default="time")
     t.add_argument("--feedforward", action="store_true")
+    add_controller_param(t)
     t.add_argument("--mode", choices=("table", "direct"), default="table")
     t.add_argument("--rate", type=_positive("Hz"), default=TABLE_RATE, help=f"table re-sends, Hz (default {TABLE_RATE:g})")
     t.add_argument("--wait", type=positive_seconds, default=3.0, help="s to wait for the device's answer (default 3)")
@@ -210,6 +218,7 @@ def _trial(args) -> int:
         params["phase"] = args.phase
     if name != "none" and args.feedforward:
         params["feedforward"] = True
+    params = with_controller_params(params, args.controller_param)
     assisted = controllers.get(name, **params).needs_reference
     if reference is None and assisted:
         reference = default_reference()

@@ -31,7 +31,7 @@ import os
 from pathlib import Path
 
 from assistlab.models.basics.errors import InputError
-from assistlab.trials.cli.argtypes import positive_int
+from assistlab.trials.cli.argtypes import add_controller_param, positive_int, with_controller_params
 from assistlab.trials.cli.outdir import add_force, check_out, claimed, lsl_outlets
 from assistlab.trials.operator.freeplay import PLAY_TIME_LIMIT, THETA_TARGETS, plan_params, target_of
 
@@ -59,6 +59,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--theta", type=float,
                    help="signed theta of eq. (10)-(13), N^-2, for the controller of its sign: < 0 risk-averse (c), "
                         "> 0 risk-seeking (d); the others keep their defaults")
+    add_controller_param(p, "--controller (the controller the window starts with)")
     p.add_argument("--input", choices=("mouse", "gamepad", "keyboard"), default="mouse",
                    help="how you push: mouse drag (virtual coupling), gamepad stick, arrow keys (default: mouse)")
     p.add_argument("--headless", action="store_true", help="no window: SDL's dummy video driver (needs --frames)")
@@ -133,8 +134,15 @@ def _check(args):
     # plan the first controller and the one --theta goes to now: a bad reference or a theta
     # past breakdown exits 2 before any window opens, not at a key press
     names = [name] if target in (None, name) else [name, target]
-    planned = {n: plan_controller(n, reference, plan_params(n, args.theta, args.phase), arm) for n in names}
+    planned = {n: plan_controller(n, reference, _params_of(args, name, n), arm) for n in names}
     return name, reference, planned
+
+
+def _params_of(args, start: str, name: str) -> dict:
+    """Controller ``name``'s parameters: ``--theta`` and ``--phase`` as they apply to it, and ``--controller-param``
+    for the controller the window starts with."""
+    params = plan_params(name, args.theta, args.phase)
+    return with_controller_params(params, args.controller_param) if name == start else params
 
 
 def _theta_target(args, name: str, reference) -> str | None:
@@ -228,11 +236,10 @@ def _play(args, name, reference, planned: dict) -> int:
 
 def _play_device(args, window, name, reference) -> int:
     from assistlab.trials.operator.device_play import DevicePlay
-    from assistlab.trials.operator.freeplay import plan_params
 
     try:
         session = DevicePlay(window, args.device_address, name, reference,
-                             lambda n: plan_params(n, args.theta, args.phase), mode=args.device_mode,
+                             lambda n: _params_of(args, name, n), mode=args.device_mode,
                              max_frames=args.frames, out=args.out, key=args.device_key_bytes, lsl=lsl_outlets(args))
         session.play()
         if args.screenshot is not None:

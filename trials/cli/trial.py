@@ -9,7 +9,13 @@ from assistlab import controllers
 from assistlab.models.basics.errors import InputError
 from assistlab.models.basics.fileio import output_dir
 from assistlab.models.reference import Reference
-from assistlab.trials.cli.argtypes import key_value, positive_seconds, seed_type
+from assistlab.trials.cli.argtypes import (
+    add_controller_param,
+    key_value,
+    positive_seconds,
+    seed_type,
+    with_controller_params,
+)
 from assistlab.trials.cli.outdir import add_force, add_record, check_out, claimed, lsl_outlets, record_of
 from assistlab.trials.humans import PROFILES, profile_params
 from assistlab.trials.loop import run_trial
@@ -43,9 +49,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--person-delay", type=float, help="with --intent observer: the person's feedback delay, s (0.15)")
     p.add_argument("--alpha", type=float,
                    help="amplify: the robot renders alpha times the measured human force (default 0.5, at most 5)")
-    p.add_argument("--controller-param", type=key_value, action="append", default=[], metavar="KEY=VALUE",
-                   help="a parameter of the controller beyond the options above, e.g. seeking=0.5 or, from "
-                        "assistlab calibrate, baseline=3.1 and alarm_level=7.2 for adaptive-risk (repeatable)")
+    add_controller_param(p)
     p.add_argument("--human-param", type=key_value, action="append", default=[], metavar="KEY=VALUE",
                    help="a parameter of the human (the optimal and adaptive people also take their own, e.g. "
                         "replan=0.1 or kappa=0), e.g. duration=8 or "
@@ -81,10 +85,7 @@ def run(args) -> int:
         params["intent"] = args.intent
     if args.person_delay is not None:
         params["person_delay"] = args.person_delay
-    for key, value in args.controller_param:
-        if key in params:
-            raise InputError(f"--controller-param {key}=... repeats a value another option set ({key}={params[key]!r})")
-        params[key] = value
+    params = with_controller_params(params, args.controller_param)
     assisted = controllers.get(name, **params).needs_reference       # a parameter it does not take: one line
     if reference is None and assisted:
         reference = default_reference()

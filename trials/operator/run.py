@@ -120,8 +120,9 @@ class TrialRun:
         self.view = LogView(self.buf, track)
         self.record = record
         self._flushed = 0
-        self.info = dict(info or {}, controller=controller.name, theta=getattr(controller, "theta_", 0.0),
-                         human="operator", input=input_device.name, dt=DT)
+        self.info = dict(info or {}, controller=controller.name, controller_params=controller.json_params(),
+                         reference_sha256=None if reference is None else reference.sha256,
+                         theta=getattr(controller, "theta_", 0.0), human="operator", input=input_device.name, dt=DT)
         self.worker = None
         self.pending: list[tuple] = []
         #: clock time of step 0 (set by the frame loop; moved on by time dropped after stalls)

@@ -380,10 +380,13 @@ def claim_output(out: Path, force: bool) -> bool:
 def prepare_output(study: Study, out: Path, restart: bool) -> None:
     """Create ``out`` and its manifest; refuse a folder made from another study file.
 
-    One change is let through without ``--restart``: a study file whose
-    acquisition (seed, participants, states) is unchanged, when no practice or
-    evaluation trial has run yet, so that fixing a condition (say a theta past
-    breakdown, found once the task model exists) keeps the acquisition.
+    Two changes are let through without ``--restart``, each recorded in the manifest
+    (``amended``): a study file whose acquisition (seed, participants, states) is
+    unchanged, when no practice or evaluation trial has run yet, so that fixing a
+    condition (say a theta past breakdown, found once the task model exists) keeps the
+    acquisition; and a study file that changed only in the ``condition_params`` of
+    participants with no practice or evaluation trial yet (a calibration added between
+    two participants' sessions, :func:`_only_new_condition_params`).
     """
     manifest = out / MANIFEST
     if manifest.exists():
@@ -396,16 +399,14 @@ def prepare_output(study: Study, out: Path, restart: bool) -> None:
                 (out / name).unlink(missing_ok=True)
             shutil.rmtree(out / "participants", ignore_errors=True)
         elif old.get("study_sha256") != study.sha256:
-            if old.get("acquisition_sha256") != acquisition_sha256(study) or _has_evaluation_rows(out):
-                raise InputError(f"{out}: made from a different study file (sha256 "
-                                 f"{str(old.get('study_sha256', '?'))[:12]} != {study.sha256[:12]}); "
-                                 "use --restart to start over")
-            print(f"{out}: the study file changed after acquisition only; keeping the acquisition",
-                  file=sys.stderr)
-            old["study_sha256"] = study.sha256
-            old["plan"] = study.plan.to_json()
-            old.setdefault("amended", []).append(time.strftime("%Y-%m-%dT%H:%M:%S%z"))
-            atomic_write_text(manifest, json.dumps(old, indent=2) + "\n")
+            if not _only_new_condition_params(study, out, old):
+                if old.get("acquisition_sha256") != acquisition_sha256(study) or _has_evaluation_rows(out):
+                    raise InputError(f"{out}: made from a different study file (sha256 "
+                                     f"{str(old.get('study_sha256', '?'))[:12]} != {study.sha256[:12]}); "
+                                     "use --restart to start over")
+                print(f"{out}: the study file changed after acquisition only; keeping the acquisition",
+                      file=sys.stderr)
+            _amend(manifest, old, study)
     elif out.exists() and (out / RESULTS).exists():
         raise InputError(f"{out}: holds a trials.csv but no manifest; use another --out (or --force)")
     ensure_writable_dir(out)
@@ -416,11 +417,47 @@ def prepare_output(study: Study, out: Path, restart: bool) -> None:
             "seed": study.seed, "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "command": sys.argv, "versions": _versions(),
             "plan": study.plan.to_json(),
+            "design_sha256": study.design_sha256,
             "participants": [{"id": p.id, "human": p.human, "index": i, "group": p.group, "seed": p.seed,
-                              "params": p.params, "drawn": list(p.drawn), "redraws": p.redraws,
+                              "params": p.params, "condition_params": p.condition_params,
+                              "drawn": list(p.drawn), "redraws": p.redraws,
                               "acquisition_seeds": [s.seed for s in plan_acquisition(study, i)]}
                              for i, p in enumerate(study.participants)],
         }, indent=2) + "\n")
+
+
+def _only_new_condition_params(study: Study, out: Path, old: dict) -> bool:
+    """Accept a study file that changed only in the ``condition_params`` of participants with no practice or
+    evaluation trial yet (a calibration added between two participants' sessions): the manifest records the
+    change.  False where the rest of the file changed (or the manifest predates ``design_sha256``); an
+    InputError where a participant whose trials have run would change."""
+    if not old.get("design_sha256") or old["design_sha256"] != study.design_sha256:
+        return False
+    before = {p["id"]: p.get("condition_params", {}) for p in old.get("participants", [])}
+    changed = [p.id for p in study.participants if before.get(p.id, {}) != p.condition_params]
+    results = out / RESULTS
+    started = {r["participant"] for r in ResultsFile(results).rows() if r["stage"] != "acquisition"} \
+        if results.exists() else set()
+    ran = [pid for pid in changed if pid in started]
+    if ran:
+        raise InputError(f"{out}: the study file changes the condition_params of {', '.join(ran)}, whose practice "
+                         "or evaluation trials have run; put them back, or use --restart to start over")
+    print(f"{out}: the study file changed in the condition_params of {', '.join(changed) or 'no participant'} "
+          "only, before their trials; keeping every trial", file=sys.stderr)
+    return True
+
+
+def _amend(manifest: Path, old: dict, study: Study) -> None:
+    """The manifest ``old`` brought to the amended study file, the time of the amendment added."""
+    old["study_sha256"] = study.sha256
+    old["design_sha256"] = study.design_sha256
+    old["plan"] = study.plan.to_json()
+    by_id = {p.id: p for p in study.participants}
+    for entry in old.get("participants", []):
+        if entry["id"] in by_id:
+            entry["condition_params"] = by_id[entry["id"]].condition_params
+    old.setdefault("amended", []).append(time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+    atomic_write_text(manifest, json.dumps(old, indent=2) + "\n")
 
 
 @one_blas_thread
@@ -444,7 +481,8 @@ def check_conditions(study: Study, index: int, out: Path) -> None:
             else:
                 _check_phase_plan(c.controller, params, reference, reference_key(path))
         except InputError as exc:
-            raise InputError(f"{study.source}: conditions[{i}] ({c.name}) on participant {pid}'s model: {exc}; "
+            own = " with its condition_params" if c.name in study.participants[index].condition_params else ""
+            raise InputError(f"{study.source}: conditions[{i}] ({c.name}) on participant {pid}'s model{own}: {exc}; "
                              "fix the study file and run the same command (the acquisition is kept)") from None
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import difflib
 import hashlib
+import json
 import math
 import re
 import tomllib
@@ -145,6 +146,9 @@ class Study:
     description: str = ""
     source: str = "study"
     sha256: str = ""
+    #: a hash of the study file's content but the participants' ``condition_params`` (:func:`design_sha256`):
+    #: a participant's calibration may be added to a running study (assistlab.trials.study.runner.prepare_output)
+    design_sha256: str = ""
     #: the hypotheses and smallest effect sizes of interest (:mod:`assistlab.trials.analysis.hypotheses`)
     plan: AnalysisPlan = field(default_factory=AnalysisPlan)
     #: what operator participants see at the window (``[session]``)
@@ -502,4 +506,13 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "", base=None) -> S
     return Study(name=name, seed=seed, participants=tuple(participants), conditions=tuple(conditions),
                  n_states=states, repetitions=repetitions, order=order, practice=practice,
                  time_limit=time_limit, description=str(study.get("description", "")), source=src,
-                 sha256=sha256, plan=plan, session=parse_session(doc.get("session", {}), src))
+                 sha256=sha256, design_sha256=design_sha256(doc), plan=plan,
+                 session=parse_session(doc.get("session", {}), src))
+
+
+def design_sha256(doc: dict) -> str:
+    """A hash of a parsed study document without its participants' ``condition_params`` (comments and layout,
+    which the TOML parser drops, do not count either)."""
+    stripped = dict(doc, participants=[{k: v for k, v in p.items() if k != "condition_params"}
+                                       for p in doc.get("participants", []) if isinstance(p, dict)])
+    return hashlib.sha256(json.dumps(stripped, sort_keys=True, default=str).encode()).hexdigest()

@@ -105,3 +105,14 @@ def test_keygen_writes_a_private_key_once(tmp_path, capsys):
     assert main(["device", "keygen", str(path)]) == 2
     assert "exists already (a key is never overwritten)" in one_line(capsys)
     assert path.read_bytes() == key
+
+
+def test_controller_params_are_merged_and_checked_before_any_connection(tmp_path, capsys):
+    """--controller-param reaches the plugin (an unknown key is the plugin's one line) and may not repeat an option."""
+    port = free_udp_port()
+    base = ["device", "trial", "--device", f"udp://127.0.0.1:{port}", "--wait", "0.3", "--out", str(tmp_path / "o")]
+    assert main(base + ["--controller", "adaptive-risk", "--controller-param", "seekin=0.5"]) == 2
+    assert "adaptive-risk" in (line := one_line(capsys)) and "seekin" in line
+    assert main(base + ["--controller", "b", "--phase", "hmm", "--controller-param", "phase=path"]) == 2
+    assert "repeats a value" in one_line(capsys)
+    assert not (tmp_path / "o").exists()

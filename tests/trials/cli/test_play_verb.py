@@ -35,3 +35,18 @@ def test_play_without_a_video_driver_exits_2(monkeypatch, capsys):
     assert main(["play", "--frames", "3"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--headless" in err
+
+
+def test_controller_params_reach_the_starting_controller_and_its_saved_runs(tmp_path, capsys):
+    import json
+
+    out = tmp_path / "runs"
+    assert main(["play", "--headless", "--autopilot", "leader", "--frames", "1100", "--controller", "adaptive-risk",
+                 "--controller-param", "seeking=0.5", "--out", str(out)]) == 0
+    runs = sorted(out.glob("run-*/trial.npz"))
+    assert runs
+    info = json.loads(str(np.load(runs[0])["info"]))
+    assert info["controller"] == "adaptive-risk" and info["controller_params"]["seeking"] == 0.5
+    assert len(info["reference_sha256"]) == 64
+    assert main(["play", "--headless", "--frames", "5", "--controller", "b", "--controller-param", "seekin=1"]) == 2
+    assert "seekin" in capsys.readouterr().err

@@ -87,3 +87,65 @@ def test_bad_condition_params_are_one_line_before_anything_runs(tmp_path, capsys
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
     assert not out.exists()
+
+
+def test_a_participant_s_theta_past_breakdown_is_named_with_its_condition_params(tmp_path, capsys):
+    """The condition is fine for S01; S02's own theta breaks down on its model: the line says whose it is."""
+    conditions = '''
+[[conditions]]
+name = "cc"
+controller = "risk-averse"
+'''
+    path = _study(tmp_path, '\ncondition_params = { cc = { theta = -1e6 } }', conditions=conditions)
+    out = tmp_path / "out"
+    assert main(["study", str(path), "--out", str(out), "--record", "none"]) == 2
+    # the progress bar of the acquisition, then the one line of the refusal
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "conditions[2] (cc) on participant S02's model with its condition_params" in line and "breaks down" in line
+
+
+def _drop_trials_of(out, pid):
+    """trials.csv without ``pid``'s practice and evaluation rows: the study as if stopped before their session."""
+    import csv
+
+    path = out / "trials.csv"
+    with open(path, newline="") as fh:
+        reader = csv.DictReader(fh)
+        header, kept = reader.fieldnames, [r for r in reader if r["participant"] != pid or r["stage"] == "acquisition"]
+    with open(path, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=header, lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(kept)
+
+
+def test_a_calibration_is_added_to_a_running_study_for_a_participant_whose_trials_have_not_run(tmp_path, capsys):
+    """S01's session has run; S02's calibration is pasted into the file before S02's: the study resumes and S02's
+    trials run with it.  Changing S01's, whose trials ran, is refused (one line), as is any other change."""
+    path = _study(tmp_path)
+    out = tmp_path / "out"
+    assert main(["study", str(path), "--out", str(out), "--record", "none"]) == 0
+    _drop_trials_of(out, "S02")
+    s02 = '\ncondition_params = { ar = { baseline = 40.0, alarm_level = 90.0 } }'
+    path = _study(tmp_path, s02)
+    capsys.readouterr()
+    assert main(["study", str(path), "--out", str(out), "--record", "none"]) == 0
+    assert "changed in the condition_params of S02 only" in capsys.readouterr().err
+    evaluated = [r for r in rows(out) if r["participant"] == "S02" and r["condition"] == "ar" and r["stage"] == "evaluation"]
+    assert evaluated
+    for row in evaluated:
+        params = json.loads(str(np.load(out / row["path"] / "trial.npz")["info"]))["controller_params"]
+        assert (params["baseline"], params["alarm_level"]) == (40.0, 90.0)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["amended"] and [p["condition_params"] for p in manifest["participants"]][1] == {
+        "ar": {"baseline": 40.0, "alarm_level": 90.0}}
+    # S01's trials have run: its calibration may not change under them
+    text = path.read_text().replace('params = { duration = 4.0 }',
+                                    'params = { duration = 4.0 }\ncondition_params = { ar = { seeking = 0.5 } }', 1)
+    path.write_text(text)
+    assert main(["study", str(path), "--out", str(out), "--record", "none"]) == 2
+    assert "changes the condition_params of S01, whose practice or evaluation trials have run" in \
+        capsys.readouterr().err.strip().splitlines()[-1]
+    # and a change elsewhere in the file is the study file changing, as before
+    path.write_text(_study(tmp_path, s02).read_text().replace("repetitions = 2", "repetitions = 3"))
+    assert main(["study", str(path), "--out", str(out), "--record", "none"]) == 2
+    assert "made from a different study file" in capsys.readouterr().err
