@@ -109,6 +109,19 @@ def _phase_errors(ref, quick: bool) -> list[Row]:
         worst = max(v for k, v in err.items() if k[0] == p and k[3] == "observer")
         out.append(Row(f"RMS phase error, {p}, observer, worst (assumed arm: {worst_arm:.3f} s)", worst, "s",
                        f"<= {TARGET_PHASE:g} s", worst <= TARGET_PHASE))
+    if "physiological" in people:
+        # that arm's intrinsic and reflex impedance act without the voluntary delay the observer is given above:
+        # the observer's one impedance with delay 0 instead (the arm's undelayed path)
+        undelayed = []
+        for _, hp in scenarios:
+            for ff in (False, True):
+                params = {"phase": "hmm", "feedforward": ff, "intent": "observer",
+                          **_observer_params("physiological", hp), "person_delay": 0.0}
+                res = run_trial("c", human="physiological", reference=ref, seed=SEED, human_params=hp,
+                                controller_params=params)
+                undelayed.append(_phase_rms(res.log, end))
+        out.append(Row("RMS phase error, physiological, observer with delay 0 (its undelayed path), worst",
+                       max(undelayed), "s", f"<= {TARGET_PHASE:g} s", max(undelayed) <= TARGET_PHASE))
     return out
 
 
