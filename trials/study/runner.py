@@ -42,6 +42,7 @@ from assistlab.trials.humans.adaptive import AdaptiveLearner
 from assistlab.trials.loop import EXTRA_TIME, run_trial
 from assistlab.trials.recording.layout import record_mode
 from assistlab.trials.study import disk
+from assistlab.trials.study.calibration import participant_calibration
 from assistlab.trials.study.plans import load_reference, one_blas_thread, planned_controller, reference_key
 from assistlab.trials.study.progress import Progress
 from assistlab.trials.study.results import PARAM_COLUMNS, ResultsFile
@@ -175,10 +176,15 @@ def _trial_call(study: Study, spec: TrialSpec, out: str, reference_path: str | N
         learner = _learner_before(study, spec, out)
         person = learner.person(np.random.SeedSequence(spec.seed), profile_params(spec.human, **human_params(study, spec)))
     ctrl = spec.controller
+    params = controller_params(study, spec)
+    cond = _condition(study, spec)
+    if cond is not None and cond.calibrate and reference is not None:
+        # the participant's own baseline and alarm level, from its practice (made once, then read from its file)
+        params.update(participant_calibration(study, spec.participant_index, cond, reference, out))
     if reference is not None and spec.stage != "acquisition":
-        ctrl = planned_controller(spec.controller, controller_params(study, spec), reference, reference_key(reference_path))
+        ctrl = planned_controller(spec.controller, params, reference, reference_key(reference_path))
     call = {"controller": ctrl, "human": person, "reference": reference, "seed": spec.seed, "record": recorder,
-            "controller_params": controller_params(study, spec),
+            "controller_params": params,
             # the adaptive person was made with them already
             "human_params": human_params(study, spec) if learner is None else None,
             "time_limit": study.time_limit, "info": info}

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 #: the study stages (and the evaluation order's draw) as numbers of the seed sequence
-STAGE_CODES = {"acquisition": 0, "practice": 1, "evaluation": 2, "order": 3}
+STAGE_CODES = {"acquisition": 0, "practice": 1, "evaluation": 2, "order": 3, "calibration": 4}
 
 
 def trial_seed(study_seed: int, participant: int, stage: str, index: int) -> int:

@@ -55,7 +55,7 @@ _SECTIONS = {
     "study": {"name", "seed", "description"},
     "participants": {"id", "group", "n", "human", "params", "disagreement", "device", "device_key", "condition_params"},
     "acquisition": {"states"},
-    "conditions": {"name", "controller", "theta", "params", "risk", "intent", "deviation"},
+    "conditions": {"name", "controller", "theta", "params", "risk", "intent", "deviation", "calibrate"},
     "evaluation": {"repetitions", "order", "practice", "time_limit", "intent"},
     "hypotheses": HYPOTHESIS_KEYS,
     "sesoi": set(),     # metric names (checked by parse_plan)
@@ -111,6 +111,9 @@ class Condition:
     intent: str = "as-demonstrated"
     #: the segments a "novel" intent adds to the participant's own (None: NOVEL_DEVIATION)
     deviation: tuple | None = None
+    #: adaptive-risk calibrated on each scripted participant's practice before its trials of this condition
+    #: (:mod:`assistlab.trials.study.calibration`)
+    calibrate: bool = False
 
     def controller_params(self, participant: Participant | None = None) -> dict:
         """The plugin's parameters: ``params``, ``theta`` and ``risk``, and the participant's own for this
@@ -306,6 +309,8 @@ def _with_condition_params(src, plist, participants, entries, conditions) -> lis
             for key in ("theta", "risk"):
                 if key in params and getattr(cond, key) is not None:
                     _fail(src, f"{where}.{name}.{key}", f"{key} is given twice: the condition sets it already")
+            if cond.calibrate and ({"baseline", "alarm_level"} & set(params)):
+                _fail(src, f"{where}.{name}", "the condition calibrates baseline and alarm_level itself (calibrate = true)")
             try:
                 controllers.get(cond.controller, **dict(cond.controller_params(), **params))
             except InputError as exc:
@@ -473,7 +478,17 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "", base=None) -> S
             except InputError as exc:
                 _fail(src, f"{where}.deviation", str(exc).replace("human 'leader': ", ""))
             deviation = tuple(dict(seg) for seg in deviation)
-        cond = Condition(cname, ctrl, theta, dict(params), risk, intent, deviation)
+        calibrate = c.get("calibrate", False)
+        if not isinstance(calibrate, bool):
+            _fail(src, f"{where}.calibrate", f"must be true or false, got {calibrate!r}")
+        if calibrate and ctrl != "adaptive-risk":
+            _fail(src, f"{where}.calibrate", f"calibrates adaptive-risk's disagreement statistic; this condition runs {ctrl!r}")
+        if calibrate and ({"baseline", "alarm_level"} & set(params)):
+            _fail(src, f"{where}.calibrate", "calibrates baseline and alarm_level itself: leave them out of params")
+        if calibrate and any(not q.scripted for q in participants):
+            _fail(src, f"{where}.calibrate", "runs scripted practice trials; an operator's calibration goes into their "
+                  "condition_params (assistlab calibrate prints it)")
+        cond = Condition(cname, ctrl, theta, dict(params), risk, intent, deviation, calibrate)
         try:
             plugin = controllers.get(ctrl, **cond.controller_params())
         except InputError as exc:

@@ -149,3 +149,68 @@ def test_a_calibration_is_added_to_a_running_study_for_a_participant_whose_trial
     path.write_text(_study(tmp_path, s02).read_text().replace("repetitions = 2", "repetitions = 3"))
     assert main(["study", str(path), "--out", str(out), "--record", "none"]) == 2
     assert "made from a different study file" in capsys.readouterr().err
+
+
+CALIBRATED = """
+[[conditions]]
+name = "ar"
+controller = "adaptive-risk"
+calibrate = true
+
+[[conditions]]
+name = "ar-away"
+controller = "adaptive-risk"
+calibrate = true
+intent = "alternative"
+"""
+
+
+def test_a_calibrated_condition_runs_each_participant_s_practice_once_and_its_trials_with_the_result(tmp_path):
+    """calibrate = true: each scripted participant's baseline and alarm level are practice_calibration's on its own
+    model with its seeds (computed here again, independently of the study), in one file per plan that the two
+    conditions differing in intent share, and every evaluation trial of the two runs with them."""
+    from assistlab.models.reference import Reference
+    from assistlab.trials.practice import practice_calibration
+    from assistlab.trials.study.schedule import trial_seed
+
+    path = _study(tmp_path, conditions=CALIBRATED)
+    out = tmp_path / "out"
+    assert main(["study", str(path), "--out", str(out), "--record", "none"]) == 0
+    study = load_study(path)
+    for index, p in enumerate(study.participants):
+        files = sorted((out / "participants" / p.id / "calibration").glob("*.json"))
+        assert len(files) == 1                       # ar and ar-away plan alike: one calibration
+        made = json.loads(files[0].read_text())
+        reference = Reference.load(out / "participants" / p.id / "reference.npz")
+        again = practice_calibration(p.human, reference, {}, human_params=dict(p.params),
+                                     seed=trial_seed(study.seed, index, "calibration", 0))
+        assert (made["baseline"], made["alarm_level"]) == (again.baseline, again.alarm_level)
+        assert made["reference_sha256"] == reference.sha256
+        trials = [r for r in rows(out) if r["participant"] == p.id and r["condition"] in ("ar", "ar-away")
+                  and r["stage"] == "evaluation"]
+        assert len(trials) == 4
+        for row in trials:
+            params = json.loads(str(np.load(out / row["path"] / "trial.npz")["info"]))["controller_params"]
+            assert (params["baseline"], params["alarm_level"]) == (again.baseline, again.alarm_level)
+    # a resumed run reads the files (a file made for another plan is refused, one line)
+    files[0].write_text(files[0].read_text().replace('"seed": ', '"seed": 1'))
+    _drop_trials_of(out, p.id)
+    assert main(["study", str(path), "--out", str(out), "--record", "none"]) == 2
+
+
+def test_calibrate_is_checked(tmp_path):
+    bad = CALIBRATED.replace("calibrate = true\n", 'calibrate = "yes"\n', 1)
+    with pytest.raises(InputError, match=re.escape("conditions[2].calibrate: must be true or false")):
+        load_study(_study(tmp_path, conditions=bad))
+    with pytest.raises(InputError, match=re.escape("conditions[2].calibrate: calibrates adaptive-risk's")):
+        load_study(_study(tmp_path, conditions=CALIBRATED.replace('"adaptive-risk"', '"b"', 1)))
+    with pytest.raises(InputError, match=re.escape("condition calibrates baseline and alarm_level itself")):
+        load_study(_study(tmp_path, '\ncondition_params = { ar = { baseline = 4.0, alarm_level = 9.0 } }',
+                          conditions=CALIBRATED))
+
+
+def test_calibrate_refuses_a_study_with_operators(tmp_path):
+    text = STUDY.replace("[acquisition]", '[[participants]]\nhuman = "operator"\n\n[acquisition]').replace(
+        "[evaluation]", CALIBRATED + "\n[evaluation]")
+    with pytest.raises(InputError, match=re.escape("an operator's calibration goes into their condition_params")):
+        load_study(write(tmp_path, text))
