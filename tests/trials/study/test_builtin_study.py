@@ -68,3 +68,17 @@ def test_reduced_run_answers_the_hypotheses_per_family(tmp_path):
     assert sorted(tested.groups) == ["adaptive", "impedance", "optimal", "physiological"]
     assert "cannot reach p < 0.05 with 4 participants: the exact test needs 7 (Holm over 2)" in md
     assert "## Robustness across groups" in md and "interactive force 0.2 N (declared in the study file" in md
+
+
+def test_risk_set_online_is_the_same_population_with_adaptive_risk_calibrated_and_not():
+    """The second built-in study: risk-sensitivity's 32 participants drawn alike (same seed, same groups), four plans
+    with feed-forward as demonstrated and departing, the calibrated one calibrating, and its hypotheses parsed."""
+    study = load_study(library.path("risk-set-online"))
+    base = load_study(library.path("risk-sensitivity"))
+    assert [(p.id, p.params) for p in study.participants] == [(p.id, p.params) for p in base.participants]
+    names = [c.name for c in study.conditions]
+    assert names == ["b+ff", "b+ff-away", "d75+ff", "d75+ff-away", "ar+ff", "ar+ff-away", "arcal+ff", "arcal+ff-away"]
+    assert all(c.params == {"feedforward": True} for c in study.conditions)
+    assert [c.name for c in study.conditions if c.calibrate] == ["arcal+ff", "arcal+ff-away"]
+    assert {c.intent for c in study.conditions if c.name.endswith("-away")} == {"alternative"}
+    assert [h.name for h in study.plan.hypotheses] == ["H1a", "H1b", "H2a", "H2b"]
