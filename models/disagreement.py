@@ -180,8 +180,11 @@ class Calibration:
         object.__setattr__(self, "alarm_level", float(a))
 
 
-#: s of a practice trial's start left out of a calibration: the smoothing starts at 2 and takes ~3 windows to forget it
-SETTLE = 1.5
+#: windows (time constants) of a practice trial's start left out of a calibration: the smoothing starts at its
+#: baseline and takes about three time constants to forget it (e^-3 = 5 % left)
+SETTLE_WINDOWS = 3.0
+#: s left out at the default window, 0.5 s
+SETTLE = SETTLE_WINDOWS * 0.5
 
 
 def calibrate(statistics, alarm: float = 0.99, *, dt: float = 0.001, settle: float = SETTLE) -> Calibration:

@@ -236,8 +236,9 @@ class Reference:
 
     @cached_property
     def sha256(self) -> str:
-        """A content hash (hex) of what a plan reads: ``dt``, the time grid, the means and the covariances
-        (computed once; what a trial's ``info`` records as ``reference_sha256``)."""
+        """A content hash (hex) of the time-indexed reference: ``dt``, the time grid, the means and the covariances
+        (not the reference by phase or the phase model a plan by phase also reads); computed once, what a trial's
+        ``info`` records as ``reference_sha256``."""
         h = hashlib.sha256(repr(float(self.dt)).encode())
         for a in (self.t, self.mean, self.cov, self.force_mean, self.force_cov):
             h.update(repr(a.shape).encode())

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from assistlab.controllers import get as get_controller
 from assistlab.models.basics.errors import InputError
-from assistlab.models.disagreement import Calibration, calibrate
+from assistlab.models.disagreement import SETTLE_WINDOWS, Calibration, calibrate
 from assistlab.models.plant import DT, discrete_model
 from assistlab.models.reference import Reference
 from assistlab.trials.loop import run_trial
@@ -32,7 +32,7 @@ PRACTICE_SEED = 1000
 
 def practice_calibration(person: str, reference: Reference, controller_params: dict | None = None, *,
                          human_params: dict | None = None, trials: int = 2, rounds: int = 2,
-                         alarm: float = 0.99, seed: int = PRACTICE_SEED) -> Calibration:
+                         alarm: float = 0.99, seed: int = PRACTICE_SEED, time_limit: float | None = None) -> Calibration:
     """The calibration of adaptive-risk's statistic from ``rounds`` rounds of ``trials`` practice trials.
 
     Parameters
@@ -51,6 +51,8 @@ def practice_calibration(person: str, reference: Reference, controller_params: d
         The quantile that becomes the alarm level.
     seed : int
         Round r's trial j runs with seed ``seed + 100 r + j``.
+    time_limit : float, optional
+        s per practice trial (default: the person's duration + 15 s, as :func:`~assistlab.trials.loop.run_trial`).
 
     Returns
     -------
@@ -69,7 +71,8 @@ def practice_calibration(person: str, reference: Reference, controller_params: d
         given = {} if calibration is None else {"baseline": calibration.baseline,
                                                 "alarm_level": calibration.alarm_level}
         ctrl = get_controller("adaptive-risk", **params, **given).plan(A, B, DT, reference)
-        logs = [run_trial(ctrl, human=person, reference=reference, seed=seed + 100 * r + j,
-                          human_params=human_params).log["disagreement"] for j in range(trials)]
-        calibration = calibrate(logs, alarm, dt=DT)
+        logs = [run_trial(ctrl, human=person, reference=reference, seed=seed + 100 * r + j, human_params=human_params,
+                          time_limit=time_limit).log["disagreement"] for j in range(trials)]
+        # each trial's first three windows left out, as assistlab calibrate does
+        calibration = calibrate(logs, alarm, dt=DT, settle=SETTLE_WINDOWS * ctrl.adaptive_.window)
     return calibration

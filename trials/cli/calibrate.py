@@ -22,12 +22,10 @@ import numpy as np
 from assistlab.controllers.adaptive_risk import AdaptiveRisk
 from assistlab.models.basics.errors import InputError
 from assistlab.models.basics.fileio import load_npz
-from assistlab.models.disagreement import calibrate
+from assistlab.models.disagreement import SETTLE_WINDOWS, calibrate
 
 HELP = "calibrate adaptive-risk's disagreement statistic on a person's practice trials (prints its parameters)"
 
-#: the smoothing's start value is forgotten after about this many time constants (``window``)
-SETTLE_WINDOWS = 3.0
 #: adaptive-risk's defaults: what the printed plan leaves out
 _DEFAULTS = {k: v.default for k, v in inspect.signature(AdaptiveRisk.__init__).parameters.items()
              if v.default is not inspect.Parameter.empty}

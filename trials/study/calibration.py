@@ -4,13 +4,14 @@ A condition with ``calibrate = true`` gives each scripted participant the baseli
 level of adaptive-risk's disagreement statistic that
 :func:`assistlab.trials.practice.practice_calibration` finds for it (two rounds of two practice
 trials, the participant as demonstrated, on its own task model, under the condition's plan;
-docs/explanation/phase.md#calibrated-on-the-person).  It is computed where the participant's
-first trial of the condition runs and kept in ``participants/ID/calibration/KEY.json`` (``KEY``: a
-digest of the plan's parameters, so that conditions that differ only in intent share one), which
-every later trial, worker and resumed run reads.  The seeds are a pure function of the study seed
-and the participant (:func:`~assistlab.trials.study.schedule.trial_seed`, stage
-``"calibration"``), so the calibration is the same whichever worker makes it; two workers that make
-it at once write the same file.
+docs/explanation/phase.md#calibrated-on-the-person).  It is made right after the participant's
+acquisition, in the job that fitted its model (:func:`calibrate_participant`, before any of its
+evaluation trials can start), and kept in ``participants/ID/calibration/KEY.json`` (``KEY``: a
+digest of the plan's parameters; conditions that differ only in intent share one), which every
+evaluation trial and resumed run reads.  Where the file is missing at a trial (a run stopped
+between the fit and the practice), the trial makes it.  The seeds are a pure function of the study
+seed and the participant (:func:`~assistlab.trials.study.schedule.trial_seed`, stage
+``"calibration"``), so the file is the same whichever process makes it.
 
 The practice trials are not rows of ``trials.csv``: the file records their seeds, rounds and the
 result.  An adaptive participant practises as its profile starts: its learning across the study's
@@ -50,6 +51,8 @@ def participant_calibration(study: Study, index: int, cond: Condition, reference
     params = cond.controller_params(p)
     path = calibration_path(out, p.id, params)
     seed = trial_seed(study.seed, index, "calibration", 0)
+    # every calibrated condition with this plan, in file order: the same list whichever of them comes first
+    sharing = [c.name for c in study.conditions if c.calibrate and c.controller_params(p) == params]
     if path.exists():
         try:
             made = json.loads(path.read_text())
@@ -59,13 +62,26 @@ def participant_calibration(study: Study, index: int, cond: Condition, reference
             return {"baseline": float(made["baseline"]), "alarm_level": float(made["alarm_level"])}
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise InputError(f"{path}: not this participant's calibration ({exc}); remove it to make it again") from None
-    cal = practice_calibration(p.human, reference, params, human_params=dict(p.params), trials=TRIALS, rounds=ROUNDS,
-                               seed=seed)
+    try:
+        cal = practice_calibration(p.human, reference, params, human_params=dict(p.params), trials=TRIALS,
+                                   rounds=ROUNDS, seed=seed, time_limit=study.time_limit)
+    except InputError as exc:
+        raise InputError(f"{study.source}: {', '.join(sharing)}: calibrating on participant {p.id}'s practice: "
+                         f"{exc}") from None
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, json.dumps({
-        "participant": p.id, "condition": cond.name, "params": params, "reference_sha256": reference.sha256,
+        "participant": p.id, "conditions": sharing, "params": params, "reference_sha256": reference.sha256,
         "seed": seed, "rounds": ROUNDS, "trials": TRIALS,
         "practice_seeds": [seed + 100 * r + j for r in range(ROUNDS) for j in range(TRIALS)],
         "baseline": cal.baseline, "alarm_level": cal.alarm_level, "alarm": cal.alarm, "samples": cal.samples,
     }, indent=2, default=str) + "\n")
     return {"baseline": cal.baseline, "alarm_level": cal.alarm_level}
+
+
+def calibrate_participant(study: Study, index: int, reference: Reference, out) -> None:
+    """Make participant ``index``'s calibration of every calibrated condition (once per plan), if it is scripted."""
+    if not study.participants[index].scripted:
+        return
+    for cond in study.conditions:
+        if cond.calibrate:
+            participant_calibration(study, index, cond, reference, out)

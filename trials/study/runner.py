@@ -42,7 +42,7 @@ from assistlab.trials.humans.adaptive import AdaptiveLearner
 from assistlab.trials.loop import EXTRA_TIME, run_trial
 from assistlab.trials.recording.layout import record_mode
 from assistlab.trials.study import disk
-from assistlab.trials.study.calibration import participant_calibration
+from assistlab.trials.study.calibration import calibrate_participant, participant_calibration
 from assistlab.trials.study.plans import load_reference, one_blas_thread, planned_controller, reference_key
 from assistlab.trials.study.progress import Progress
 from assistlab.trials.study.results import PARAM_COLUMNS, ResultsFile
@@ -334,6 +334,10 @@ def acquire_group(study: Study, indices: list[int], out: str, finished: set[str]
             model = _fit(study, [out_p / run1.path, out_p / run2.path], seed=run2.seed % 2**32)
             model.save(pdir / "model.npz")
             model.reference().save(final_ref)
+    # the calibrated conditions' practice, on each final model, before any evaluation trial can start
+    for i, pdir in zip(indices, pdirs):
+        if any(c.calibrate for c in study.conditions):
+            calibrate_participant(study, i, load_reference(pdir / "reference.npz"), out)
     return rows
 
 
@@ -441,6 +445,8 @@ def _only_new_condition_params(study: Study, out: Path, old: dict) -> bool:
         return False
     before = {p["id"]: p.get("condition_params", {}) for p in old.get("participants", [])}
     changed = [p.id for p in study.participants if before.get(p.id, {}) != p.condition_params]
+    if not changed:          # a change in comments or layout only: the rules of any other change apply
+        return False
     results = out / RESULTS
     started = {r["participant"] for r in ResultsFile(results).rows() if r["stage"] != "acquisition"} \
         if results.exists() else set()
@@ -448,7 +454,7 @@ def _only_new_condition_params(study: Study, out: Path, old: dict) -> bool:
     if ran:
         raise InputError(f"{out}: the study file changes the condition_params of {', '.join(ran)}, whose practice "
                          "or evaluation trials have run; put them back, or use --restart to start over")
-    print(f"{out}: the study file changed in the condition_params of {', '.join(changed) or 'no participant'} "
+    print(f"{out}: the study file changed in the condition_params of {', '.join(changed)} "
           "only, before their trials; keeping every trial", file=sys.stderr)
     return True
 

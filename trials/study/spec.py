@@ -309,8 +309,9 @@ def _with_condition_params(src, plist, participants, entries, conditions) -> lis
             for key in ("theta", "risk"):
                 if key in params and getattr(cond, key) is not None:
                     _fail(src, f"{where}.{name}.{key}", f"{key} is given twice: the condition sets it already")
-            if cond.calibrate and ({"baseline", "alarm_level"} & set(params)):
-                _fail(src, f"{where}.{name}", "the condition calibrates baseline and alarm_level itself (calibrate = true)")
+            if cond.calibrate and ({"baseline", "alarm_level", "alarm"} & set(params)):
+                _fail(src, f"{where}.{name}", "the condition calibrates baseline and alarm_level itself (calibrate = true): "
+                      "leave baseline, alarm_level and alarm out")
             try:
                 controllers.get(cond.controller, **dict(cond.controller_params(), **params))
             except InputError as exc:
@@ -483,8 +484,9 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "", base=None) -> S
             _fail(src, f"{where}.calibrate", f"must be true or false, got {calibrate!r}")
         if calibrate and ctrl != "adaptive-risk":
             _fail(src, f"{where}.calibrate", f"calibrates adaptive-risk's disagreement statistic; this condition runs {ctrl!r}")
-        if calibrate and ({"baseline", "alarm_level"} & set(params)):
-            _fail(src, f"{where}.calibrate", "calibrates baseline and alarm_level itself: leave them out of params")
+        if calibrate and ({"baseline", "alarm_level", "alarm"} & set(params)):
+            _fail(src, f"{where}.calibrate", "calibrates baseline and alarm_level itself (the practice's 0.99 quantile): "
+                  "leave baseline, alarm_level and alarm out of params")
         if calibrate and any(not q.scripted for q in participants):
             _fail(src, f"{where}.calibrate", "runs scripted practice trials; an operator's calibration goes into their "
                   "condition_params (assistlab calibrate prints it)")

@@ -5,7 +5,7 @@ import re
 
 import numpy as np
 import pytest
-from small_study import STUDY, rows, write
+from small_study import STUDY, rows, same_results, write
 
 from assistlab.models import InputError
 from assistlab.trials.cli.main import main
@@ -167,8 +167,9 @@ intent = "alternative"
 
 def test_a_calibrated_condition_runs_each_participant_s_practice_once_and_its_trials_with_the_result(tmp_path):
     """calibrate = true: each scripted participant's baseline and alarm level are practice_calibration's on its own
-    model with its seeds (computed here again, independently of the study), in one file per plan that the two
-    conditions differing in intent share, and every evaluation trial of the two runs with them."""
+    model with its seeds (computed here again, independently of the study), made right after its acquisition
+    (before any of its evaluation trials), in one file per plan that the two conditions differing in intent share,
+    and every evaluation trial of the two runs with them; two workers give the same files and trials."""
     from assistlab.models.reference import Reference
     from assistlab.trials.practice import practice_calibration
     from assistlab.trials.study.schedule import trial_seed
@@ -181,19 +182,31 @@ def test_a_calibrated_condition_runs_each_participant_s_practice_once_and_its_tr
         files = sorted((out / "participants" / p.id / "calibration").glob("*.json"))
         assert len(files) == 1                       # ar and ar-away plan alike: one calibration
         made = json.loads(files[0].read_text())
+        assert made["conditions"] == ["ar", "ar-away"]
         reference = Reference.load(out / "participants" / p.id / "reference.npz")
         again = practice_calibration(p.human, reference, {}, human_params=dict(p.params),
                                      seed=trial_seed(study.seed, index, "calibration", 0))
         assert (made["baseline"], made["alarm_level"]) == (again.baseline, again.alarm_level)
         assert made["reference_sha256"] == reference.sha256
-        trials = [r for r in rows(out) if r["participant"] == p.id and r["condition"] in ("ar", "ar-away")
-                  and r["stage"] == "evaluation"]
-        assert len(trials) == 4
-        for row in trials:
+        trials = [r for r in rows(out) if r["participant"] == p.id and r["stage"] == "evaluation"]
+        assert files[0].stat().st_mtime <= min((out / r["path"] / "trial.npz").stat().st_mtime for r in trials)
+        calibrated = [r for r in trials if r["condition"] in ("ar", "ar-away")]
+        assert len(calibrated) == 4
+        for row in calibrated:
             params = json.loads(str(np.load(out / row["path"] / "trial.npz")["info"]))["controller_params"]
             assert (params["baseline"], params["alarm_level"]) == (again.baseline, again.alarm_level)
-    # a resumed run reads the files (a file made for another plan is refused, one line)
-    files[0].write_text(files[0].read_text().replace('"seed": ', '"seed": 1'))
+    parallel = tmp_path / "parallel"
+    assert main(["study", str(path), "--out", str(parallel), "--record", "none", "--workers", "2"]) == 0
+    same_results(out, parallel)
+    for p in study.participants:
+        [a] = (out / "participants" / p.id / "calibration").glob("*.json")
+        assert (parallel / a.relative_to(out)).read_bytes() == a.read_bytes()
+    # a resumed run reads the files, untouched; one made for another plan or seed is refused, one line
+    _drop_trials_of(out, p.id)
+    before = a.stat().st_mtime_ns
+    assert main(["study", str(path), "--out", str(out), "--record", "none"]) == 0
+    assert a.stat().st_mtime_ns == before
+    a.write_text(a.read_text().replace('"seed": ', '"seed": 1'))
     _drop_trials_of(out, p.id)
     assert main(["study", str(path), "--out", str(out), "--record", "none"]) == 2
 
@@ -207,6 +220,12 @@ def test_calibrate_is_checked(tmp_path):
     with pytest.raises(InputError, match=re.escape("condition calibrates baseline and alarm_level itself")):
         load_study(_study(tmp_path, '\ncondition_params = { ar = { baseline = 4.0, alarm_level = 9.0 } }',
                           conditions=CALIBRATED))
+    with pytest.raises(InputError, match=re.escape("condition calibrates baseline and alarm_level itself")):
+        load_study(_study(tmp_path, '\ncondition_params = { ar = { alarm = 0.95 } }', conditions=CALIBRATED))
+    for given in ("alarm = 0.95", "baseline = 3.0, alarm_level = 6.0"):
+        with pytest.raises(InputError, match=re.escape("conditions[2].calibrate: calibrates baseline and alarm_level")):
+            load_study(_study(tmp_path, conditions=CALIBRATED.replace('calibrate = true\n',
+                                                                      f'calibrate = true\nparams = {{ {given} }}\n', 1)))
 
 
 def test_calibrate_refuses_a_study_with_operators(tmp_path):
