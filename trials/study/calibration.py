@@ -8,8 +8,9 @@ docs/explanation/phase.md#calibrated-on-the-person).  It is made right after the
 acquisition, in the job that fitted its model (:func:`calibrate_participant`, before any of its
 evaluation trials can start), and kept in ``participants/ID/calibration/KEY.json`` (``KEY``: a
 digest of the plan's parameters; conditions that differ only in intent share one), which every
-evaluation trial and resumed run reads.  Where the file is missing at a trial (a run stopped
-between the fit and the practice), the trial makes it.  The seeds are a pure function of the study
+evaluation trial and resumed run reads.  A run stopped between the fit and the practice makes the
+practice when it resumes, in the acquisition's job (:func:`calibrated` counts as part of being
+acquired); a trial that still finds no file makes it itself.  The seeds are a pure function of the study
 seed and the participant (:func:`~assistlab.trials.study.schedule.trial_seed`, stage
 ``"calibration"``), so the file is the same whichever process makes it.
 
@@ -85,3 +86,10 @@ def calibrate_participant(study: Study, index: int, reference: Reference, out) -
     for cond in study.conditions:
         if cond.calibrate:
             participant_calibration(study, index, cond, reference, out)
+
+
+def calibrated(study: Study, index: int, out) -> bool:
+    """Whether participant ``index`` has the file of every calibrated condition (True without one, or for an operator)."""
+    p = study.participants[index]
+    return not p.scripted or all(calibration_path(out, p.id, c.controller_params(p)).exists()
+                                 for c in study.conditions if c.calibrate)

@@ -42,7 +42,7 @@ from assistlab.trials.humans.adaptive import AdaptiveLearner
 from assistlab.trials.loop import EXTRA_TIME, run_trial
 from assistlab.trials.recording.layout import record_mode
 from assistlab.trials.study import disk
-from assistlab.trials.study.calibration import calibrate_participant, participant_calibration
+from assistlab.trials.study.calibration import calibrate_participant, calibrated, participant_calibration
 from assistlab.trials.study.plans import load_reference, one_blas_thread, planned_controller, reference_key
 from assistlab.trials.study.progress import Progress
 from assistlab.trials.study.results import PARAM_COLUMNS, ResultsFile
@@ -649,6 +649,8 @@ def run_study(study: Study, out, *, workers: int = 1, scheduler: str | None = No
 
 
 def _acquired(out: Path, study: Study, index: int, finished: set[str]) -> bool:
+    """Whether participant ``index``'s acquisition is done: both runs, its model and its calibrations (if any)."""
     pdir = participant_dir(out, study.participants[index].id)
     return (all(s.path in finished for s in plan_acquisition(study, index))
-            and (pdir / "model.npz").exists() and (pdir / "reference.npz").exists())
+            and (pdir / "model.npz").exists() and (pdir / "reference.npz").exists()
+            and calibrated(study, index, out))

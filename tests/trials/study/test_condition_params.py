@@ -206,6 +206,12 @@ def test_a_calibrated_condition_runs_each_participant_s_practice_once_and_its_tr
     before = a.stat().st_mtime_ns
     assert main(["study", str(path), "--out", str(out), "--record", "none"]) == 0
     assert a.stat().st_mtime_ns == before
+    # a run stopped between the participant's fit and its practice: the resumed run makes the same file again
+    content = a.read_bytes()
+    a.unlink()
+    _drop_trials_of(out, p.id)
+    assert main(["study", str(path), "--out", str(out), "--record", "none"]) == 0
+    assert a.read_bytes() == content
     a.write_text(a.read_text().replace('"seed": ', '"seed": 1'))
     _drop_trials_of(out, p.id)
     assert main(["study", str(path), "--out", str(out), "--record", "none"]) == 2
