@@ -249,7 +249,8 @@ def false_alarms(ref, quick: bool = False) -> list[Row]:
     held_out = HELD_OUT[:1] if quick else HELD_OUT
     A, B = discrete_model()
     table, worst = [], {}
-    for ff in (False, True):
+    settings = (False,) if quick else (False, True)
+    for ff in settings:
         model_plan = get_controller("adaptive-risk", feedforward=ff).plan(A, B, DT, ref)
         for person in people:
             cells = []
@@ -268,7 +269,7 @@ def false_alarms(ref, quick: bool = False) -> list[Row]:
           "/ departing (the disagreeing segments), model's alarm level and calibrated on two rounds of practice:")
     print(grid(["person", "feed-forward", "model's level", "calibrated"], table))
     return [Row(f"false-alarm rate {ff} feed-forward, {kind} alarm level, worst trial", 100 * worst[ff, kind], "%")
-            for ff in ("without", "with") for kind in ("model", "calibrated")]
+            for ff in ("without", "with")[:len(settings)] for kind in ("model", "calibrated")]
 
 
 def _pareto_rows(points, alarms, people, ff: bool) -> list[Row]:

@@ -165,7 +165,7 @@ intent = "alternative"
 """
 
 
-def test_a_calibrated_condition_runs_each_participant_s_practice_once_and_its_trials_with_the_result(tmp_path):
+def test_a_calibrated_condition_runs_each_participant_s_practice_once_and_its_trials_with_the_result(tmp_path, capsys):
     """calibrate = true: each scripted participant's baseline and alarm level are practice_calibration's on its own
     model with its seeds (computed here again, independently of the study), made right after its acquisition
     (before any of its evaluation trials), in one file per plan that the two conditions differing in intent share,
@@ -174,7 +174,9 @@ def test_a_calibrated_condition_runs_each_participant_s_practice_once_and_its_tr
     from assistlab.trials.practice import practice_calibration
     from assistlab.trials.study.schedule import trial_seed
 
-    path = _study(tmp_path, conditions=CALIBRATED)
+    # one repetition, no practice: the calibration's own practice is what this test runs
+    path = write(tmp_path, _study(tmp_path, conditions=CALIBRATED).read_text()
+                 .replace("repetitions = 2", "repetitions = 1").replace("practice = 1", "practice = 0"))
     out = tmp_path / "out"
     assert main(["study", str(path), "--out", str(out), "--record", "none"]) == 0
     study = load_study(path)
@@ -191,30 +193,33 @@ def test_a_calibrated_condition_runs_each_participant_s_practice_once_and_its_tr
         trials = [r for r in rows(out) if r["participant"] == p.id and r["stage"] == "evaluation"]
         assert files[0].stat().st_mtime <= min((out / r["path"] / "trial.npz").stat().st_mtime for r in trials)
         calibrated = [r for r in trials if r["condition"] in ("ar", "ar-away")]
-        assert len(calibrated) == 4
+        assert len(calibrated) == 2
         for row in calibrated:
             params = json.loads(str(np.load(out / row["path"] / "trial.npz")["info"]))["controller_params"]
             assert (params["baseline"], params["alarm_level"]) == (again.baseline, again.alarm_level)
     parallel = tmp_path / "parallel"
     assert main(["study", str(path), "--out", str(parallel), "--record", "none", "--workers", "2"]) == 0
     same_results(out, parallel)
-    for p in study.participants:
-        [a] = (out / "participants" / p.id / "calibration").glob("*.json")
-        assert (parallel / a.relative_to(out)).read_bytes() == a.read_bytes()
-    # a resumed run reads the files, untouched; one made for another plan or seed is refused, one line
-    _drop_trials_of(out, p.id)
-    before = a.stat().st_mtime_ns
+    files = {p.id: next((out / "participants" / p.id / "calibration").glob("*.json")) for p in study.participants}
+    for f in files.values():
+        assert (parallel / f.relative_to(out)).read_bytes() == f.read_bytes()
+    # resumed after both participants' evaluation was lost: S01's valid file is read, untouched; S02's, removed
+    # as by a run stopped between its fit and its practice, is made again, the same
+    kept, remade = files["S01"], files["S02"]
+    before, content = kept.stat().st_mtime_ns, remade.read_bytes()
+    remade.unlink()
+    for pid in files:
+        _drop_trials_of(out, pid)
     assert main(["study", str(path), "--out", str(out), "--record", "none"]) == 0
-    assert a.stat().st_mtime_ns == before
-    # a run stopped between the participant's fit and its practice: the resumed run makes the same file again
-    content = a.read_bytes()
-    a.unlink()
-    _drop_trials_of(out, p.id)
-    assert main(["study", str(path), "--out", str(out), "--record", "none"]) == 0
-    assert a.read_bytes() == content
+    assert kept.stat().st_mtime_ns == before and remade.read_bytes() == content
+    # a file made for another plan or seed is refused, one line
+    a = kept
+    _drop_trials_of(out, "S01")
     a.write_text(a.read_text().replace('"seed": ', '"seed": 1'))
-    _drop_trials_of(out, p.id)
+    capsys.readouterr()
     assert main(["study", str(path), "--out", str(out), "--record", "none"]) == 2
+    assert "not this participant's calibration (made for another plan, model or seed)" in \
+        capsys.readouterr().err.strip().splitlines()[-1]
 
 
 def test_calibrate_is_checked(tmp_path):
