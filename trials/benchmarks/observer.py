@@ -198,7 +198,7 @@ def pareto(ref, quick: bool = False, figures: Path | None = None) -> list[Row]:
     risks = (-0.5, 0.0, 0.5) if quick else RISKS
     out, panels = [], {}
     for ff in (False, True):
-        points, alarms = pareto_points(ref, ff, people, risks)
+        points, alarms = pareto_points(ref, ff, people, risks, practice=1 if quick else 2)
         panels["with feed-forward" if ff else "without feed-forward"] = points
         out += _pareto_rows(points, alarms, people, ff)
     if figures is not None:
@@ -207,13 +207,14 @@ def pareto(ref, quick: bool = False, figures: Path | None = None) -> list[Row]:
     return out
 
 
-def pareto_points(ref, ff: bool, people=("leader", "typical"), risks=RISKS, seed: int = SEED):
+def pareto_points(ref, ff: bool, people=("leader", "typical"), risks=RISKS, seed: int = SEED, practice: int = 2):
     """adaptive-risk and the fixed ``risks`` on the two costs a risk trades, mean over ``people``.
 
     Returns ``points`` ({label: (interactive force while departing N, human effort while
     agreeing N)}, labels ``"adaptive-risk"`` and the signed risks, ``"+0"`` risk-neutral) and
     ``alarms`` (per person: the share of the trial as demonstrated that adaptive-risk's statistic
-    spends above its alarm level, i.e. its false-alarm rate there).
+    spends above its alarm level, i.e. its false-alarm rate there).  The calibrated point practises
+    ``practice`` rounds of ``practice`` trials (2: the docs' numbers; 1 for ``--quick``).
     """
     A, B = discrete_model()
     plans = {"adaptive-risk": get_controller("adaptive-risk", feedforward=ff).plan(A, B, DT, ref)}
@@ -221,7 +222,7 @@ def pareto_points(ref, ff: bool, people=("leader", "typical"), risks=RISKS, seed
         name = "b" if r == 0 else ("c" if r < 0 else "d")
         plans[f"{r:+g}"] = get_controller(name, feedforward=ff, **({} if r == 0 else {"risk": abs(r)})).plan(A, B, DT, ref)
     # adaptive-risk calibrated on each person's own practice: one plan per person
-    calibrated = [_calibrated_plan(ref, ff, p) for p in people]
+    calibrated = [_calibrated_plan(ref, ff, p, practice) for p in people]
     points, alarms = {}, []
     for label, ctrl in list(plans.items()) + [(CALIBRATED, None)]:
         ctrls = calibrated if ctrl is None else [ctrl] * len(people)
@@ -235,9 +236,9 @@ def pareto_points(ref, ff: bool, people=("leader", "typical"), risks=RISKS, seed
     return points, alarms
 
 
-def _calibrated_plan(ref, ff: bool, person: str):
-    """adaptive-risk planned with the person's calibration (two rounds of two practice trials)."""
-    cal = practice_calibration(person, ref, {"feedforward": ff})
+def _calibrated_plan(ref, ff: bool, person: str, practice: int = 2):
+    """adaptive-risk planned with the person's calibration (``practice`` rounds of ``practice`` practice trials)."""
+    cal = practice_calibration(person, ref, {"feedforward": ff}, trials=practice, rounds=practice)
     A, B = discrete_model()
     return get_controller("adaptive-risk", feedforward=ff, baseline=cal.baseline,
                           alarm_level=cal.alarm_level).plan(A, B, DT, ref)
@@ -254,7 +255,7 @@ def false_alarms(ref, quick: bool = False) -> list[Row]:
         model_plan = get_controller("adaptive-risk", feedforward=ff).plan(A, B, DT, ref)
         for person in people:
             cells = []
-            for ctrl in (model_plan, _calibrated_plan(ref, ff, person)):
+            for ctrl in (model_plan, _calibrated_plan(ref, ff, person, 1 if quick else 2)):
                 agree = [float(np.mean(run_trial(ctrl, human=person, reference=ref, seed=s).log["disagreement"]
                                        > ctrl.alarm_level_)) for s in held_out]
                 depart = float(np.mean(run_trial(ctrl, human=person, reference=ref, seed=held_out[0],

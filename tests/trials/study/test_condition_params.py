@@ -20,9 +20,12 @@ controller = "adaptive-risk"
 
 
 def _study(tmp_path, participants_extra="", conditions=ADAPTIVE, group=""):
+    """The small study with ``conditions`` added, one repetition and no practice (what these tests run is the
+    parameters' way into the trials, not the repetitions)."""
     text = STUDY.replace('params = { stiffness = 450.0, duration = 4.0 }',
                          'params = { stiffness = 450.0, duration = 4.0 }' + participants_extra)
     text = text.replace("[evaluation]", conditions + group + "\n[evaluation]")
+    text = text.replace("repetitions = 2", "repetitions = 1").replace("practice = 1", "practice = 0")
     return write(tmp_path, text)
 
 
@@ -146,7 +149,7 @@ def test_a_calibration_is_added_to_a_running_study_for_a_participant_whose_trial
     assert "changes the condition_params of S01, whose practice or evaluation trials have run" in \
         capsys.readouterr().err.strip().splitlines()[-1]
     # and a change elsewhere in the file is the study file changing, as before
-    path.write_text(_study(tmp_path, s02).read_text().replace("repetitions = 2", "repetitions = 3"))
+    path.write_text(_study(tmp_path, s02).read_text().replace("repetitions = 1", "repetitions = 3"))
     assert main(["study", str(path), "--out", str(out), "--record", "none"]) == 2
     assert "made from a different study file" in capsys.readouterr().err
 
@@ -174,9 +177,7 @@ def test_a_calibrated_condition_runs_each_participant_s_practice_once_and_its_tr
     from assistlab.trials.practice import practice_calibration
     from assistlab.trials.study.schedule import trial_seed
 
-    # one repetition, no practice: the calibration's own practice is what this test runs
-    path = write(tmp_path, _study(tmp_path, conditions=CALIBRATED).read_text()
-                 .replace("repetitions = 2", "repetitions = 1").replace("practice = 1", "practice = 0"))
+    path = _study(tmp_path, conditions=CALIBRATED)
     out = tmp_path / "out"
     assert main(["study", str(path), "--out", str(out), "--record", "none"]) == 0
     study = load_study(path)
