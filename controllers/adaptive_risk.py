@@ -43,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from assistlab.controllers import riccati
+from assistlab.controllers.cache import ContentCache
 from assistlab.controllers.params import positive, resolve, show
 from assistlab.controllers.phase_plan import UPDATE_EVERY
 from assistlab.controllers.plugins import RiccatiController
@@ -57,6 +58,9 @@ MAX_AVERSE = 0.95
 
 #: the default quantile of the time-averaged test at which theta reaches the risk-seeking limit (model's level)
 ALARM = 0.99
+#: the levels' solutions by problem and thetas: a calibration's practice rounds and the calibrated plan solve the
+#: same levels (only the statistic's baseline and alarm level differ); ~16 MB an entry at T = 12,000, arrays read-only
+LEVELS = ContentCache(maxsize=4)
 
 #: the Riccati plugins' parameters this one does not take: theta is set online, the plan indexed by time
 _NOT_TAKEN = {"theta": None, "beta": None, "risk": None, "phase": "time", "arm_stiffness": None, "arm_damping": None,
@@ -175,7 +179,7 @@ class AdaptiveRisk(RiccatiController):
             raise InputError(f"{self.name}: {reference.source} has no finite admissible theta (no force variance?): "
                              "theta would have nothing to follow")
         thetas = level_thetas(bound, ap.averse, ap.seeking, ap.levels)
-        sols = [riccati.solve(problem, th) for th in thetas]
+        sols = LEVELS.get(problem.digest() + thetas.tobytes(), lambda: _solve_levels(problem, thetas))
         T1 = sols[0].K.shape[0]
         self.K_levels_ = np.stack([np.concatenate([s.K, s.K_hold[None]]) for s in sols])
         ff = [s.f if p.feedforward else np.zeros((T1, 2)) for s in sols]
@@ -315,6 +319,16 @@ class AdaptiveRisk(RiccatiController):
         gains = np.stack([r[3] for r in self._log])[u, t, :8].reshape(-1, 2, 4)
         mean = np.stack([r[4] for r in self._log])[u, t]
         return {"ref_mean": mean, "gains": gains, "theta": theta, "disagreement": stat}
+
+
+def _solve_levels(problem, thetas) -> list:
+    """``riccati.solve`` at each theta, its arrays made read-only (the solutions are shared through :data:`LEVELS`)."""
+    sols = [riccati.solve(problem, th) for th in thetas]
+    for sol in sols:
+        for a in (sol.K, sol.f, sol.K_hold, sol.terminal_cost):
+            if isinstance(a, np.ndarray):
+                a.flags.writeable = False
+    return sols
 
 
 def level_thetas(bound: float, averse: float, seeking: float, levels: int) -> np.ndarray:

@@ -243,3 +243,18 @@ def test_a_calibrated_plan_follows_the_person_s_baseline_and_alarm_level(referen
     span = low.thetas_[-1] - low.thetas_[0]
     assert np.min(runs["low"].log["disagreement"][300:]) > 0.02
     np.testing.assert_allclose(np.diff(theta[400:]), span * DT, rtol=1e-9)
+
+
+def test_a_calibration_reuses_the_levels_already_solved_and_they_equal_a_fresh_solve(reference):
+    """The levels do not depend on baseline and alarm_level: a calibrated plan takes the uncalibrated plan's solutions
+    (adaptive_risk.LEVELS), read-only, equal to solving them afresh."""
+    from assistlab.controllers import adaptive_risk
+
+    first = controllers.get("adaptive-risk", levels=5).plan(A, B, DT, reference)
+    second = controllers.get("adaptive-risk", levels=5, baseline=3.0, alarm_level=6.0).plan(A, B, DT, reference)
+    assert second._solution is first._solution and not second._solution.K.flags.writeable
+    adaptive_risk.LEVELS.clear()
+    fresh = controllers.get("adaptive-risk", levels=5, baseline=3.0, alarm_level=6.0).plan(A, B, DT, reference)
+    assert fresh._solution is not first._solution
+    np.testing.assert_array_equal(fresh.K_levels_, second.K_levels_)
+    np.testing.assert_array_equal(fresh.ff_levels_, second.ff_levels_)
