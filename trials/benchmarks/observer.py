@@ -236,9 +236,17 @@ def pareto_points(ref, ff: bool, people=("leader", "typical"), risks=RISKS, seed
     return points, alarms
 
 
+#: calibrations made in this run, by (reference, feed-forward, person, practice): the Pareto and the false-alarm
+#: parts calibrate the same people alike
+_CALIBRATIONS: dict = {}
+
+
 def _calibrated_plan(ref, ff: bool, person: str, practice: int = 2):
     """adaptive-risk planned with the person's calibration (``practice`` rounds of ``practice`` practice trials)."""
-    cal = practice_calibration(person, ref, {"feedforward": ff}, trials=practice, rounds=practice)
+    key = (ref.sha256, ff, person, practice)
+    if key not in _CALIBRATIONS:
+        _CALIBRATIONS[key] = practice_calibration(person, ref, {"feedforward": ff}, trials=practice, rounds=practice)
+    cal = _CALIBRATIONS[key]
     A, B = discrete_model()
     return get_controller("adaptive-risk", feedforward=ff, baseline=cal.baseline,
                           alarm_level=cal.alarm_level).plan(A, B, DT, ref)

@@ -12,7 +12,6 @@ time) and one task model.  Writes nothing.
 from __future__ import annotations
 
 import argparse
-import inspect
 import json
 import math
 from pathlib import Path
@@ -26,9 +25,8 @@ from assistlab.models.disagreement import SETTLE_WINDOWS, calibrate
 
 HELP = "calibrate adaptive-risk's disagreement statistic on a person's practice trials (prints its parameters)"
 
-#: adaptive-risk's defaults: what the printed plan leaves out
-_DEFAULTS = {k: v.default for k, v in inspect.signature(AdaptiveRisk.__init__).parameters.items()
-             if v.default is not inspect.Parameter.empty}
+#: adaptive-risk's defaults, as a trial's info records parameters: what the printed plan leaves out
+_DEFAULTS = AdaptiveRisk().json_params()
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

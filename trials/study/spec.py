@@ -51,6 +51,9 @@ MAX_REPETITIONS = 100
 MAX_PRACTICE = 100
 NAME_MAX = 255            #: bytes of a file name (Linux, macOS)
 
+#: adaptive-risk's parameters a calibrated condition sets itself (``alarm`` has no effect with a calibration)
+CALIBRATED_KEYS = ("baseline", "alarm_level", "alarm")
+
 _SECTIONS = {
     "study": {"name", "seed", "description"},
     "participants": {"id", "group", "n", "human", "params", "disagreement", "device", "device_key", "condition_params"},
@@ -309,7 +312,7 @@ def _with_condition_params(src, plist, participants, entries, conditions) -> lis
             for key in ("theta", "risk"):
                 if key in params and getattr(cond, key) is not None:
                     _fail(src, f"{where}.{name}.{key}", f"{key} is given twice: the condition sets it already")
-            if cond.calibrate and ({"baseline", "alarm_level", "alarm"} & set(params)):
+            if cond.calibrate and (set(CALIBRATED_KEYS) & set(params)):
                 _fail(src, f"{where}.{name}", "the condition calibrates baseline and alarm_level itself (calibrate = true): "
                       "leave baseline, alarm_level and alarm out")
             try:
@@ -484,7 +487,7 @@ def parse_study(doc: dict, src: str = "study", sha256: str = "", base=None) -> S
             _fail(src, f"{where}.calibrate", f"must be true or false, got {calibrate!r}")
         if calibrate and ctrl != "adaptive-risk":
             _fail(src, f"{where}.calibrate", f"calibrates adaptive-risk's disagreement statistic; this condition runs {ctrl!r}")
-        if calibrate and ({"baseline", "alarm_level", "alarm"} & set(params)):
+        if calibrate and (set(CALIBRATED_KEYS) & set(params)):
             _fail(src, f"{where}.calibrate", "calibrates baseline and alarm_level itself (the practice's 0.99 quantile): "
                   "leave baseline, alarm_level and alarm out of params")
         if calibrate and any(not q.scripted for q in participants):
