@@ -9,6 +9,7 @@ import scipy.linalg
 
 from assistlab import controllers
 from assistlab.controllers import weights
+from assistlab.controllers.recursion_axes import axis_blocks, riccati_axes
 from assistlab.controllers.riccati import RiccatiBreakdown, format_bound, guaranteed_theta
 
 A, B = refs.plant()
@@ -234,3 +235,22 @@ def test_general_per_axis_plant_uses_the_general_axis_loop():
     assert fast.solver_ == "axes"
     assert rel_steps(fast.K_, direct.K_) < 1e-9
     assert rel_steps(fast.Pi_, direct.Pi_) < 1e-9
+
+
+def test_axes_equal_the_printed_recursion_with_a_terminal_cost():
+    """Both axes against eq. (12)-(13) with explicit inverses, from a given Pi[T-1] (the 'dare' terminal's path)."""
+    T = 400
+    rng = np.random.default_rng(11)
+    q = np.column_stack([rng.uniform(1e2, 1e3, (T, 2)), rng.uniform(1.0, 5.0, (T, 2))])
+    s = rng.uniform(0.1, 2.0, (T, 2))
+    theta = -20.0                       # w = 1/r + theta s from 100 - 40 to 100 - 2: risk-averse
+    PT = np.diag(q[-1]) * 3.0
+    PT[0, 2] = PT[2, 0] = 0.4
+    A2, B2, R2 = axis_blocks(A, B, np.eye(2) * 1e-2)
+    sol = riccati_axes(A2, B2, R2, q, s, theta, terminal=PT)
+    Q = np.einsum("ti,ij->tij", q, np.eye(4))
+    Su = B @ (s[:, :, None] * np.eye(2)) @ B.T
+    K, Pi, step = literal_recursion(A, B, Q, np.eye(2) * 1e-2, Su, theta, terminal=PT)
+    assert step is None
+    np.testing.assert_allclose(sol.K, K, rtol=1e-9, atol=1e-12 * np.abs(K).max())
+    np.testing.assert_allclose(sol.Pi, Pi, rtol=1e-9, atol=1e-12 * np.abs(Pi).max())

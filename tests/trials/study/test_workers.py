@@ -1,4 +1,8 @@
-"""Parallel studies: spawned workers and a Dask cluster give the results of one process; their options are checked."""
+"""Parallel studies: spawned workers give the results of one process; their options are checked.
+
+A Dask cluster's results: tests/trials/study/test_builtin_study_runs.py (the built-in study, reduced, with an
+adaptive participant whose trials run in order).
+"""
 
 import os
 import signal
@@ -11,8 +15,6 @@ import pytest
 from small_study import STUDY, rows, same_results, write
 
 from assistlab.trials.cli.main import main
-from assistlab.trials.study.runner import run_study
-from assistlab.trials.study.spec import load_study
 
 
 @pytest.mark.slow
@@ -35,16 +37,6 @@ def test_workers_give_identical_results(finished, tmp_path):
         assert pool.executor._mp_context.get_start_method() == "spawn"
     finally:
         pool.close()
-
-
-@pytest.mark.slow
-def test_dask_local_cluster_gives_identical_results(finished, tmp_path):
-    distributed = pytest.importorskip("distributed")
-    study = load_study(Path(finished).parent / "study.toml")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:
-        run_study(study, tmp_path / "out", scheduler=cluster.scheduler_address, record=False, progress=False)
-    same_results(finished, tmp_path / "out")
 
 
 @pytest.mark.slow

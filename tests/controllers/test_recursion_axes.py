@@ -1,0 +1,55 @@
+"""The compiled per-axis pass against the same source run by the interpreter (eq. (12)-(13) as printed:
+tests/controllers/test_riccati.py)."""
+
+import numpy as np
+import pytest
+import reference_builders as refs
+
+from assistlab.controllers.recursion_axes import axis_blocks, axis_pass, compiled_pass, riccati_axes
+from assistlab.controllers.riccati import RiccatiBreakdown
+
+A, B = refs.plant()
+A2, B2, R2 = axis_blocks(A, B, np.eye(2) * 1e-2)
+
+
+def _inputs(T, seed, affine):
+    rng = np.random.default_rng(seed)
+    qp, qv, s = rng.uniform(1e2, 1e4, T), rng.uniform(1.0, 10.0, T), rng.uniform(0.1, 5.0, T)
+    c = rng.normal(0.0, 1e-4, (T - 1, 2)) if affine else np.empty((0, 2))
+    return qp, qv, s, c
+
+
+def _run(fn, T, theta, qp, qv, s, c):
+    outs = np.full((T - 1, 2), np.nan), np.full((T, 3), np.nan), np.full(T - 1, np.nan), np.full((T, 2), np.nan)
+    end = np.array([qp[-1], 0.0, qv[-1]])
+    k = fn(A2[0], B2[0], float(R2[0]), qp, qv, s, theta, c, end, *outs)
+    return k, outs
+
+
+@pytest.mark.parametrize("affine", [False, True])
+@pytest.mark.parametrize("theta", [0.0, -10.0, -100.0, 0.5])
+def test_compiled_pass_is_its_source_bit_for_bit(affine, theta):
+    """numba's machine code and CPython's floats give the same IEEE doubles (no fast-math), breakdown step included."""
+    T = 1500
+    args = _inputs(T, 3, affine)
+    k_fast, fast = _run(compiled_pass(), T, theta, *args)
+    k_slow, slow = _run(axis_pass, T, theta, *args)
+    assert k_fast == k_slow
+    if theta == -100.0:
+        assert 0 < k_fast < T - 2     # breaks down midway: a case where the two could part
+    else:
+        assert k_fast == -1
+    for a, b in zip(fast, slow):
+        np.testing.assert_array_equal(a, b)   # NaN where neither wrote, equal bits elsewhere
+
+
+def test_breakdown_and_a_cost_that_is_not_finite_are_refused():
+    T = 300
+    q = np.ones((T, 4))
+    s = np.ones((T, 2))
+    with pytest.raises(RiccatiBreakdown) as info:
+        riccati_axes(A2, B2, R2, q * 1e4, s, -1e3)
+    assert 0 < info.value.step < T - 2
+    q[5, 0] = np.inf
+    with pytest.raises(RiccatiBreakdown):
+        riccati_axes(A2, B2, R2, q, s, 0.0)
