@@ -46,7 +46,7 @@ import numbers
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import chi2
+from scipy.special import gammaincinv
 
 from assistlab.models.basics.errors import InputError
 
@@ -67,8 +67,13 @@ def effective_updates(period: float, window: float) -> float:
 
 
 def averaged_quantile(p: float, n: float) -> float:
-    """The ``p`` quantile of the mean of ``n`` (real, > 0) independent chi-square(2) variables: ``chi2(2 n) / n``."""
-    return float(chi2.ppf(p, DOF * n)) / n
+    """The ``p`` quantile of the mean of ``n`` (real, > 0) independent chi-square(2) variables: ``chi2(2 n) / n``.
+
+    ``chi2(k)`` is ``2 Gamma(k / 2, 1)``, so its quantile is ``2 P^-1(k / 2, p)`` with ``P^-1`` the inverse of
+    the regularised lower incomplete gamma function (what scipy.stats' ``chi2.ppf`` computes, whose module
+    import costs 0.8 s in every process).
+    """
+    return 2.0 * float(gammaincinv(DOF * n / 2.0, p)) / n
 
 
 class Disagreement:

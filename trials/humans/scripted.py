@@ -328,9 +328,7 @@ class ScriptedHuman:
         a = math.exp(-dt / params.noise_tau)
         y_before = rng.standard_normal((1, 2))     # a stationary draw of y[-1]
         white = rng.standard_normal((n_steps, 2))
-        # unit-variance AR(1): y[k] = a y[k-1] + sqrt(1 - a^2) w[k]
-        from scipy.signal import lfilter  # here, not at the top: scipy.signal takes 0.4 s to import
-        noise = lfilter([math.sqrt(1.0 - a * a)], [1.0, -a], white, axis=0, zi=a * y_before)[0]
+        noise = ar1(white, a, y_before[0])
         self.intended_pos = pos
         # the person's phase in the nominal time of the demonstrations (the default pace, 12 s):
         # at their own ``duration``, warped time tw is where the demonstrations were at tw * 12 / duration
@@ -375,6 +373,35 @@ class ScriptedHuman:
         uy = fy[i] + kh * ey + bh * evy
         return (ux + nx[i] * (s0 + c * abs(ux)),
                 uy + ny[i] * (s0 + c * abs(uy)))
+
+
+def ar1(white: np.ndarray, a: float, y_before: np.ndarray) -> np.ndarray:
+    """Unit-variance AR(1) noise ``y[k] = a y[k-1] + sqrt(1 - a^2) w[k]``, each column from its own ``y[-1]``.
+
+    Parameters
+    ----------
+    white : ndarray, shape (n, m)
+        Unit-variance white noise ``w``.
+    a : float
+        The pole, ``exp(-dt / tau)`` in [0, 1).
+    y_before : ndarray, shape (m,)
+        ``y[-1]`` (a stationary draw: unit variance).
+
+    Returns
+    -------
+    ndarray, shape (n, m)
+        The same doubles as ``scipy.signal.lfilter([sqrt(1 - a^2)], [1, -a], white, axis=0,
+        zi=a * y_before)`` (tested), without importing scipy.signal (1 s, with scipy.stats).
+    """
+    g = math.sqrt(1.0 - a * a)
+    out = np.empty_like(white, dtype=float)
+    for c in range(white.shape[1]):
+        y = float(y_before[c])
+        col = white[:, c].tolist()
+        for k, w in enumerate(col):
+            y = col[k] = g * w + a * y
+        out[:, c] = col
+    return out
 
 
 def make_human(profile: str, track: Track, n_steps: int, seed, dt: float = DT, **overrides) -> ScriptedHuman:

@@ -18,7 +18,6 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import ctypes.util
-import importlib
 import multiprocessing
 import os
 import signal
@@ -27,6 +26,7 @@ import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
+from assistlab.controllers.recursion_axes import compiled_pass
 from assistlab.models.basics.errors import InputError
 
 PR_SET_PDEATHSIG = 1     #: <linux/prctl.h>
@@ -92,11 +92,6 @@ def _sigint_blocked():
         signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
-#: modules the trials import lazily (scipy.signal: assistlab.trials.humans.scripted, to keep the
-#: command line quick); a forking pool imports them before it forks, so that no worker imports them again
-WORKER_IMPORTS = ("scipy.signal",)
-
-
 def start_method() -> str:
     """How local workers start: ``fork`` on Linux while this process has not imported rerun, else ``spawn``.
 
@@ -130,8 +125,8 @@ class WorkerPool:
         elif workers > 1:
             method = start_method()
             if method == "fork":
-                for name in WORKER_IMPORTS:   # once here rather than in every worker
-                    importlib.import_module(name)
+                # the compiled Riccati pass, loaded once here (numba's import and cache, ~0.4 s) rather than in every worker
+                compiled_pass()
             self.executor = ProcessPoolExecutor(max_workers=workers, initializer=_start_worker,
                                                 initargs=(os.getpid(),), mp_context=multiprocessing.get_context(method))
         #: how many trials run side by side (a Dask cluster's workers when it connected, at least 1)
