@@ -14,6 +14,7 @@ to :func:`~assistlab.controllers.recursion.riccati_direct` to rounding (``assist
 from __future__ import annotations
 
 import functools
+import warnings
 
 import numpy as np
 
@@ -130,7 +131,16 @@ def compiled_pass():
     """
     import numba  # a third-party library, not a project module (docs/development/architecture.md)
 
-    return numba.njit(cache=True, nogil=True)(axis_pass)
+    try:
+        return numba.njit(cache=True, nogil=True)(axis_pass)
+    except RuntimeError as exc:
+        # numba found no writable cache directory (a read-only installation and home); the same machine code,
+        # compiled in this process (~1 s) instead of loaded
+        if "no locator available" not in str(exc):
+            raise
+        warnings.warn("numba has no writable cache directory for the compiled Riccati pass (set NUMBA_CACHE_DIR): "
+                      "it is compiled again in every process (~1 s)", RuntimeWarning, stacklevel=2)
+        return numba.njit(nogil=True)(axis_pass)
 
 
 def riccati_axes(A2, b2, r, q, s=None, theta: float = 0.0, c=None, terminal=None) -> RiccatiSolution:

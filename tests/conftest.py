@@ -9,8 +9,12 @@ unique basenames; pytest says so loudly if two collide.
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import glob
+import json
 import os
+import subprocess
 from pathlib import Path
 
 import installed_wheel
@@ -22,6 +26,23 @@ os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 
+def run_folder(tmp_path_factory) -> Path:
+    """The folder all workers of this run share (pytest-xdist's lie side by side in it)."""
+    root = tmp_path_factory.getbasetemp()
+    return root.parent if os.environ.get("PYTEST_XDIST_WORKER") else root
+
+
+@contextlib.contextmanager
+def run_lock(tmp_path_factory, name: str):
+    """An exclusive lock named ``name`` across the run's workers (a file lock in :func:`run_folder`)."""
+    with open(run_folder(tmp_path_factory) / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
 @pytest.fixture
 def viewer_port(tmp_path_factory):
     """Hold the Rerun viewer's port 9876 for this test, across the parallel run's workers.
@@ -30,15 +51,8 @@ def viewer_port(tmp_path_factory):
     depends on what listens on 9876 (a viewer started there, ``--live`` refused without one)
     take this lock on a file that all workers of the run share, so they never overlap.
     """
-    import fcntl
-
-    root = tmp_path_factory.getbasetemp()
-    if os.environ.get("PYTEST_XDIST_WORKER"):
-        root = root.parent              # the workers' folders lie side by side in the run's folder
-    with open(root / "viewer-port.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
+    with run_lock(tmp_path_factory, "viewer-port"):
         yield
-        fcntl.flock(lock, fcntl.LOCK_UN)
 
 
 def vulkan_drivers() -> list[str]:
@@ -76,12 +90,31 @@ def graphics_adapter() -> list[str]:
 
 @pytest.fixture(scope="session")
 def installed(tmp_path_factory):
-    """(wheel, python, assistlab script) of a fresh venv holding the wheel built from this checkout alone."""
-    return installed_wheel.install(tmp_path_factory.mktemp("wheel"))
+    """(wheel, python, assistlab script) of a fresh venv holding the wheel built from this checkout alone.
+
+    Built once per run, whichever worker asks first (the others wait on the lock and read its paths).
+    """
+    folder = run_folder(tmp_path_factory) / "wheel"
+    with run_lock(tmp_path_factory, "wheel"):
+        done = folder / "installed.json"
+        if not done.exists():
+            folder.mkdir()
+            done.write_text(json.dumps([str(p) for p in installed_wheel.install(folder)]))
+        return tuple(Path(p) for p in json.loads(done.read_text()))
 
 
 @pytest.fixture(scope="session")
 def installed_demo(installed, tmp_path_factory):
-    """(completed process, output folder) of the installed script's ``assistlab demo``, run once from a
-    shadowing analysis folder: the packaging test checks that it ran, the demo's tests what it wrote."""
-    return installed_wheel.run_demo(installed[2], tmp_path_factory.mktemp("analysis", numbered=False))
+    """(completed process, output folder) of the installed script's ``assistlab demo``, run once per run from
+    a shadowing analysis folder: the packaging test checks that it ran, the demo's tests what it wrote."""
+    folder = run_folder(tmp_path_factory) / "analysis"
+    with run_lock(tmp_path_factory, "demo"):
+        done = folder / "demo-process.json"
+        if not done.exists():
+            folder.mkdir()
+            proc, _ = installed_wheel.run_demo(installed[2], folder)
+            done.write_text(json.dumps({"args": proc.args, "returncode": proc.returncode, "stdout": proc.stdout,
+                                        "stderr": proc.stderr}))
+        rec = json.loads(done.read_text())
+        proc = subprocess.CompletedProcess(rec["args"], rec["returncode"], rec["stdout"], rec["stderr"])
+        return proc, folder / "demo-out"

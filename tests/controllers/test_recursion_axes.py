@@ -1,10 +1,17 @@
 """The compiled per-axis pass against the same source run by the interpreter (eq. (12)-(13) as printed:
 tests/controllers/test_riccati.py)."""
 
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 import reference_builders as refs
 
+from assistlab.controllers import recursion_axes
 from assistlab.controllers.recursion_axes import axis_blocks, axis_pass, compiled_pass, riccati_axes
 from assistlab.controllers.riccati import RiccatiBreakdown
 
@@ -53,3 +60,33 @@ def test_breakdown_and_a_cost_that_is_not_finite_are_refused():
     q[5, 0] = np.inf
     with pytest.raises(RiccatiBreakdown):
         riccati_axes(A2, B2, R2, q, s, 0.0)
+
+
+def _can_mount_read_only() -> bool:
+    probe = subprocess.run(["unshare", "-m", "--propagation", "private", "true"], capture_output=True)
+    return probe.returncode == 0
+
+
+@pytest.mark.skipif(shutil.which("unshare") is None or os.geteuid() != 0 or not _can_mount_read_only(),
+                    reason="needs a private mount namespace (root) to make the installation read-only")
+def test_a_read_only_installation_and_home_compile_in_process_with_one_warning(tmp_path):
+    """No writable cache directory anywhere (numba refuses to cache there): the same numbers, and it says why it is slower."""
+    package = Path(recursion_axes.__file__).parent
+    home = tmp_path / "home"
+    home.mkdir()
+    code = ("import numpy as np; from assistlab.controllers.recursion_axes import riccati_axes; "
+            "T = 200; q = np.ones((T, 4)); s = np.ones((T, 2)); A2 = np.array([np.eye(2)] * 2); "
+            "b2 = np.full((2, 2), 1e-3); print(repr(float(riccati_axes(A2, b2, np.ones(2), q, s, 0.1).K.sum())))")
+    script = (f"mount --bind {package} {package} && mount -o remount,bind,ro {package} && "
+              f"mount --bind {home} {home} && mount -o remount,bind,ro {home} && "
+              f"exec {sys.executable} -c '{code}'")
+    env = {**os.environ, "HOME": str(home), "XDG_CACHE_HOME": str(home / ".cache")}
+    env.pop("NUMBA_CACHE_DIR", None)
+    proc = subprocess.run(["unshare", "-m", "--propagation", "private", "sh", "-c", script], env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "numba has no writable cache directory for the compiled Riccati pass (set NUMBA_CACHE_DIR)" in proc.stderr
+    T = 200
+    expected = riccati_axes(np.array([np.eye(2)] * 2), np.full((2, 2), 1e-3), np.ones(2), np.ones((T, 4)),
+                            np.ones((T, 2)), 0.1).K.sum()
+    assert float(proc.stdout) == expected
