@@ -1,4 +1,4 @@
-"""A study's analysis plan: its ``[[hypotheses]]`` and ``[sesoi]`` (docs/reference/study-file.md).
+"""A study's analysis plan: its ``[[hypotheses]]``, ``[sesoi]`` and ``[pareto]`` (docs/reference/study-file.md).
 
 The plan is part of the study file, fixed before anything runs, and travels with the
 study's output in ``manifest.json`` (:meth:`AnalysisPlan.to_json`), so that
@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 from assistlab import controllers
 from assistlab.models.basics.errors import InputError
+from assistlab.trials.analysis.pareto import Pareto, parse_pareto
 from assistlab.trials.metrics import NAMES as METRIC_NAMES
 
 #: ``A`` below ``B`` (``lower``) or above it (``higher``)
@@ -61,10 +62,12 @@ class Sesoi:
 
 @dataclass(frozen=True)
 class AnalysisPlan:
-    """The hypotheses and the per-metric SESOI of a study (the metrics not named: :data:`DEFAULT_FRACTION`)."""
+    """The hypotheses and the per-metric SESOI of a study (the metrics not named: :data:`DEFAULT_FRACTION`),
+    and the two costs its plans are compared on (:mod:`assistlab.trials.analysis.pareto`; None: none)."""
 
     hypotheses: tuple[Hypothesis, ...] = ()
     sesoi: dict = field(default_factory=dict)
+    pareto: Pareto | None = None
 
     def families(self) -> dict[str, list[Hypothesis]]:
         """family -> its hypotheses, both in file order."""
@@ -80,7 +83,8 @@ class AnalysisPlan:
         """Plain data for the manifest (:meth:`from_json` reads it back)."""
         return {"hypotheses": [{"name": h.name, "metric": h.metric, "a": h.a, "b": h.b, "direction": h.direction,
                                 "family": h.family, "statement": h.statement} for h in self.hypotheses],
-                "sesoi": {m: ({"relative": s.value} if s.relative else s.value) for m, s in self.sesoi.items()}}
+                "sesoi": {m: ({"relative": s.value} if s.relative else s.value) for m, s in self.sesoi.items()},
+                **({"pareto": self.pareto.to_json()} if self.pareto is not None else {})}
 
     @classmethod
     def from_json(cls, data: dict, src: str = "manifest.json") -> AnalysisPlan:
@@ -88,9 +92,10 @@ class AnalysisPlan:
         try:
             hyps = tuple(Hypothesis(**h) for h in data.get("hypotheses", []))
             sesoi = {m: _sesoi(src, f"sesoi.{m}", v) for m, v in data.get("sesoi", {}).items()}
-        except (TypeError, AttributeError) as exc:
+            pareto = Pareto.from_json(data["pareto"]) if "pareto" in data else None
+        except (TypeError, AttributeError, KeyError) as exc:
             raise InputError(f"{src}: analysis plan: malformed ({exc})") from None
-        return cls(hyps, sesoi)
+        return cls(hyps, sesoi, pareto)
 
 
 def _fail(src, key, message):
@@ -146,7 +151,7 @@ def _sesoi(src, key, value) -> Sesoi:
 
 
 def parse_plan(src: str, doc: dict, conditions) -> AnalysisPlan:
-    """The ``[[hypotheses]]`` and ``[sesoi]`` of a parsed study file, against its ``conditions``.
+    """The ``[[hypotheses]]``, ``[sesoi]`` and ``[pareto]`` of a parsed study file, against its ``conditions``.
 
     Raises
     ------
@@ -187,4 +192,5 @@ def parse_plan(src: str, doc: dict, conditions) -> AnalysisPlan:
     if not isinstance(table, dict):
         _fail(src, "sesoi", "must be a table: metric = number or { relative = FRACTION }")
     sesoi = {_choice(src, f"sesoi.{m}", m, METRICS, "metric"): _sesoi(src, f"sesoi.{m}", v) for m, v in table.items()}
-    return AnalysisPlan(tuple(hyps), sesoi)
+    pareto = parse_pareto(src, doc["pareto"], conditions) if "pareto" in doc else None
+    return AnalysisPlan(tuple(hyps), sesoi, pareto)

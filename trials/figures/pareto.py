@@ -1,4 +1,6 @@
-"""adaptive-risk against fixed risks: the two costs a risk trades, one panel per feed-forward setting.
+"""Pareto figures: adaptive-risk against fixed risks (the observer benchmark), and a study's plans (the report).
+
+:func:`pareto_figure`: the two costs a risk trades, one panel per feed-forward setting.
 
 Each fixed risk (a signed fraction of the admissible bound, negative risk-averse) is a point of
 (interactive force while the person departs, human effort while they agree); the points join in
@@ -69,4 +71,35 @@ def pareto_figure(panels: dict[str, dict[str, tuple[float, float]]], people: str
     fig.suptitle("adaptive-risk against fixed risks (fractions of the admissible bound)"
                  + (f"; mean over {people}" if people else ""), fontsize=10)
     fig.subplots_adjust(left=0.08, right=0.98, bottom=0.13, top=0.86, wspace=0.28)
+    return fig
+
+
+def plans_figure(points: dict[str, tuple[float, float, float, float]], xlabel: str, ylabel: str,
+                 title: str = "") -> Figure:
+    """A study's plans on two costs: ``points`` label -> ``(x, x half-width, y, y half-width)`` (display units).
+
+    Error bars are the half-widths given (none where one is NaN; ``title`` says what they are); the plans on the front
+    (:func:`front`) are filled and joined in order of x, the dominated ones hollow.
+    """
+    fig = Figure(figsize=(8.0, 5.6))
+    ax = fig.add_subplot(1, 1, 1)
+    on_front = front({k: (p[0], p[2]) for k, p in points.items()})
+    line = sorted((points[k][0], points[k][2]) for k in on_front)
+    ax.plot([p[0] for p in line], [p[1] for p in line], "-", color="#9e9e9e", lw=1, zorder=1)
+    by_x = sorted(points, key=lambda k: points[k][0])
+    for label, (x, hx, y, hy) in points.items():
+        filled = label in on_front
+        ax.errorbar([x], [y], xerr=None if hx != hx else [hx], yerr=None if hy != hy else [hy], fmt="o", ms=6,
+                    color="#1f77b4", mfc="#1f77b4" if filled else "white", elinewidth=0.8, capsize=2, zorder=3)
+        # neighbours in x take turns above and below, so that close plans' labels do not overlap
+        above = by_x.index(label) % 2 == 0
+        ax.annotate(label, (x, y), textcoords="offset points", xytext=(5, 5 if above else -11), fontsize=8)
+    ax.scatter([], [], s=36, color="#1f77b4", label="on the front")
+    ax.scatter([], [], s=36, color="white", edgecolor="#1f77b4", label="dominated")
+    ax.margins(x=0.15, y=0.1)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.legend(fontsize=8, loc="upper right")
+    ax.set_title(title or "plans on two costs", fontsize=9)
+    fig.subplots_adjust(left=0.1, right=0.97, bottom=0.1, top=0.92)
     return fig

@@ -13,11 +13,13 @@
    groups, each verdict per group (the robustness table);
 3. per metric the mixed model (:mod:`assistlab.trials.analysis.mixed_model`) and, per
    intent, Friedman's test (all pairs in ``statistics.csv``);
-4. the operator questionnaires, where there are any (``questionnaires.csv``).
+4. the operator questionnaires, where there are any (``questionnaires.csv``);
+5. with a ``[pareto]`` in the study file, its plans on the two costs, the front and each
+   domination's paired differences (:mod:`assistlab.trials.analysis.pareto`; ``pareto.png``).
 
 ``hypotheses.csv`` and ``statistics.csv`` hold the numbers in SI units.  Figures
 (:mod:`assistlab.trials.analysis.report_figures`): ``paired.png``, ``intervals.png``,
-``hypotheses.png`` and Fig. 7 per participant.
+``hypotheses.png``, ``pareto.png`` (with a ``[pareto]``) and Fig. 7 per participant.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ from assistlab.models.basics.fileio import atomic_write_text
 from assistlab.models.plant import discrete_model
 from assistlab.models.reference import Reference
 from assistlab.trials.analysis import hypothesis_tests as ht
+from assistlab.trials.analysis import pareto
 from assistlab.trials.analysis import statistics as st
 from assistlab.trials.analysis.hypotheses import AnalysisPlan
 from assistlab.trials.analysis.report_figures import condition_order, draw
@@ -49,6 +52,8 @@ from assistlab.trials.analysis.report_inference import (
     models_markdown,
 )
 from assistlab.trials.figures import fig7
+from assistlab.trials.figures.output import save_png
+from assistlab.trials.figures.pareto import plans_figure
 from assistlab.trials.study.questionnaires import HELPFULNESS, TLX, read_questionnaires
 from assistlab.trials.study.results import read_rows
 from assistlab.trials.study.spec import load_study
@@ -198,6 +203,22 @@ def questionnaires_markdown(path: Path) -> str:
     return "\n".join(md) + "\n"
 
 
+def pareto_png(path: Path, spec: pareto.Pareto, pts: dict) -> Path:
+    """``pareto.png``: the plans of ``[pareto]`` on its two costs, in the report's display units."""
+    def label(axis):
+        title, unit = REPORT_METRICS.get(axis.metric, (axis.metric.replace("_", " "), ""))
+        return f"{title}{f' ({unit})' if unit else ''}, intent {axis.intent}"
+
+    sx, sy = SCALE.get(spec.x.metric, 1.0), SCALE.get(spec.y.metric, 1.0)
+    # the bars: the paired difference from the first plan, where the participants' own spread cancels
+    xy = {k: (p.x * sx, p.x_paired * sx, p.y * sy, p.y_paired * sy) for k, p in pts.items()}
+    n = max((p.n for p in pts.values()), default=0)
+    first = next(iter(pts), "")
+    return save_png(plans_figure(xy, label(spec.x), label(spec.y),
+                                 f"mean over {n} participants; bars: 95 % interval of the paired difference from "
+                                 f"{first}"), path)
+
+
 def fig7_participants(rows: list[dict]) -> list[str]:
     """Who gets a Fig. 7: every participant written out by id, and the first member of each population group."""
     first: dict = {}
@@ -248,8 +269,14 @@ def report(out, *, figures: bool = True, echo=print, study_file=None) -> dict:
                      "tests a study file's)") + ".\n")
     else:
         hyp_md = hypotheses_markdown(tested, scripted, source)
+    pareto_md, pts = "", {}
+    if plan.pareto is not None:
+        pts = pareto.points(rows, plan.pareto)
+        pareto_md = pareto.markdown(plan.pareto, pts, pareto.dominations(rows, plan.pareto, pts), SCALE,
+                                    {k: unit for k, (_, unit) in REPORT_METRICS.items()})
     atomic_write_text(out / "report.csv", csv)
-    atomic_write_text(out / "report.md", md + hyp_md + model_md + questionnaires_markdown(out / "questionnaires.csv"))
+    atomic_write_text(out / "report.md", md + hyp_md + model_md + questionnaires_markdown(out / "questionnaires.csv")
+                      + pareto_md)
     echo(text)
     for c in tested.of(ht.POOLED):
         echo(f"{c.hypothesis.name}: {c.verdict} ({c.reason})")
@@ -263,6 +290,8 @@ def report(out, *, figures: bool = True, echo=print, study_file=None) -> dict:
     if figures:
         sesoi = {m: st.sesoi(plan.sesoi_of(m), rows, m)[0] for m in REPORT_METRICS}
         written += draw(out, rows, tested, REPORT_METRICS, SCALE, sesoi)
+        if pts:
+            written.append(pareto_png(out / "pareto.png", plan.pareto, pts))
         for pid, reference in references.items():
             written.append(participant_fig7(out, pid, out / f"fig7-{pid}.png", reference))
     return {"summary": summary, "written": written, "hypotheses": tested, "models": models}

@@ -62,6 +62,7 @@ _SECTIONS = {
     "evaluation": {"repetitions", "order", "practice", "time_limit", "intent"},
     "hypotheses": HYPOTHESIS_KEYS,
     "sesoi": set(),     # metric names (checked by parse_plan)
+    "pareto": set(),    # checked by parse_plan
     "session": set(),   # checked by assistlab.trials.study.flow.parse_session
 }
 #: an operator's id is a pseudonym: a code of letters and digits such as P01, never a name

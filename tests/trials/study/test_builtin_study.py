@@ -71,13 +71,16 @@ def test_reduced_run_answers_the_hypotheses_per_family(tmp_path):
 
 
 def test_risk_set_online_is_the_same_population_with_adaptive_risk_calibrated_and_not():
-    """The second built-in study: risk-sensitivity's 32 participants drawn alike (same seed, same groups), four plans
-    with feed-forward as demonstrated and departing, the calibrated one calibrating, and its hypotheses parsed."""
+    """The second built-in study: risk-sensitivity's 32 participants drawn alike (same seed, same groups), nine plans
+    with feed-forward as demonstrated and departing (b, c and d at three risks, adaptive-risk calibrated and not) on
+    its Pareto front, the calibrated one calibrating, and its hypotheses parsed."""
     study = load_study(library.path("risk-set-online"))
     base = load_study(library.path("risk-sensitivity"))
     assert [(p.id, p.params) for p in study.participants] == [(p.id, p.params) for p in base.participants]
     names = [c.name for c in study.conditions]
-    assert names == ["b+ff", "b+ff-away", "d75+ff", "d75+ff-away", "ar+ff", "ar+ff-away", "arcal+ff", "arcal+ff-away"]
+    plans = ["b+ff", "c25+ff", "c50+ff", "c75+ff", "d25+ff", "d50+ff", "d75+ff", "ar+ff", "arcal+ff"]
+    assert names == [n for p in plans for n in (p, p.replace("+ff", "+ff-away"))]
+    assert [label for label, _, _ in study.plan.pareto.plans] == plans
     assert all(c.params == {"feedforward": True} for c in study.conditions)
     assert [c.name for c in study.conditions if c.calibrate] == ["arcal+ff", "arcal+ff-away"]
     assert {c.intent for c in study.conditions if c.name.endswith("-away")} == {"alternative"}

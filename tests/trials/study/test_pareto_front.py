@@ -1,0 +1,108 @@
+"""[pareto] in the study file: plans (conditions that differ only in intent) on two costs, their front and dominations."""
+
+import copy
+import shutil
+
+import numpy as np
+import pytest
+from scipy import stats
+from small_study import STUDY, rows, write
+
+from assistlab.models.basics.errors import InputError
+from assistlab.trials.analysis import pareto
+from assistlab.trials.analysis.hypotheses import AnalysisPlan
+from assistlab.trials.cli.main import main
+from assistlab.trials.study.spec import parse_study
+
+DOC = {
+    "study": {"name": "p", "seed": 1},
+    "participants": [{"id": "P1", "human": "leader"}],
+    "conditions": [{"name": "b", "controller": "b"}, {"name": "b-away", "controller": "b", "intent": "alternative"},
+                   {"name": "c", "controller": "c", "risk": 0.5},
+                   {"name": "c-away", "controller": "c", "risk": 0.5, "intent": "alternative"},
+                   {"name": "c25", "controller": "c", "risk": 0.25},      # no condition of the other intent
+                   {"name": "d-away", "controller": "d", "intent": "alternative"}],
+    "pareto": {"x": {"metric": "interactive_force", "intent": "alternative"},
+               "y": {"metric": "human_effort_mean", "intent": "as-demonstrated"}},
+}
+
+
+def test_plans_are_the_conditions_that_differ_only_in_intent_and_travel_with_the_manifest():
+    plan = parse_study(DOC, "s.toml").plan
+    assert plan.pareto.plans == (("b", "b-away", "b"), ("c", "c-away", "c"))
+    assert AnalysisPlan.from_json(plan.to_json()) == plan
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"z": 1}, "s.toml: pareto.z: unknown key"),
+    ({"x": "interactive_force"}, "s.toml: pareto.x: must be { metric = ..., intent = ... }"),
+    ({"x": {"metric": "force", "intent": "alternative"}}, "s.toml: pareto.x.metric: unknown metric 'force'"),
+    ({"y": {"metric": "human_effort_mean", "intent": "novel"}},
+     "s.toml: pareto.y.intent: no condition has intent 'novel' (they have: as-demonstrated, alternative)"),
+])
+def test_a_malformed_pareto_is_one_line_naming_the_key(change, message):
+    doc = copy.deepcopy(DOC)
+    doc["pareto"].update(change)
+    with pytest.raises(InputError) as info:
+        parse_study(doc, "s.toml")
+    assert str(info.value).startswith(message) and "\n" not in str(info.value)
+
+
+def test_a_front_needs_two_plans():
+    doc = copy.deepcopy(DOC)
+    doc["conditions"] = [c for c in doc["conditions"] if not c["name"].startswith("c")]
+    with pytest.raises(InputError, match=r"s.toml: pareto: 1 plan\(s\) have a condition of intent 'alternative' "
+                                         r"and one of 'as-demonstrated'"):
+        parse_study(doc, "s.toml")
+
+
+def _rows(table):
+    """Evaluation rows from {(participant, condition): [(interactive_force, human_effort_mean), ...]}."""
+    return [{"stage": "evaluation", "participant": p, "condition": c, "interactive_force": f, "human_effort_mean": e}
+            for (p, c), reps in table.items() for f, e in reps]
+
+
+def test_points_fronts_and_dominations_against_a_recomputation():
+    spec = parse_study(DOC, "s.toml").plan.pareto
+    rng = np.random.default_rng(3)
+    table = {}
+    for p in ("P1", "P2", "P3", "P4"):
+        for cond, (f, e) in {"b-away": (1.0, 0.0), "b": (0.0, 3.0), "c-away": (0.7, 0.0), "c": (0.0, 2.6)}.items():
+            table[(p, cond)] = [(f + rng.normal(0, 0.05), e + rng.normal(0, 0.05)) for _ in range(2)]
+    table[("P4", "c")].append((np.nan, np.nan))          # a NaN repetition is left out
+    rows_ = _rows(table)
+    pts = pareto.points(rows_, spec)
+
+    def per(cond, i):
+        return np.array([np.nanmean([r[i] for r in table[(p, cond)]]) for p in ("P1", "P2", "P3", "P4")])
+
+    t = stats.t.ppf(0.975, 3)
+    for label, cx, cy in spec.plans:
+        x, y = per(cx, 0), per(cy, 1)
+        assert pts[label].x == pytest.approx(x.mean()) and pts[label].y == pytest.approx(y.mean())
+        assert pts[label].x_half == pytest.approx(t * x.std(ddof=1) / 2) and pts[label].n == 4
+    (d,) = pareto.dominations(rows_, spec, pts)          # c is lower on both: it dominates b, nothing else
+    assert (d.label, d.by, d.n) == ("b", "c", 4)
+    diff = per("b-away", 0) - per("c-away", 0)
+    assert d.dx == pytest.approx(diff.mean()) and d.dx_half == pytest.approx(t * diff.std(ddof=1) / 2)
+    md = pareto.markdown(spec, pts, [d], {}, {"interactive_force": "N", "human_effort_mean": "N"})
+    assert "| b | 4 |" in md and "| no | c (x " in md and "| c | 4 |" in md and "| yes |  |" in md
+
+
+@pytest.mark.slow
+def test_the_report_draws_the_front_of_a_finished_study(finished, tmp_path):
+    """The small study's two plans (b and c, as demonstrated on both axes) through assistlab report --study."""
+    out = tmp_path / "out"
+    shutil.copytree(finished, out)
+    study = write(tmp_path, STUDY + '\n[pareto]\nx = { metric = "interactive_force", intent = "as-demonstrated" }\n'
+                  'y = { metric = "human_effort_mean", intent = "as-demonstrated" }\n')
+    assert main(["report", str(out), "--study", str(study)]) == 0
+    md = (out / "report.md").read_text()
+    assert "## Pareto front" in md
+    ev = [r for r in rows(out) if r["stage"] == "evaluation"]
+    means = {c: np.mean([np.mean([float(r["human_effort_mean"]) for r in ev if r["condition"] == c
+                                  and r["participant"] == p]) for p in ("S01", "S02")]) for c in ("b", "c")}
+    for c, m in means.items():
+        line = next(s for s in md.splitlines() if s.startswith(f"| {c} | 2 |"))
+        assert f"{m:.4g} ±" in line.split("|")[4]
+    assert (out / "pareto.png").stat().st_size > 10_000

@@ -1,0 +1,220 @@
+"""A study's ``[pareto]``: plans compared on two costs at once, each read in the condition of its own intent.
+
+A *plan* is the conditions of a study that differ only in their name and intent (the same
+controller, theta, risk, parameters, calibration and deviation).  ``[pareto]`` names two
+costs, each a metric read in the plan's condition of one intent, for instance the
+interactive force while the person departs (``intent = "alternative"``) and the human
+effort while they agree (``"as-demonstrated"``); both lower is better.  Each plan with a
+condition of both intents is a point: per participant the mean over repetitions, then the
+mean over participants with its 95 % Student's t interval.  A plan is *dominated* when
+another plan's means are no higher on both costs and lower on one (Pareto 1906; the front
+is the plans no other dominates); each domination comes with the paired differences over
+the participants who met both plans, so that its size can be read against the SESOI.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from assistlab.models.basics.errors import InputError
+from assistlab.trials.metrics import NAMES as METRIC_NAMES
+
+#: the keys of ``[pareto]`` and of each of its two axes
+KEYS = ("x", "y")
+AXIS_KEYS = ("metric", "intent")
+#: a plan's condition parameters besides its name and intent
+PLAN_FIELDS = ("controller", "theta", "risk", "params", "calibrate", "deviation")
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One cost: ``metric`` (a metric column of trials.csv, SI) in each plan's condition of ``intent``."""
+
+    metric: str
+    intent: str
+
+
+@dataclass(frozen=True)
+class Pareto:
+    """The two costs and the plans compared on them, ``(label, x condition, y condition)`` in file order.
+
+    A plan's label is the name of its condition of the y axis's intent.
+    """
+
+    x: Axis
+    y: Axis
+    plans: tuple[tuple[str, str, str], ...]
+
+    def to_json(self) -> dict:
+        return {"x": vars(self.x), "y": vars(self.y), "plans": [list(p) for p in self.plans]}
+
+    @classmethod
+    def from_json(cls, data: dict) -> Pareto:
+        return cls(Axis(**data["x"]), Axis(**data["y"]), tuple(tuple(p) for p in data["plans"]))
+
+
+def _fail(src, key, message):
+    raise InputError(f"{src}: {key}: {message}")
+
+
+def _plan_key(cond) -> str:
+    return repr([(f, getattr(cond, f)) if f != "params" else (f, sorted(cond.params.items())) for f in PLAN_FIELDS])
+
+
+def parse_pareto(src: str, table, conditions) -> Pareto:
+    """``[pareto]`` of a study file against its ``conditions`` (InputError, one line naming the key)."""
+    if not isinstance(table, dict):
+        _fail(src, "pareto", "must be a table: x = { metric = ..., intent = ... }, y = { ... }")
+    for key in table:
+        if key not in KEYS:
+            _fail(src, f"pareto.{key}", "unknown key (x and y, each { metric = ..., intent = ... })")
+    intents = list(dict.fromkeys(c.intent for c in conditions))
+    axes = []
+    for key in KEYS:
+        axis = table.get(key)
+        if not isinstance(axis, dict) or set(axis) != set(AXIS_KEYS):
+            _fail(src, f"pareto.{key}", f"must be {{ metric = ..., intent = ... }}, got {axis!r}")
+        if axis["metric"] not in METRIC_NAMES:
+            _fail(src, f"pareto.{key}.metric", f"unknown metric {axis['metric']!r} (a metric column of trials.csv)")
+        if axis["intent"] not in intents:
+            _fail(src, f"pareto.{key}.intent", f"no condition has intent {axis['intent']!r} (they have: "
+                  f"{', '.join(intents)})")
+        axes.append(Axis(axis["metric"], axis["intent"]))
+    x, y = axes
+    by_plan: dict[str, dict[str, str]] = {}
+    for c in conditions:
+        by_plan.setdefault(_plan_key(c), {}).setdefault(c.intent, c.name)
+    plans = tuple((m[y.intent], m[x.intent], m[y.intent]) for m in by_plan.values() if x.intent in m and y.intent in m)
+    if len(plans) < 2:
+        _fail(src, "pareto", f"{len(plans)} plan(s) have a condition of intent {x.intent!r} and one of "
+              f"{y.intent!r} with the same controller and parameters: a front needs two")
+    return Pareto(x, y, plans)
+
+
+@dataclass(frozen=True)
+class Point:
+    """A plan's two costs: mean over participants, 95 % t half-width (NaN for n < 2), participants; and the 95 %
+    half-widths of its paired differences from the first plan (``paired``: NaN for the first plan itself)."""
+
+    label: str
+    x: float
+    x_half: float
+    y: float
+    y_half: float
+    n: int
+    x_paired: float = math.nan
+    y_paired: float = math.nan
+
+
+def _t975(n: int) -> float:
+    from scipy import stats  # the report's process only (scipy.stats costs 0.8 s to import)
+
+    return float(stats.t.ppf(0.975, n - 1))
+
+
+def _mean_half(values: np.ndarray) -> tuple[float, float]:
+    n = len(values)
+    if n < 2:
+        return (float(values[0]) if n else math.nan), math.nan
+    return float(values.mean()), _t975(n) * float(values.std(ddof=1)) / math.sqrt(n)
+
+
+def participant_means(rows: list[dict], condition: str, metric: str) -> dict[str, float]:
+    """participant -> mean over its evaluation repetitions of ``metric`` in ``condition`` (finite values only)."""
+    cells: dict[str, list[float]] = {}
+    for r in rows:
+        if r["stage"] == "evaluation" and r["condition"] == condition and r[metric] == r[metric]:
+            cells.setdefault(r["participant"], []).append(float(r[metric]))
+    return {p: float(np.mean(v)) for p, v in cells.items()}
+
+
+def points(rows: list[dict], pareto: Pareto) -> dict[str, Point]:
+    """label -> :class:`Point`, over the participants who met both of the plan's conditions."""
+    out = {}
+    first = None
+    for label, cx, cy in pareto.plans:
+        xs, ys = participant_means(rows, cx, pareto.x.metric), participant_means(rows, cy, pareto.y.metric)
+        both = sorted(set(xs) & set(ys))
+        if not both:
+            continue
+        mx, hx = _mean_half(np.array([xs[p] for p in both]))
+        my, hy = _mean_half(np.array([ys[p] for p in both]))
+        px = py = math.nan
+        if first is None:
+            first = (xs, ys)
+        else:
+            common = [p for p in both if p in first[0] and p in first[1]]
+            if common:
+                px = _mean_half(np.array([xs[p] - first[0][p] for p in common]))[1]
+                py = _mean_half(np.array([ys[p] - first[1][p] for p in common]))[1]
+        out[label] = Point(label, mx, hx, my, hy, len(both), px, py)
+    return out
+
+
+def dominates(b: Point, a: Point) -> bool:
+    """``b``'s means are no higher than ``a``'s on both costs and lower on one."""
+    return b.x <= a.x and b.y <= a.y and (b.x < a.x or b.y < a.y)
+
+
+@dataclass(frozen=True)
+class Domination:
+    """``by`` dominates ``label`` on the means: the paired differences ``label - by`` (both >= 0 on the means),
+    mean and 95 % t half-width over the ``n`` participants who met both plans."""
+
+    label: str
+    by: str
+    dx: float
+    dx_half: float
+    dy: float
+    dy_half: float
+    n: int
+
+
+def dominations(rows: list[dict], pareto: Pareto, pts: dict[str, Point]) -> list[Domination]:
+    """Every (dominated, dominator) pair of plans, by the dominated plan's file order then the dominator's."""
+    plans = {label: (cx, cy) for label, cx, cy in pareto.plans if label in pts}
+    out = []
+    for a, pa in pts.items():
+        for b, pb in pts.items():
+            if a == b or not dominates(pb, pa):
+                continue
+            xa, ya = (participant_means(rows, plans[a][0], pareto.x.metric),
+                      participant_means(rows, plans[a][1], pareto.y.metric))
+            xb, yb = (participant_means(rows, plans[b][0], pareto.x.metric),
+                      participant_means(rows, plans[b][1], pareto.y.metric))
+            both = sorted(set(xa) & set(ya) & set(xb) & set(yb))
+            if not both:
+                continue
+            dx, hx = _mean_half(np.array([xa[p] - xb[p] for p in both]))
+            dy, hy = _mean_half(np.array([ya[p] - yb[p] for p in both]))
+            out.append(Domination(a, b, dx, hx, dy, hy, len(both)))
+    return out
+
+
+def markdown(pareto: Pareto, pts: dict[str, Point], doms: list[Domination], scale: dict, units: dict) -> str:
+    """The report's section: the points, the front, and each domination with its paired differences."""
+    sx, sy = scale.get(pareto.x.metric, 1.0), scale.get(pareto.y.metric, 1.0)
+    ux, uy = units.get(pareto.x.metric, ""), units.get(pareto.y.metric, "")
+    on_front = {k for k, p in pts.items() if not any(dominates(q, p) for j, q in pts.items() if j != k)}
+
+    def pm(m, h, s):
+        return f"{m * s:.4g}" if h != h else f"{m * s:.4g} ± {h * s:.2g}"
+
+    xname = f"{pareto.x.metric} ({ux}), intent {pareto.x.intent}"
+    yname = f"{pareto.y.metric} ({uy}), intent {pareto.y.intent}"
+    md = ["", "## Pareto front", "",
+          f"Each plan (the conditions that differ only in intent) on two costs, both lower is better: x = {xname}; "
+          f"y = {yname}. m ± h: the mean over the n participants of their means over repetitions and its 95 % "
+          "interval (Student's t); a plan is dominated when another's means are no higher on both and lower on one. "
+          "Figure: pareto.png.", "",
+          "| plan | n | x | y | on the front | dominated by (x, y: paired difference, mean ± 95 % half-width) |",
+          "|---|---|---|---|---|---|"]
+    for label, p in pts.items():
+        by = [d for d in doms if d.label == label]
+        cell = "; ".join(f"{d.by} (x {pm(d.dx, d.dx_half, sx)}, y {pm(d.dy, d.dy_half, sy)})" for d in by)
+        md.append(f"| {label} | {p.n} | {pm(p.x, p.x_half, sx)} | {pm(p.y, p.y_half, sy)} | "
+                  f"{'yes' if label in on_front else 'no'} | {cell} |")
+    return "\n".join(md) + "\n"
