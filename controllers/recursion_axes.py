@@ -123,24 +123,34 @@ def axis_pass(a, b, r, qp, qv, s, theta, c, end, gains, cost, ff, lin):
 
 @functools.cache
 def compiled_pass():
-    """:func:`axis_pass` compiled (numba, no fast-math: the same IEEE doubles), loaded from its on-disk cache.
+    """:func:`axis_pass` compiled (numba, no fast-math: the same IEEE doubles) and loaded, once per process.
 
     numba is imported here, at a process's first pass, not with the module: a process that never
-    solves (a report, the recorder, a device emulator) does not pay its ~0.3 s import and ~0.3 s
-    cache load.
+    solves (a report, the recorder, a device emulator) does not pay its ~0.3 s import and the ~0.3 s
+    load of the compiled code from numba's on-disk cache, which one pass over two steps does here
+    (so that a pool forked after this call inherits the loaded code).
+
+    Returns
+    -------
+    numba dispatcher
+        Called as :func:`axis_pass`.
     """
     import numba  # a third-party library, not a project module (docs/development/architecture.md)
 
     try:
-        return numba.njit(cache=True, nogil=True)(axis_pass)
+        fn = numba.njit(cache=True, nogil=True)(axis_pass)
     except RuntimeError as exc:
         # numba found no writable cache directory (a read-only installation and home); the same machine code,
-        # compiled in this process (~1 s) instead of loaded
+        # compiled in this process (~1 s, at the pass below) instead of loaded
         if "no locator available" not in str(exc):
             raise
         warnings.warn("numba has no writable cache directory for the compiled Riccati pass (set NUMBA_CACHE_DIR): "
-                      "it is compiled again in every process (~1 s)", RuntimeWarning, stacklevel=2)
-        return numba.njit(nogil=True)(axis_pass)
+                      "it is compiled in every process that plans (~1 s)", RuntimeWarning, stacklevel=2)
+        fn = numba.njit(nogil=True)(axis_pass)
+    one, two = np.ones(2), np.ones((2, 2))
+    fn(np.eye(2), one, 1.0, one, one, one, 0.0, np.empty((0, 2)), np.ones(3), np.empty((1, 2)), np.empty((2, 3)),
+       np.empty(1), two)
+    return fn
 
 
 def riccati_axes(A2, b2, r, q, s=None, theta: float = 0.0, c=None, terminal=None) -> RiccatiSolution:
@@ -174,7 +184,9 @@ def riccati_axes(A2, b2, r, q, s=None, theta: float = 0.0, c=None, terminal=None
     ------
     RiccatiBreakdown
         Where ``Pi[k+1]^-1 + W[k]`` is not positive definite on an axis (the first such ``k`` of the
-        backward pass), or the cost-to-go is not finite.
+        backward pass, the larger of the two axes'), or the cost-to-go is not finite.
+    ValueError
+        An array of the wrong shape, or ``T < 2``.
     """
     q = np.asarray(q, dtype=float)
     T = q.shape[0]
@@ -189,32 +201,43 @@ def riccati_axes(A2, b2, r, q, s=None, theta: float = 0.0, c=None, terminal=None
         s = np.zeros((T, 2))
     s = np.asarray(s, dtype=float)
     affine = c is not None
+    c = np.asarray(c, dtype=float) if affine else None
+    PT = None if terminal is None else np.asarray(terminal, dtype=float)
+    # the compiled pass reads what it is given without bounds checks: the shapes are checked here
+    for name, a, shape in (("A2", A2, (2, 2, 2)), ("b2", b2, (2, 2)), ("r", r, (2,)), ("q", q, (T, 4)),
+                           ("s", s, (T, 2)), ("c", c, (T - 1, 4)), ("terminal", PT, (4, 4))):
+        if a is not None and a.shape != shape:
+            raise ValueError(f"riccati_axes: {name} has shape {a.shape}, expected {shape}")
     K = np.zeros((T - 1, 2, 4))
     costs = np.empty((2, T, 3))
-    f = np.zeros((T - 1, 2)) if affine else None
-    s_lin = np.zeros((T, 4)) if affine else None
-    ff, lin = np.empty(T - 1), np.empty((T, 2))
-    gains = np.empty((T - 1, 2))
-    PT = None if terminal is None else np.asarray(terminal, dtype=float)
+    gains = np.empty((2, T - 1, 2))
+    ff, lin = np.empty((2, T - 1)), np.empty((2, T, 2))
+    steps = []
     for ax, (ip, iv) in enumerate(AXIS_STATES):
         if PT is None:
             end = np.array([q[T - 1, ip], 0.0, q[T - 1, iv]])
         else:
             end = np.array([PT[ip, ip], 0.5 * (PT[ip, iv] + PT[iv, ip]), PT[iv, iv]])
-        drift = np.ascontiguousarray(np.asarray(c, dtype=float)[:, [ip, iv]]) if affine else np.empty((0, 2))
-        k = compiled_pass()(np.ascontiguousarray(A2[ax]), np.ascontiguousarray(b2[ax]), float(r[ax]),
-                      np.ascontiguousarray(q[:, ip]), np.ascontiguousarray(q[:, iv]),
-                      np.ascontiguousarray(s[:, ax]), theta, drift, end, gains, costs[ax], ff, lin)
-        if k >= 0:
-            raise RiccatiBreakdown(theta, int(k))
-        if not np.all(np.isfinite(costs[ax, 0])):
-            raise RiccatiBreakdown(theta, 0)
-        K[:, ax, ip] = gains[:, 0]
-        K[:, ax, iv] = gains[:, 1]
-        if affine:
-            f[:, ax] = ff
-            s_lin[:, ip] = lin[:, 0]
-            s_lin[:, iv] = lin[:, 1]
+        drift = np.ascontiguousarray(c[:, [ip, iv]]) if affine else np.empty((0, 2))
+        steps.append(compiled_pass()(np.ascontiguousarray(A2[ax]), np.ascontiguousarray(b2[ax]), float(r[ax]),
+                                     np.ascontiguousarray(q[:, ip]), np.ascontiguousarray(q[:, iv]),
+                                     np.ascontiguousarray(s[:, ax]), theta, drift, end, gains[ax], costs[ax], ff[ax],
+                                     lin[ax]))
+    if max(steps) >= 0:        # the backward pass meets the larger k first, whichever axis it is on
+        raise RiccatiBreakdown(theta, int(max(steps)))
+    # a cost that stops being finite at some k > 0 makes d NaN at the next step (a breakdown above): row 0 is enough
+    if not np.all(np.isfinite(costs[:, 0])):
+        raise RiccatiBreakdown(theta, 0)
+    f = s_lin = None
+    for ax, (ip, iv) in enumerate(AXIS_STATES):
+        K[:, ax, ip] = gains[ax, :, 0]
+        K[:, ax, iv] = gains[ax, :, 1]
+    if affine:
+        f = ff.T.copy()
+        s_lin = np.zeros((T, 4))
+        for ax, (ip, iv) in enumerate(AXIS_STATES):
+            s_lin[:, ip] = lin[ax, :, 0]
+            s_lin[:, iv] = lin[ax, :, 1]
 
     def assemble_pi():
         Pi = np.zeros((T, 4, 4))

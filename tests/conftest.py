@@ -14,6 +14,7 @@ import fcntl
 import glob
 import json
 import os
+import shutil
 import subprocess
 from pathlib import Path
 
@@ -88,33 +89,45 @@ def graphics_adapter() -> list[str]:
 
 
 
+def _once(tmp_path_factory, name: str, make):
+    """``make(folder)`` run once per run, whichever worker asks first, its JSON-able result shared.
+
+    The others wait on the lock and read the result; where ``make`` raised, each of them raises
+    the same error again (naming it), not an error of a half-made folder.
+    """
+    folder = run_folder(tmp_path_factory) / name
+    with run_lock(tmp_path_factory, name):
+        done = folder.with_suffix(".json")
+        if not done.exists():
+            shutil.rmtree(folder, ignore_errors=True)
+            folder.mkdir()
+            try:
+                done.write_text(json.dumps({"result": make(folder)}))
+            except Exception as exc:
+                done.write_text(json.dumps({"error": f"{type(exc).__name__}: {exc}"}))
+                raise
+        record = json.loads(done.read_text())
+    if "error" in record:
+        raise RuntimeError(f"{name}, made by another worker of this run, failed: {record['error']}")
+    return record["result"]
+
+
 @pytest.fixture(scope="session")
 def installed(tmp_path_factory):
-    """(wheel, python, assistlab script) of a fresh venv holding the wheel built from this checkout alone.
-
-    Built once per run, whichever worker asks first (the others wait on the lock and read its paths).
-    """
-    folder = run_folder(tmp_path_factory) / "wheel"
-    with run_lock(tmp_path_factory, "wheel"):
-        done = folder / "installed.json"
-        if not done.exists():
-            folder.mkdir()
-            done.write_text(json.dumps([str(p) for p in installed_wheel.install(folder)]))
-        return tuple(Path(p) for p in json.loads(done.read_text()))
+    """(wheel, python, assistlab script) of a fresh venv holding the wheel built from this checkout alone (built
+    once per run)."""
+    made = _once(tmp_path_factory, "wheel", lambda folder: [str(p) for p in installed_wheel.install(folder)])
+    return tuple(Path(p) for p in made)
 
 
 @pytest.fixture(scope="session")
 def installed_demo(installed, tmp_path_factory):
     """(completed process, output folder) of the installed script's ``assistlab demo``, run once per run from
     a shadowing analysis folder: the packaging test checks that it ran, the demo's tests what it wrote."""
-    folder = run_folder(tmp_path_factory) / "analysis"
-    with run_lock(tmp_path_factory, "demo"):
-        done = folder / "demo-process.json"
-        if not done.exists():
-            folder.mkdir()
-            proc, _ = installed_wheel.run_demo(installed[2], folder)
-            done.write_text(json.dumps({"args": proc.args, "returncode": proc.returncode, "stdout": proc.stdout,
-                                        "stderr": proc.stderr}))
-        rec = json.loads(done.read_text())
-        proc = subprocess.CompletedProcess(rec["args"], rec["returncode"], rec["stdout"], rec["stderr"])
-        return proc, folder / "demo-out"
+    def run(folder):
+        proc, out = installed_wheel.run_demo(installed[2], folder)
+        return {"args": proc.args, "returncode": proc.returncode, "stdout": proc.stdout, "stderr": proc.stderr,
+                "out": str(out)}
+
+    rec = _once(tmp_path_factory, "analysis", run)
+    return subprocess.CompletedProcess(rec["args"], rec["returncode"], rec["stdout"], rec["stderr"]), Path(rec["out"])

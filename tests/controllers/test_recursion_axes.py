@@ -2,6 +2,7 @@
 tests/controllers/test_riccati.py)."""
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -26,21 +27,28 @@ def _inputs(T, seed, affine):
     return qp, qv, s, c
 
 
-def _run(fn, T, theta, qp, qv, s, c):
+#: a general per-axis plant (a21 != 0, b1 != 0: every term of the pass does something)
+A_GENERAL, B_GENERAL = np.array([[0.999, 1e-3], [-2e-3, 0.997]]), np.array([1e-6, 2.5e-5])
+
+
+def _run(fn, T, theta, qp, qv, s, c, plant=None):
+    a, b = plant or (A2[0], B2[0])
     outs = np.full((T - 1, 2), np.nan), np.full((T, 3), np.nan), np.full(T - 1, np.nan), np.full((T, 2), np.nan)
     end = np.array([qp[-1], 0.0, qv[-1]])
-    k = fn(A2[0], B2[0], float(R2[0]), qp, qv, s, theta, c, end, *outs)
+    k = fn(a, b, float(R2[0]), qp, qv, s, theta, c, end, *outs)
     return k, outs
 
 
+@pytest.mark.parametrize("plant", ["paper", "general"])
 @pytest.mark.parametrize("affine", [False, True])
 @pytest.mark.parametrize("theta", [0.0, -10.0, -100.0, 0.5])
-def test_compiled_pass_is_its_source_bit_for_bit(affine, theta):
+def test_compiled_pass_is_its_source_bit_for_bit(plant, affine, theta):
     """numba's machine code and CPython's floats give the same IEEE doubles (no fast-math), breakdown step included."""
     T = 1500
     args = _inputs(T, 3, affine)
-    k_fast, fast = _run(compiled_pass(), T, theta, *args)
-    k_slow, slow = _run(axis_pass, T, theta, *args)
+    plant = None if plant == "paper" else (A_GENERAL, B_GENERAL)
+    k_fast, fast = _run(compiled_pass(), T, theta, *args, plant=plant)
+    k_slow, slow = _run(axis_pass, T, theta, *args, plant=plant)
     assert k_fast == k_slow
     if theta == -100.0:
         assert 0 < k_fast < T - 2     # breaks down midway: a case where the two could part
@@ -60,6 +68,36 @@ def test_breakdown_and_a_cost_that_is_not_finite_are_refused():
     q[5, 0] = np.inf
     with pytest.raises(RiccatiBreakdown):
         riccati_axes(A2, B2, R2, q, s, 0.0)
+
+
+def test_two_steps_and_the_axis_that_breaks_first_going_backward():
+    """T = 2 plans; where the axes break at different steps the pass reports the larger k (met first)."""
+    sol = riccati_axes(A2, B2, R2, np.ones((2, 4)), np.ones((2, 2)), 0.1, c=np.zeros((1, 4)))
+    assert sol.K.shape == (1, 2, 4) and sol.f.shape == (1, 2) and np.all(np.isfinite(sol.Pi))
+    T = 300
+    q, s = np.ones((T, 4)) * 1e4, np.ones((T, 2))
+    steps = []
+    for scale in ((1.0, 0.0), (0.0, 1.0)):      # each axis alone carrying the force variance
+        with pytest.raises(RiccatiBreakdown) as info:
+            riccati_axes(A2, B2, R2, q, s * np.array(scale) + 1e-12, -1e3)
+        steps.append(info.value.step)
+    s_two = s * np.array([1.0, 2.0])            # the y axis more uncertain: it breaks later in k, sooner backward
+    with pytest.raises(RiccatiBreakdown) as both:
+        riccati_axes(A2, B2, R2, q, s_two, -1e3)
+    with pytest.raises(RiccatiBreakdown) as y_only:
+        riccati_axes(A2, B2, R2, q, s_two * np.array([1e-12, 1.0]), -1e3)
+    assert both.value.step == y_only.value.step > steps[0]
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"s": np.ones((3, 2))}, "s has shape (3, 2), expected (300, 2)"),
+    ({"c": np.ones((2, 4))}, "c has shape (2, 4), expected (299, 4)"),
+    ({"terminal": np.eye(3)}, "terminal has shape (3, 3), expected (4, 4)"),
+])
+def test_arrays_of_the_wrong_shape_are_refused_before_the_compiled_pass_reads_them(change, message):
+    args = {"s": np.ones((300, 2)), "c": None, "terminal": None, **change}
+    with pytest.raises(ValueError, match=re.escape(message)):
+        riccati_axes(A2, B2, R2, np.ones((300, 4)), args["s"], 0.1, c=args["c"], terminal=args["terminal"])
 
 
 def _can_mount_read_only() -> bool:

@@ -216,7 +216,7 @@ def test_guaranteed_theta_closed_form_equals_eigvalsh():
     assert guaranteed_theta(R3, sig3) == pytest.approx(-1 / 8.0, rel=1e-14)
 
 
-def test_general_per_axis_plant_uses_the_general_axis_loop():
+def test_a_general_per_axis_plant_plans_on_the_axes_as_the_direct_recursion_does():
     """A plant with b1 != 0 and a21 != 0 (a spring, zero-order hold) still decouples x and y."""
     dt, M, D, k = refs.DT, 40.0, 90.0, 200.0
     Ac = np.array([[0.0, 1.0], [-k / M, -D / M]])

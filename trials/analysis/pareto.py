@@ -6,10 +6,11 @@ costs, each a metric read in the plan's condition of one intent, for instance th
 interactive force while the person departs (``intent = "alternative"``) and the human
 effort while they agree (``"as-demonstrated"``); both lower is better.  Each plan with a
 condition of both intents is a point: per participant the mean over repetitions, then the
-mean over participants with its 95 % Student's t interval.  A plan is *dominated* when
-another plan's means are no higher on both costs and lower on one (Pareto 1906; the front
-is the plans no other dominates); each domination comes with the paired differences over
-the participants who met both plans, so that its size can be read against the SESOI.
+mean over participants with its 95 % Student's t interval.  A plan is *dominated* when,
+over the participants who met both plans, another plan's mean is no higher on both costs
+and lower on one (Pareto 1906; the front is the plans no other dominates); each domination
+comes with those paired differences and their 95 % intervals, so that its size can be read
+against the SESOI.
 """
 
 from __future__ import annotations
@@ -65,7 +66,27 @@ def _plan_key(cond) -> str:
 
 
 def parse_pareto(src: str, table, conditions) -> Pareto:
-    """``[pareto]`` of a study file against its ``conditions`` (InputError, one line naming the key)."""
+    """``[pareto]`` of a study file against its ``conditions``.
+
+    Parameters
+    ----------
+    src : str
+        The file, for messages.
+    table : dict
+        The parsed ``[pareto]`` table: ``x`` and ``y``, each ``{ metric = ..., intent = ... }``.
+    conditions : sequence of Condition
+        The study's conditions (:class:`assistlab.trials.study.spec.Condition`: name, intent and plan fields).
+
+    Returns
+    -------
+    Pareto
+
+    Raises
+    ------
+    InputError
+        One line naming the key: an unknown key or metric, an intent no condition has, two conditions of
+        one plan with the same intent, fewer than two plans with a condition of both intents.
+    """
     if not isinstance(table, dict):
         _fail(src, "pareto", "must be a table: x = { metric = ..., intent = ... }, y = { ... }")
     for key in table:
@@ -86,7 +107,11 @@ def parse_pareto(src: str, table, conditions) -> Pareto:
     x, y = axes
     by_plan: dict[str, dict[str, str]] = {}
     for c in conditions:
-        by_plan.setdefault(_plan_key(c), {}).setdefault(c.intent, c.name)
+        same = by_plan.setdefault(_plan_key(c), {})
+        if c.intent in same:
+            _fail(src, "pareto", f"conditions '{same[c.intent]}' and '{c.name}' are one plan with the same intent "
+                  f"{c.intent!r}: a point needs one condition per intent")
+        same[c.intent] = c.name
     plans = tuple((m[y.intent], m[x.intent], m[y.intent]) for m in by_plan.values() if x.intent in m and y.intent in m)
     if len(plans) < 2:
         _fail(src, "pareto", f"{len(plans)} plan(s) have a condition of intent {x.intent!r} and one of "
@@ -123,16 +148,32 @@ def _mean_half(values: np.ndarray) -> tuple[float, float]:
 
 
 def participant_means(rows: list[dict], condition: str, metric: str) -> dict[str, float]:
-    """participant -> mean over its evaluation repetitions of ``metric`` in ``condition`` (finite values only)."""
+    """participant -> mean over its evaluation repetitions of ``metric`` in ``condition`` (finite values only).
+
+    ``rows``: trials.csv's rows (:func:`assistlab.trials.study.results.read_rows`), metrics in SI.
+    """
     cells: dict[str, list[float]] = {}
     for r in rows:
-        if r["stage"] == "evaluation" and r["condition"] == condition and r[metric] == r[metric]:
+        if r["stage"] == "evaluation" and r["condition"] == condition and math.isfinite(r[metric]):
             cells.setdefault(r["participant"], []).append(float(r[metric]))
     return {p: float(np.mean(v)) for p, v in cells.items()}
 
 
 def points(rows: list[dict], pareto: Pareto) -> dict[str, Point]:
-    """label -> :class:`Point`, over the participants who met both of the plan's conditions."""
+    """Each plan's two costs.
+
+    Parameters
+    ----------
+    rows : list of dict
+        trials.csv's rows (metrics in SI).
+    pareto : Pareto
+
+    Returns
+    -------
+    dict
+        label -> :class:`Point`, in the plans' order, over the participants who met both of the plan's
+        conditions (a plan that nobody met both of is left out).
+    """
     out = {}
     first = None
     for label, cx, cy in pareto.plans:
@@ -154,15 +195,11 @@ def points(rows: list[dict], pareto: Pareto) -> dict[str, Point]:
     return out
 
 
-def dominates(b: Point, a: Point) -> bool:
-    """``b``'s means are no higher than ``a``'s on both costs and lower on one."""
-    return b.x <= a.x and b.y <= a.y and (b.x < a.x or b.y < a.y)
-
-
 @dataclass(frozen=True)
 class Domination:
-    """``by`` dominates ``label`` on the means: the paired differences ``label - by`` (both >= 0 on the means),
-    mean and 95 % t half-width over the ``n`` participants who met both plans."""
+    """``by`` dominates ``label``: over the ``n`` participants who met both plans, the paired differences
+    ``label - by`` are no lower than 0 on both costs on average and above it on one; their means and 95 % t
+    half-widths."""
 
     label: str
     by: str
@@ -174,31 +211,66 @@ class Domination:
 
 
 def dominations(rows: list[dict], pareto: Pareto, pts: dict[str, Point]) -> list[Domination]:
-    """Every (dominated, dominator) pair of plans, by the dominated plan's file order then the dominator's."""
+    """Every (dominated, dominator) pair of the plans in ``pts``, by the dominated plan's order then the dominator's.
+
+    Parameters
+    ----------
+    rows : list of dict
+        trials.csv's rows (metrics in SI).
+    pareto : Pareto
+    pts : dict
+        :func:`points`.
+
+    Returns
+    -------
+    list of Domination
+        Decided on the participants each pair has in common (the plans' own means may rest on
+        different participants where some met only one of them).
+    """
     plans = {label: (cx, cy) for label, cx, cy in pareto.plans if label in pts}
+    means = {label: (participant_means(rows, cx, pareto.x.metric), participant_means(rows, cy, pareto.y.metric))
+             for label, (cx, cy) in plans.items()}
     out = []
-    for a, pa in pts.items():
-        for b, pb in pts.items():
-            if a == b or not dominates(pb, pa):
-                continue
-            xa, ya = (participant_means(rows, plans[a][0], pareto.x.metric),
-                      participant_means(rows, plans[a][1], pareto.y.metric))
-            xb, yb = (participant_means(rows, plans[b][0], pareto.x.metric),
-                      participant_means(rows, plans[b][1], pareto.y.metric))
+    for a in pts:
+        for b in pts:
+            (xa, ya), (xb, yb) = means[a], means[b]
             both = sorted(set(xa) & set(ya) & set(xb) & set(yb))
-            if not both:
+            if a == b or not both:
                 continue
             dx, hx = _mean_half(np.array([xa[p] - xb[p] for p in both]))
             dy, hy = _mean_half(np.array([ya[p] - yb[p] for p in both]))
-            out.append(Domination(a, b, dx, hx, dy, hy, len(both)))
+            if dx >= 0.0 and dy >= 0.0 and (dx > 0.0 or dy > 0.0):
+                out.append(Domination(a, b, dx, hx, dy, hy, len(both)))
     return out
 
 
+def front(pts: dict[str, Point], doms: list[Domination]) -> list[str]:
+    """The labels of ``pts`` that no plan dominates (:func:`dominations`), in their order."""
+    dominated = {d.label for d in doms}
+    return [k for k in pts if k not in dominated]
+
+
 def markdown(pareto: Pareto, pts: dict[str, Point], doms: list[Domination], scale: dict, units: dict) -> str:
-    """The report's section: the points, the front, and each domination with its paired differences."""
+    """The report's section: the points, the front, and each domination with its paired differences.
+
+    Parameters
+    ----------
+    pareto : Pareto
+    pts : dict
+        :func:`points`.
+    doms : list of Domination
+        :func:`dominations`.
+    scale, units : dict
+        metric -> display scale (SI times it) and unit; a metric not named: 1 and none.
+
+    Returns
+    -------
+    str
+        Markdown, starting with a blank line; plans that nobody met both conditions of are named under the table.
+    """
     sx, sy = scale.get(pareto.x.metric, 1.0), scale.get(pareto.y.metric, 1.0)
     ux, uy = units.get(pareto.x.metric, ""), units.get(pareto.y.metric, "")
-    on_front = {k for k, p in pts.items() if not any(dominates(q, p) for j, q in pts.items() if j != k)}
+    on_front = set(front(pts, doms))
 
     def pm(m, h, s):
         return f"{m * s:.4g}" if h != h else f"{m * s:.4g} ± {h * s:.2g}"
@@ -208,8 +280,8 @@ def markdown(pareto: Pareto, pts: dict[str, Point], doms: list[Domination], scal
     md = ["", "## Pareto front", "",
           f"Each plan (the conditions that differ only in intent) on two costs, both lower is better: x = {xname}; "
           f"y = {yname}. m ± h: the mean over the n participants of their means over repetitions and its 95 % "
-          "interval (Student's t); a plan is dominated when another's means are no higher on both and lower on one. "
-          "Figure: pareto.png.", "",
+          "interval (Student's t); a plan is dominated when, over the participants who met both, another's mean is no "
+          "higher on both and lower on one. Figure: pareto.png.", "",
           "| plan | n | x | y | on the front | dominated by (x, y: paired difference, mean ± 95 % half-width) |",
           "|---|---|---|---|---|---|"]
     for label, p in pts.items():
@@ -217,4 +289,7 @@ def markdown(pareto: Pareto, pts: dict[str, Point], doms: list[Domination], scal
         cell = "; ".join(f"{d.by} (x {pm(d.dx, d.dx_half, sx)}, y {pm(d.dy, d.dy_half, sy)})" for d in by)
         md.append(f"| {label} | {p.n} | {pm(p.x, p.x_half, sx)} | {pm(p.y, p.y_half, sy)} | "
                   f"{'yes' if label in on_front else 'no'} | {cell} |")
+    missing = [label for label, _, _ in pareto.plans if label not in pts]
+    if missing:
+        md += ["", f"Not on the front: {', '.join(missing)} (no participant met both of the plan's conditions)."]
     return "\n".join(md) + "\n"

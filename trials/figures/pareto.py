@@ -74,16 +74,27 @@ def pareto_figure(panels: dict[str, dict[str, tuple[float, float]]], people: str
     return fig
 
 
-def plans_figure(points: dict[str, tuple[float, float, float, float]], xlabel: str, ylabel: str,
+def plans_figure(points: dict[str, tuple[float, float, float, float]], on_front, xlabel: str, ylabel: str,
                  title: str = "") -> Figure:
-    """A study's plans on two costs: ``points`` label -> ``(x, x half-width, y, y half-width)`` (display units).
+    """A study's plans on two costs, the front filled and joined in order of x, the dominated plans hollow.
 
-    Error bars are the half-widths given (none where one is NaN; ``title`` says what they are); the plans on the front
-    (:func:`front`) are filled and joined in order of x, the dominated ones hollow.
+    Parameters
+    ----------
+    points : dict
+        label -> ``(x, x half-width, y, y half-width)``, display units; a NaN half-width draws no bar
+        (``title`` says what the bars are).
+    on_front : collection of str
+        The labels on the front (:func:`assistlab.trials.analysis.pareto.front`: decided on paired data,
+        not on these points' means).
+    xlabel, ylabel, title : str
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
     fig = Figure(figsize=(8.0, 5.6))
     ax = fig.add_subplot(1, 1, 1)
-    on_front = front({k: (p[0], p[2]) for k, p in points.items()})
+    on_front = [k for k in points if k in set(on_front)]
     line = sorted((points[k][0], points[k][2]) for k in on_front)
     ax.plot([p[0] for p in line], [p[1] for p in line], "-", color="#9e9e9e", lw=1, zorder=1)
     by_x = sorted(points, key=lambda k: points[k][0])

@@ -203,8 +203,11 @@ def questionnaires_markdown(path: Path) -> str:
     return "\n".join(md) + "\n"
 
 
-def pareto_png(path: Path, spec: pareto.Pareto, pts: dict) -> Path:
-    """``pareto.png``: the plans of ``[pareto]`` on its two costs, in the report's display units."""
+def pareto_png(path: Path, spec: pareto.Pareto, pts: dict, on_front: list[str]) -> Path:
+    """``pareto.png``: the plans of ``[pareto]`` on its two costs, in the report's display units.
+
+    ``pts``: :func:`assistlab.trials.analysis.pareto.points`; ``on_front``: its front.  Returns the path written.
+    """
     def label(axis):
         title, unit = REPORT_METRICS.get(axis.metric, (axis.metric.replace("_", " "), ""))
         return f"{title}{f' ({unit})' if unit else ''}, intent {axis.intent}"
@@ -212,11 +215,12 @@ def pareto_png(path: Path, spec: pareto.Pareto, pts: dict) -> Path:
     sx, sy = SCALE.get(spec.x.metric, 1.0), SCALE.get(spec.y.metric, 1.0)
     # the bars: the paired difference from the first plan, where the participants' own spread cancels
     xy = {k: (p.x * sx, p.x_paired * sx, p.y * sy, p.y_paired * sy) for k, p in pts.items()}
-    n = max((p.n for p in pts.values()), default=0)
+    ns = sorted({p.n for p in pts.values()})
+    people = f"{ns[0]}" if len(ns) == 1 else f"{ns[0]}-{ns[-1]}"
     first = next(iter(pts), "")
-    return save_png(plans_figure(xy, label(spec.x), label(spec.y),
-                                 f"mean over {n} participants; bars: 95 % interval of the paired difference from "
-                                 f"{first}"), path)
+    return save_png(plans_figure(xy, on_front, label(spec.x), label(spec.y),
+                                 f"mean over {people} participants; bars: 95 % interval of the paired difference "
+                                 f"from {first}"), path)
 
 
 def fig7_participants(rows: list[dict]) -> list[str]:
@@ -269,11 +273,11 @@ def report(out, *, figures: bool = True, echo=print, study_file=None) -> dict:
                      "tests a study file's)") + ".\n")
     else:
         hyp_md = hypotheses_markdown(tested, scripted, source)
-    pareto_md, pts = "", {}
+    pareto_md, pts, doms = "", {}, []
     if plan.pareto is not None:
         pts = pareto.points(rows, plan.pareto)
-        pareto_md = pareto.markdown(plan.pareto, pts, pareto.dominations(rows, plan.pareto, pts), SCALE,
-                                    {k: unit for k, (_, unit) in REPORT_METRICS.items()})
+        doms = pareto.dominations(rows, plan.pareto, pts)
+        pareto_md = pareto.markdown(plan.pareto, pts, doms, SCALE, {k: unit for k, (_, unit) in REPORT_METRICS.items()})
     atomic_write_text(out / "report.csv", csv)
     atomic_write_text(out / "report.md", md + hyp_md + model_md + questionnaires_markdown(out / "questionnaires.csv")
                       + pareto_md)
@@ -291,7 +295,7 @@ def report(out, *, figures: bool = True, echo=print, study_file=None) -> dict:
         sesoi = {m: st.sesoi(plan.sesoi_of(m), rows, m)[0] for m in REPORT_METRICS}
         written += draw(out, rows, tested, REPORT_METRICS, SCALE, sesoi)
         if pts:
-            written.append(pareto_png(out / "pareto.png", plan.pareto, pts))
+            written.append(pareto_png(out / "pareto.png", plan.pareto, pts, pareto.front(pts, doms)))
         for pid, reference in references.items():
             written.append(participant_fig7(out, pid, out / f"fig7-{pid}.png", reference))
     return {"summary": summary, "written": written, "hypotheses": tested, "models": models}

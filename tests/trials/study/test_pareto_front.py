@@ -106,3 +106,28 @@ def test_the_report_draws_the_front_of_a_finished_study(finished, tmp_path):
         line = next(s for s in md.splitlines() if s.startswith(f"| {c} | 2 |"))
         assert f"{m:.4g} ±" in line.split("|")[4]
     assert (out / "pareto.png").stat().st_size > 10_000
+
+
+def test_two_conditions_of_one_plan_with_one_intent_are_refused_not_dropped():
+    doc = copy.deepcopy(DOC)
+    doc["conditions"].append({"name": "b2", "controller": "b"})
+    with pytest.raises(InputError, match=r"s.toml: pareto: conditions 'b' and 'b2' are one plan with the same "
+                                         r"intent 'as-demonstrated'"):
+        parse_study(doc, "s.toml")
+
+
+def test_domination_is_decided_on_the_participants_both_plans_have():
+    """Plan b met by P1 only, where it is worse than c; over P1-P3 c's mean is higher: b does not dominate c."""
+    spec = parse_study(DOC, "s.toml").plan.pareto
+    table = {("P1", "b-away"): [(0.6, 0.0)], ("P1", "b"): [(0.0, 2.6)]}
+    for p, (f, e) in {"P1": (0.5, 2.5), "P2": (0.9, 3.1), "P3": (1.0, 3.2)}.items():
+        table[(p, "c-away")], table[(p, "c")] = [(f, 0.0)], [(0.0, e)]
+    rows_ = _rows(table)
+    pts = pareto.points(rows_, spec)
+    assert pts["b"].x < pts["c"].x and pts["b"].y < pts["c"].y        # by their own means b looks better
+    (d,) = pareto.dominations(rows_, spec, pts)                         # paired on P1: c is lower on both
+    assert (d.label, d.by, d.n) == ("b", "c", 1)
+    assert d.dx == pytest.approx(0.1) and d.dy == pytest.approx(0.1)
+    assert pareto.front(pts, [d]) == ["c"]
+    md = pareto.markdown(spec, {"c": pts["c"]}, [], {}, {})
+    assert "Not on the front: b (no participant met both of the plan's conditions)." in md
