@@ -52,6 +52,8 @@ CHANNELS = (
 )
 RATE = 1000.0          #: Hz, nominal rate of the signal stream (the loop's)
 NAME = "assistlab"     #: name of the signal stream; the events' is NAME + "-events"
+#: s the outlets stay open at close while a consumer is connected (liblsl has no flush: LslOutlets.close)
+LINGER = 1.0
 #: rows an outlet sends at a time (liblsl's chunk); the trial's own chunks are larger or equal
 CHUNK = 50
 
@@ -125,8 +127,17 @@ class LslOutlets:
             stamps = stamp0 + (i + np.arange(block.shape[0])) * dt
             self.signals.push_chunk(block, stamps.tolist())
 
-    def close(self) -> None:
-        """Drop the outlets (inlets see the streams end)."""
+    def close(self, linger: float = LINGER) -> None:
+        """Drop the outlets (inlets see the streams end), after ``linger`` s where a consumer is connected.
+
+        liblsl has no flush: samples still queued to a consumer when its outlet is destroyed are
+        lost (a trial's last 300 rows were, on a loaded machine), so the outlets stay open that long
+        first.  Idempotent.
+        """
+        if self.signals is None:
+            return
+        if linger > 0 and (self.signals.have_consumers() or self.events.have_consumers()):
+            time.sleep(linger)
         self.signals = self.events = None
 
 

@@ -180,3 +180,36 @@ def test_an_operator_study_streams_its_trials_and_session_events(tmp_path):
 
 def inlet_strings(inlet, timeout=0.1):
     return [s[0] for s in inlet.pull_chunk(timeout=timeout, max_samples=1000)[0]]
+
+
+def test_closing_the_outlets_lets_a_connected_consumer_receive_every_queued_sample():
+    """liblsl has no flush: an outlet destroyed right after a push drops what it still queued (measured with no
+    linger: 18,800-36,300 of 60,000 rows arrived); close() keeps the outlets open LINGER s while a consumer is
+    connected."""
+    import threading
+
+    source = f"assistlab-test-{uuid.uuid4().hex[:8]}"
+    outlets = LslOutlets(source=source)
+    found = pylsl.resolve_byprop("source_id", f"{source}-signals", timeout=30.0)
+    inlet = pylsl.StreamInlet(found[0], max_buflen=120, processing_flags=0, recover=False)
+    inlet.open_stream(timeout=5.0)
+    n = 60_000
+    rows = np.random.default_rng(0).normal(size=(n, len(CHANNELS)))
+
+    def host():
+        outlets.push(rows, pylsl.local_clock(), 1e-3)
+        outlets.close()
+
+    thread = threading.Thread(target=host)
+    thread.start()
+    got = []
+    try:
+        while len(got) < n:
+            chunk, _ = inlet.pull_chunk(timeout=0.05, max_samples=100_000)
+            got += chunk
+    except pylsl.util.LostError:         # the outlet is gone: whatever did not arrive by now is lost
+        pass
+    thread.join(30)
+    assert len(got) == n
+    np.testing.assert_array_equal(np.asarray(got), rows)
+    outlets.close()                      # a second close does nothing

@@ -17,6 +17,7 @@ import os
 import sys
 
 from assistlab.models.basics.errors import InputError
+from assistlab.trials.cli.outdir import close_lsl
 from assistlab.trials.recording.layout import RecordingError
 
 #: verb name -> module under assistlab.trials.cli, in the order ``--help`` lists them
@@ -67,7 +68,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        return int(args._run(args) or 0)
+        try:
+            return int(args._run(args) or 0)
+        finally:
+            close_lsl(args)
     except InputError as exc:
         print(f"assistlab {args.verb}: {exc}", file=sys.stderr)
         return 2

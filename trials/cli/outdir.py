@@ -46,7 +46,10 @@ def add_record(p: argparse.ArgumentParser) -> None:
 
 
 def lsl_outlets(args, study: str | None = None):
-    """The Lab Streaming Layer outlets of ``--lsl`` (:class:`assistlab.trials.lsl.LslOutlets`), or None."""
+    """The Lab Streaming Layer outlets of ``--lsl`` (:class:`assistlab.trials.lsl.LslOutlets`), or None.
+
+    Kept on ``args`` (``lsl_outlets_``) so that :func:`close_lsl` closes them when the verb returns.
+    """
     if not getattr(args, "lsl", False):
         return None
     from assistlab.trials.lsl import LslOutlets  # pylsl: only with --lsl
@@ -54,7 +57,16 @@ def lsl_outlets(args, study: str | None = None):
     outlets = LslOutlets(study=study)
     print(f"lsl: streaming '{outlets.name}' (1 kHz signals) and '{outlets.name}-events' "
           f"(source ids {outlets.source}-signals, -events)", flush=True)
+    args.lsl_outlets_ = outlets
     return outlets
+
+
+def close_lsl(args) -> None:
+    """Close the verb's LSL outlets, if it opened any: the last samples reach the consumers first
+    (:meth:`assistlab.trials.lsl.LslOutlets.close`)."""
+    outlets = getattr(args, "lsl_outlets_", None)
+    if outlets is not None:
+        outlets.close()
 
 
 def record_of(args) -> str | None:
