@@ -250,7 +250,28 @@ def front(pts: dict[str, Point], doms: list[Domination]) -> list[str]:
     return [k for k in pts if k not in dominated]
 
 
-def markdown(pareto: Pareto, pts: dict[str, Point], doms: list[Domination], scale: dict, units: dict) -> str:
+def group_fronts(rows: list[dict], pareto: Pareto) -> dict[str, tuple[int, list[str]]]:
+    """The front within each population group (trials.csv's ``group``), where the study has two or more.
+
+    Returns
+    -------
+    dict
+        group -> (its participants, the labels on its front); empty with fewer than two groups.
+    """
+    groups = sorted({r.get("group") or "" for r in rows if r["stage"] == "evaluation"})
+    if len(groups) < 2:
+        return {}
+    out = {}
+    for g in groups:
+        sub = [r for r in rows if (r.get("group") or "") == g]
+        pts = points(sub, pareto)
+        if pts:
+            out[g or "(none)"] = (max(p.n for p in pts.values()), front(pts, dominations(sub, pareto, pts)))
+    return out
+
+
+def markdown(pareto: Pareto, pts: dict[str, Point], doms: list[Domination], scale: dict, units: dict,
+             by_group: dict[str, tuple[int, list[str]]] | None = None) -> str:
     """The report's section: the points, the front, and each domination with its paired differences.
 
     Parameters
@@ -262,6 +283,9 @@ def markdown(pareto: Pareto, pts: dict[str, Point], doms: list[Domination], scal
         :func:`dominations`.
     scale, units : dict
         metric -> display scale (SI times it) and unit; a metric not named: 1 and none.
+    by_group : dict, optional
+        :func:`group_fronts`: a table of each group's front follows (is the front the same for every
+        model of the person?).
 
     Returns
     -------
@@ -292,4 +316,10 @@ def markdown(pareto: Pareto, pts: dict[str, Point], doms: list[Domination], scal
     missing = [label for label, _, _ in pareto.plans if label not in pts]
     if missing:
         md += ["", f"Not on the front: {', '.join(missing)} (no participant met both of the plan's conditions)."]
+    if by_group:
+        overall = set(on_front)
+        md += ["", "By population group (the same rule within each group):", "",
+               "| group | n | on the front | as over all participants |", "|---|---|---|---|"]
+        for g, (n, labels) in by_group.items():
+            md.append(f"| {g} | {n} | {', '.join(labels)} | {'yes' if set(labels) == overall else 'no'} |")
     return "\n".join(md) + "\n"

@@ -277,7 +277,8 @@ def report(out, *, figures: bool = True, echo=print, study_file=None) -> dict:
     if plan.pareto is not None:
         pts = pareto.points(rows, plan.pareto)
         doms = pareto.dominations(rows, plan.pareto, pts)
-        pareto_md = pareto.markdown(plan.pareto, pts, doms, SCALE, {k: unit for k, (_, unit) in REPORT_METRICS.items()})
+        pareto_md = pareto.markdown(plan.pareto, pts, doms, SCALE, {k: unit for k, (_, unit) in REPORT_METRICS.items()},
+                                    pareto.group_fronts(rows, plan.pareto))
     atomic_write_text(out / "report.csv", csv)
     atomic_write_text(out / "report.md", md + hyp_md + model_md + questionnaires_markdown(out / "questionnaires.csv")
                       + pareto_md)

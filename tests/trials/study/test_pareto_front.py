@@ -131,3 +131,21 @@ def test_domination_is_decided_on_the_participants_both_plans_have():
     assert pareto.front(pts, [d]) == ["c"]
     md = pareto.markdown(spec, {"c": pts["c"]}, [], {}, {})
     assert "Not on the front: b (no participant met both of the plan's conditions)." in md
+
+
+def test_each_population_group_has_its_own_front():
+    """Group g1 has c lower on both costs, group g2 b lower on effort and c on force: fronts c, and b and c."""
+    spec = parse_study(DOC, "s.toml").plan.pareto
+    table = {}
+    costs = {"g1": {"b": (1.0, 3.0), "c": (0.5, 2.5)}, "g2": {"b": (1.0, 2.0), "c": (0.5, 2.5)}}
+    for g, plans in costs.items():
+        for p in (f"{g}-1", f"{g}-2"):
+            for plan, (f, e) in plans.items():
+                table[(p, f"{plan}-away")], table[(p, plan)] = [(f, 0.0)], [(0.0, e)]
+    rows_ = [dict(r, group=r["participant"].split("-")[0]) for r in _rows(table)]
+    fronts = pareto.group_fronts(rows_, spec)
+    assert fronts == {"g1": (2, ["c"]), "g2": (2, ["b", "c"])}
+    pts = pareto.points(rows_, spec)
+    md = pareto.markdown(spec, pts, pareto.dominations(rows_, spec, pts), {}, {}, fronts)
+    assert "| g1 | 2 | c | yes |" in md and "| g2 | 2 | b, c | no |" in md     # over all four: c dominates b
+    assert pareto.group_fronts([dict(r, group="") for r in rows_], spec) == {}
