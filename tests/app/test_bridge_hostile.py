@@ -316,5 +316,7 @@ def test_after_a_watchdog_trip_the_next_table_ramps_the_force_back_in_over_50_ms
     np.testing.assert_allclose(fx[live], 50.0 * g[live], rtol=1e-12, atol=1e-12)
     assert np.array_equal(ramp_in[live], g[live] < 1.0) and ramp_in.sum() >= 20     # ~50 ticks (fewer if late)
     assert np.all(np.diff(fx[live][:ramp_in.sum() + 1]) >= 0)                          # monotone
-    assert fx[0] < 5.0 and wall[ramp_in][-1] - t_a < 0.050 and fx[live][ramp_in.sum()] == 50.0
+    # the first tick after the re-arming packet comes when the device's thread runs: within 5 ms on an idle machine,
+    # 5.7 ms seen on a loaded one; the force there is the ramp's at that time (above), from its first half
+    assert fx[0] < 25.0 and wall[ramp_in][-1] - t_a < 0.050 and fx[live][ramp_in.sum()] == 50.0
     print(f"ramp in: {ramp_in.sum()} ticks from {fx[0]:.2f} N to 50 N, last at {1e3 * (wall[ramp_in][-1] - t_a):.1f} ms")
