@@ -228,16 +228,12 @@ def riccati_axes(A2, b2, r, q, s=None, theta: float = 0.0, c=None, terminal=None
     # a cost that stops being finite at some k > 0 makes d NaN at the next step (a breakdown above): row 0 is enough
     if not np.all(np.isfinite(costs[:, 0])):
         raise RiccatiBreakdown(theta, 0)
-    f = s_lin = None
+    f = ff.T.copy() if affine else None
+    s_lin = np.zeros((T, 4)) if affine else None
     for ax, (ip, iv) in enumerate(AXIS_STATES):
-        K[:, ax, ip] = gains[ax, :, 0]
-        K[:, ax, iv] = gains[ax, :, 1]
-    if affine:
-        f = ff.T.copy()
-        s_lin = np.zeros((T, 4))
-        for ax, (ip, iv) in enumerate(AXIS_STATES):
-            s_lin[:, ip] = lin[ax, :, 0]
-            s_lin[:, iv] = lin[ax, :, 1]
+        K[:, ax, ip], K[:, ax, iv] = gains[ax, :, 0], gains[ax, :, 1]
+        if affine:
+            s_lin[:, ip], s_lin[:, iv] = lin[ax, :, 0], lin[ax, :, 1]
 
     def assemble_pi():
         Pi = np.zeros((T, 4, 4))

@@ -1,5 +1,8 @@
 """A study's analysis plan: its ``[[hypotheses]]``, ``[sesoi]`` and ``[pareto]`` (docs/reference/study-file.md).
 
+``[pareto]`` names two costs on which the report compares the study's plans
+(:mod:`assistlab.trials.analysis.pareto` computes the front).
+
 The plan is part of the study file, fixed before anything runs, and travels with the
 study's output in ``manifest.json`` (:meth:`AnalysisPlan.to_json`), so that
 ``assistlab report`` tests what the study declared and nothing else.
@@ -18,7 +21,6 @@ from dataclasses import dataclass, field
 
 from assistlab import controllers
 from assistlab.models.basics.errors import InputError
-from assistlab.trials.analysis.pareto import Pareto, parse_pareto
 from assistlab.trials.metrics import NAMES as METRIC_NAMES
 
 #: ``A`` below ``B`` (``lower``) or above it (``higher``)
@@ -100,6 +102,97 @@ class AnalysisPlan:
 
 def _fail(src, key, message):
     raise InputError(f"{src}: {key}: {message}")
+
+
+#: the keys of ``[pareto]`` and of each of its two axes
+PARETO_KEYS = ("x", "y")
+AXIS_KEYS = ("metric", "intent")
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One cost: ``metric`` (a metric column of trials.csv, SI) in each plan's condition of ``intent``."""
+
+    metric: str
+    intent: str
+
+
+@dataclass(frozen=True)
+class Pareto:
+    """The two costs and the plans compared on them, ``(label, x condition, y condition)`` in file order.
+
+    A plan's label is the name of its condition of the y axis's intent.
+    """
+
+    x: Axis
+    y: Axis
+    plans: tuple[tuple[str, str, str], ...]
+
+    def to_json(self) -> dict:
+        return {"x": vars(self.x), "y": vars(self.y), "plans": [list(p) for p in self.plans]}
+
+    @classmethod
+    def from_json(cls, data: dict) -> Pareto:
+        return cls(Axis(**data["x"]), Axis(**data["y"]), tuple(tuple(p) for p in data["plans"]))
+
+
+def _plan_key(cond) -> str:
+    """What a plan is: the controller and its parameters (theta and risk among them), calibration and deviation."""
+    return repr((cond.controller, sorted(cond.controller_params().items()), cond.calibrate, cond.deviation))
+
+
+def parse_pareto(src: str, table, conditions) -> Pareto:
+    """``[pareto]`` of a study file against its ``conditions``.
+
+    Parameters
+    ----------
+    src : str
+        The file, for messages.
+    table : dict
+        The parsed ``[pareto]`` table: ``x`` and ``y``, each ``{ metric = ..., intent = ... }``.
+    conditions : sequence of Condition
+        The study's conditions (:class:`assistlab.trials.study.spec.Condition`: name, intent and plan fields).
+
+    Returns
+    -------
+    Pareto
+
+    Raises
+    ------
+    InputError
+        One line naming the key: an unknown key or metric, an intent no condition has, two conditions of
+        one plan with the same intent, fewer than two plans with a condition of both intents.
+    """
+    if not isinstance(table, dict):
+        _fail(src, "pareto", "must be a table: x = { metric = ..., intent = ... }, y = { ... }")
+    for key in table:
+        if key not in PARETO_KEYS:
+            _fail(src, f"pareto.{key}", "unknown key (x and y, each { metric = ..., intent = ... })")
+    intents = list(dict.fromkeys(c.intent for c in conditions))
+    axes = []
+    for key in PARETO_KEYS:
+        axis = table.get(key)
+        if not isinstance(axis, dict) or set(axis) != set(AXIS_KEYS):
+            _fail(src, f"pareto.{key}", f"must be {{ metric = ..., intent = ... }}, got {axis!r}")
+        if axis["metric"] not in METRIC_NAMES:
+            _fail(src, f"pareto.{key}.metric", f"unknown metric {axis['metric']!r} (a metric column of trials.csv)")
+        if axis["intent"] not in intents:
+            _fail(src, f"pareto.{key}.intent", f"no condition has intent {axis['intent']!r} (they have: "
+                  f"{', '.join(intents)})")
+        axes.append(Axis(axis["metric"], axis["intent"]))
+    x, y = axes
+    by_plan: dict[str, dict[str, str]] = {}
+    for c in conditions:
+        same = by_plan.setdefault(_plan_key(c), {})
+        if c.intent in same:
+            _fail(src, "pareto", f"conditions '{same[c.intent]}' and '{c.name}' are one plan with the same intent "
+                  f"{c.intent!r}: a point needs one condition per intent")
+        same[c.intent] = c.name
+    plans = tuple((m[y.intent], m[x.intent], m[y.intent]) for m in by_plan.values() if x.intent in m and y.intent in m)
+    if len(plans) < 2:
+        _fail(src, "pareto", f"{len(plans)} plan(s) have a condition of intent {x.intent!r} and one of "
+              f"{y.intent!r} with the same controller and parameters: a front needs two")
+    return Pareto(x, y, plans)
 
 
 def _choice(src, key, value, choices, what):

@@ -1,4 +1,5 @@
-"""A study's ``[pareto]``: plans compared on two costs at once, each read in the condition of its own intent.
+"""A study's ``[pareto]`` (parsed with the analysis plan, :class:`~assistlab.trials.analysis.hypotheses.Pareto`):
+plans compared on two costs at once, each read in the condition of its own intent.
 
 A *plan* is the conditions of a study that differ only in their name and intent (the same
 controller, theta, risk, parameters, calibration and deviation).  ``[pareto]`` names two
@@ -20,103 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from assistlab.models.basics.errors import InputError
-from assistlab.trials.metrics import NAMES as METRIC_NAMES
-
-#: the keys of ``[pareto]`` and of each of its two axes
-KEYS = ("x", "y")
-AXIS_KEYS = ("metric", "intent")
-#: a plan's condition parameters besides its name and intent
-PLAN_FIELDS = ("controller", "theta", "risk", "params", "calibrate", "deviation")
-
-
-@dataclass(frozen=True)
-class Axis:
-    """One cost: ``metric`` (a metric column of trials.csv, SI) in each plan's condition of ``intent``."""
-
-    metric: str
-    intent: str
-
-
-@dataclass(frozen=True)
-class Pareto:
-    """The two costs and the plans compared on them, ``(label, x condition, y condition)`` in file order.
-
-    A plan's label is the name of its condition of the y axis's intent.
-    """
-
-    x: Axis
-    y: Axis
-    plans: tuple[tuple[str, str, str], ...]
-
-    def to_json(self) -> dict:
-        return {"x": vars(self.x), "y": vars(self.y), "plans": [list(p) for p in self.plans]}
-
-    @classmethod
-    def from_json(cls, data: dict) -> Pareto:
-        return cls(Axis(**data["x"]), Axis(**data["y"]), tuple(tuple(p) for p in data["plans"]))
-
-
-def _fail(src, key, message):
-    raise InputError(f"{src}: {key}: {message}")
-
-
-def _plan_key(cond) -> str:
-    return repr([(f, getattr(cond, f)) if f != "params" else (f, sorted(cond.params.items())) for f in PLAN_FIELDS])
-
-
-def parse_pareto(src: str, table, conditions) -> Pareto:
-    """``[pareto]`` of a study file against its ``conditions``.
-
-    Parameters
-    ----------
-    src : str
-        The file, for messages.
-    table : dict
-        The parsed ``[pareto]`` table: ``x`` and ``y``, each ``{ metric = ..., intent = ... }``.
-    conditions : sequence of Condition
-        The study's conditions (:class:`assistlab.trials.study.spec.Condition`: name, intent and plan fields).
-
-    Returns
-    -------
-    Pareto
-
-    Raises
-    ------
-    InputError
-        One line naming the key: an unknown key or metric, an intent no condition has, two conditions of
-        one plan with the same intent, fewer than two plans with a condition of both intents.
-    """
-    if not isinstance(table, dict):
-        _fail(src, "pareto", "must be a table: x = { metric = ..., intent = ... }, y = { ... }")
-    for key in table:
-        if key not in KEYS:
-            _fail(src, f"pareto.{key}", "unknown key (x and y, each { metric = ..., intent = ... })")
-    intents = list(dict.fromkeys(c.intent for c in conditions))
-    axes = []
-    for key in KEYS:
-        axis = table.get(key)
-        if not isinstance(axis, dict) or set(axis) != set(AXIS_KEYS):
-            _fail(src, f"pareto.{key}", f"must be {{ metric = ..., intent = ... }}, got {axis!r}")
-        if axis["metric"] not in METRIC_NAMES:
-            _fail(src, f"pareto.{key}.metric", f"unknown metric {axis['metric']!r} (a metric column of trials.csv)")
-        if axis["intent"] not in intents:
-            _fail(src, f"pareto.{key}.intent", f"no condition has intent {axis['intent']!r} (they have: "
-                  f"{', '.join(intents)})")
-        axes.append(Axis(axis["metric"], axis["intent"]))
-    x, y = axes
-    by_plan: dict[str, dict[str, str]] = {}
-    for c in conditions:
-        same = by_plan.setdefault(_plan_key(c), {})
-        if c.intent in same:
-            _fail(src, "pareto", f"conditions '{same[c.intent]}' and '{c.name}' are one plan with the same intent "
-                  f"{c.intent!r}: a point needs one condition per intent")
-        same[c.intent] = c.name
-    plans = tuple((m[y.intent], m[x.intent], m[y.intent]) for m in by_plan.values() if x.intent in m and y.intent in m)
-    if len(plans) < 2:
-        _fail(src, "pareto", f"{len(plans)} plan(s) have a condition of intent {x.intent!r} and one of "
-              f"{y.intent!r} with the same controller and parameters: a front needs two")
-    return Pareto(x, y, plans)
+from assistlab.trials.analysis.hypotheses import Pareto
+from assistlab.trials.analysis.statistics import mean_ci
 
 
 @dataclass(frozen=True)
@@ -132,19 +38,6 @@ class Point:
     n: int
     x_paired: float = math.nan
     y_paired: float = math.nan
-
-
-def _t975(n: int) -> float:
-    from scipy import stats  # the report's process only (scipy.stats costs 0.8 s to import)
-
-    return float(stats.t.ppf(0.975, n - 1))
-
-
-def _mean_half(values: np.ndarray) -> tuple[float, float]:
-    n = len(values)
-    if n < 2:
-        return (float(values[0]) if n else math.nan), math.nan
-    return float(values.mean()), _t975(n) * float(values.std(ddof=1)) / math.sqrt(n)
 
 
 def participant_means(rows: list[dict], condition: str, metric: str) -> dict[str, float]:
@@ -181,16 +74,16 @@ def points(rows: list[dict], pareto: Pareto) -> dict[str, Point]:
         both = sorted(set(xs) & set(ys))
         if not both:
             continue
-        mx, hx = _mean_half(np.array([xs[p] for p in both]))
-        my, hy = _mean_half(np.array([ys[p] for p in both]))
+        mx, hx, _ = mean_ci([xs[p] for p in both])
+        my, hy, _ = mean_ci([ys[p] for p in both])
         px = py = math.nan
         if first is None:
             first = (xs, ys)
         else:
             common = [p for p in both if p in first[0] and p in first[1]]
             if common:
-                px = _mean_half(np.array([xs[p] - first[0][p] for p in common]))[1]
-                py = _mean_half(np.array([ys[p] - first[1][p] for p in common]))[1]
+                px = mean_ci([xs[p] - first[0][p] for p in common])[1]
+                py = mean_ci([ys[p] - first[1][p] for p in common])[1]
         out[label] = Point(label, mx, hx, my, hy, len(both), px, py)
     return out
 
@@ -237,8 +130,8 @@ def dominations(rows: list[dict], pareto: Pareto, pts: dict[str, Point]) -> list
             both = sorted(set(xa) & set(ya) & set(xb) & set(yb))
             if a == b or not both:
                 continue
-            dx, hx = _mean_half(np.array([xa[p] - xb[p] for p in both]))
-            dy, hy = _mean_half(np.array([ya[p] - yb[p] for p in both]))
+            dx, hx, _ = mean_ci([xa[p] - xb[p] for p in both])
+            dy, hy, _ = mean_ci([ya[p] - yb[p] for p in both])
             if dx >= 0.0 and dy >= 0.0 and (dx > 0.0 or dy > 0.0):
                 out.append(Domination(a, b, dx, hx, dy, hy, len(both)))
     return out

@@ -96,6 +96,18 @@ def cohens_dz(d: np.ndarray):
     return float(dz) if d.ndim == 1 else dz
 
 
+def mean_ci(values) -> tuple[float, float, int]:
+    """Mean, 95 % Student's t half-width (n - 1 degrees of freedom; NaN when n < 2) and n of ``values`` that are not NaN."""
+    v = np.asarray([x for x in values if x == x], dtype=float)
+    n = len(v)
+    if n == 0:
+        return float("nan"), float("nan"), 0
+    if n == 1:
+        return float(v[0]), float("nan"), 1
+    half = stats.t.ppf(0.975, n - 1) * v.std(ddof=1) / math.sqrt(n)
+    return float(v.mean()), float(half), n
+
+
 def mean_of(d: np.ndarray):
     """Mean along the last axis (a bootstrap statistic)."""
     return np.mean(d, axis=-1)

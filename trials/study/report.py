@@ -25,12 +25,10 @@
 from __future__ import annotations
 
 import json
-import math
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
 
 from assistlab.controllers.plugins import plan_paper_set
 from assistlab.models.basics.errors import InputError
@@ -40,7 +38,7 @@ from assistlab.models.reference import Reference
 from assistlab.trials.analysis import hypothesis_tests as ht
 from assistlab.trials.analysis import pareto
 from assistlab.trials.analysis import statistics as st
-from assistlab.trials.analysis.hypotheses import AnalysisPlan
+from assistlab.trials.analysis.hypotheses import AnalysisPlan, Pareto
 from assistlab.trials.analysis.report_figures import condition_order, draw
 from assistlab.trials.analysis.report_inference import (
     REPORT_METRICS,
@@ -51,6 +49,7 @@ from assistlab.trials.analysis.report_inference import (
     hypotheses_markdown,
     models_markdown,
 )
+from assistlab.trials.analysis.statistics import mean_ci
 from assistlab.trials.figures import fig7
 from assistlab.trials.figures.output import save_png
 from assistlab.trials.figures.pareto import plans_figure
@@ -68,18 +67,6 @@ BASELINE = "unassisted (run 1)"
 PLUS_MINUS = ("m ± h: the mean over the n participants of each one's mean over repetitions, and the half-width "
               "of its 95 % confidence interval (Student's t over those n means, n - 1 degrees of freedom; no ± for "
               "n = 1); errors in mm")
-
-
-def mean_ci(values) -> tuple[float, float, int]:
-    """Mean, 95 % CI half-width (NaN when n < 2) and n of the finite ``values``."""
-    v = np.asarray([x for x in values if x == x], dtype=float)
-    n = len(v)
-    if n == 0:
-        return float("nan"), float("nan"), 0
-    if n == 1:
-        return float(v[0]), float("nan"), 1
-    half = stats.t.ppf(0.975, n - 1) * v.std(ddof=1) / math.sqrt(n)
-    return float(v.mean()), float(half), n
 
 
 def summarise(rows: list[dict]) -> list[dict]:
@@ -203,7 +190,7 @@ def questionnaires_markdown(path: Path) -> str:
     return "\n".join(md) + "\n"
 
 
-def pareto_png(path: Path, spec: pareto.Pareto, pts: dict, on_front: list[str]) -> Path:
+def pareto_png(path: Path, spec: Pareto, pts: dict, on_front: list[str]) -> Path:
     """``pareto.png``: the plans of ``[pareto]`` on its two costs, in the report's display units.
 
     ``pts``: :func:`assistlab.trials.analysis.pareto.points`; ``on_front``: its front.  Returns the path written.

@@ -335,8 +335,8 @@ def acquire_group(study: Study, indices: list[int], out: str, finished: set[str]
             model.save(pdir / "model.npz")
             model.reference().save(final_ref)
     # the calibrated conditions' practice, on each final model, before any evaluation trial can start
-    for i, pdir in zip(indices, pdirs):
-        if any(c.calibrate for c in study.conditions):
+    if any(c.calibrate for c in study.conditions):
+        for i, pdir in zip(indices, pdirs):
             calibrate_participant(study, i, load_reference(pdir / "reference.npz"), out)
     return rows
 
